@@ -1,0 +1,23 @@
+"""What a name (robot, session, participant) may look like: it becomes a key-expression
+chunk, so it must be a plain word that no Zenoh wildcard or reserved character can hide in."""
+
+from __future__ import annotations
+
+import re
+
+MAX_NAME_LEN = 64
+
+_NAME = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def name_problem(name: object) -> str | None:
+    """Why ``name`` is not a valid name, or None when it is."""
+    if not isinstance(name, str):
+        return f"must be a string, not {type(name).__name__}"
+    if not name:
+        return "must not be empty"
+    if len(name) > MAX_NAME_LEN:
+        return f"longer than {MAX_NAME_LEN} characters"
+    if _NAME.fullmatch(name) is None:
+        return f"{name!r} may only contain A-Z a-z 0-9 _ -"
+    return None
