@@ -1,0 +1,5 @@
+"""What every process of a session agrees on: the wire schema, the key layout, and the
+robot description (joint names and order) that both sides of the wire index arrays by.
+
+Depends on nothing else of ours, so `robot_agent` and `world_sim` can both import it
+without importing each other."""
