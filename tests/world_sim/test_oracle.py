@@ -1,0 +1,260 @@
+"""The sensing oracle and the sensing service: hand-computed geometry for both obstacle
+kinds, field-of-view edges, occlusion, noise, and invariance under moving the whole world."""
+
+import math
+
+import numpy as np
+import pytest
+
+from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
+from world_sim.oracle import FULL_CIRCLE, Pose, SensingOracle, SensorNoise, wrap_angle
+from world_sim.scenario import scenario_from_mapping
+from world_sim.scene import Obstacle
+from world_sim.sensing import SensingError, SensingService
+
+ORIGIN = Pose(0.0, 0.0, 0.0)
+EMPTY = SensingOracle([])
+
+
+def cylinder(x, y, r):
+    return Obstacle("cylinder", x, y, radius=r)
+
+
+def box(x, y, hx, hy, yaw=0.0):
+    return Obstacle("box", x, y, yaw, half_x=hx, half_y=hy)
+
+
+# --- line of sight ------------------------------------------------------------------------
+
+
+def test_bearing_is_in_the_askers_frame_and_only_an_evader_gets_range():
+    seen = EMPTY.line_of_sight(ORIGIN, Pose(1.0, 1.0, 2.0), FULL_CIRCLE, with_range=True)
+    assert seen.visible and seen.bearing == pytest.approx(math.pi / 4) and seen.range == pytest.approx(math.sqrt(2))
+    turned = EMPTY.line_of_sight(Pose(0.0, 0.0, math.pi / 2), Pose(1.0, 0.0, 0.0), FULL_CIRCLE, with_range=False)
+    assert turned.visible and turned.bearing == pytest.approx(-math.pi / 2) and turned.range is None
+    behind = EMPTY.line_of_sight(Pose(1.0, 0.0, 0.0), ORIGIN, FULL_CIRCLE, with_range=False)
+    assert behind.bearing == pytest.approx(-math.pi)  # straight behind wraps to -π
+
+
+def test_field_of_view_edge_is_inside():
+    fov = math.pi / 2  # ±45°
+    on_edge = Pose(math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0)
+    assert EMPTY.line_of_sight(ORIGIN, on_edge, fov, False).visible
+    just_out = Pose(math.cos(math.pi / 4 + 1e-6), math.sin(math.pi / 4 + 1e-6), 0.0)
+    assert not EMPTY.line_of_sight(ORIGIN, just_out, fov, False).visible
+    mirrored = Pose(math.cos(-math.pi / 4 + 1e-6), math.sin(-math.pi / 4 + 1e-6), 0.0)
+    assert EMPTY.line_of_sight(ORIGIN, mirrored, fov, False).visible
+    assert not EMPTY.line_of_sight(ORIGIN, Pose(-1.0, 0.01, 0.0), fov, False).visible
+    assert EMPTY.line_of_sight(ORIGIN, Pose(-1.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+
+
+def test_a_cylinder_occludes_only_what_is_behind_it():
+    oracle = SensingOracle([cylinder(1.0, 0.0, 0.3)])
+    assert not oracle.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, True).visible
+    # The segment to (2, 0.6) passes 0.287 m from the centre, the one to (2, 0.7) 0.330 m.
+    assert not oracle.line_of_sight(ORIGIN, Pose(2.0, 0.6, 0.0), FULL_CIRCLE, True).visible
+    assert oracle.line_of_sight(ORIGIN, Pose(2.0, 0.7, 0.0), FULL_CIRCLE, True).visible
+    assert oracle.line_of_sight(ORIGIN, Pose(0.5, 0.0, 0.0), FULL_CIRCLE, True).visible  # in front of it
+
+
+def test_a_box_occludes_by_its_turned_outline_and_a_grazing_line_sees():
+    upright = SensingOracle([box(1.0, 0.0, 0.2, 0.5)])
+    assert not upright.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    assert upright.line_of_sight(Pose(0.0, 0.6, 0.0), Pose(2.0, 0.6, 0.0), FULL_CIRCLE, False).visible
+    assert upright.line_of_sight(Pose(0.0, 0.5, 0.0), Pose(2.0, 0.5, 0.0), FULL_CIRCLE, False).visible
+    # Turned 45°, a 0.2 m square reaches 0.141 m from its centre: a line at y = 0.12 hits
+    # it, although it would miss the same square unturned.
+    diamond = SensingOracle([box(1.0, 0.0, 0.1, 0.1, math.pi / 4)])
+    square = SensingOracle([box(1.0, 0.0, 0.1, 0.1)])
+    a, b = Pose(0.0, 0.12, 0.0), Pose(2.0, 0.12, 0.0)
+    assert not diamond.line_of_sight(a, b, FULL_CIRCLE, False).visible
+    assert square.line_of_sight(a, b, FULL_CIRCLE, False).visible
+
+
+# --- closest obstacle ---------------------------------------------------------------------
+
+
+def test_closest_point_of_a_cylinder():
+    oracle = SensingOracle([cylinder(1.0, 0.0, 0.3)])
+    seen = oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 2.0)
+    assert seen.found and seen.range == pytest.approx(0.7) and seen.bearing == pytest.approx(0.0)
+    turned = oracle.closest_obstacle(Pose(0.0, 0.0, math.pi / 2), math.pi, 2.0)  # on the edge: seen
+    assert turned.found and turned.range == pytest.approx(0.7) and turned.bearing == pytest.approx(-math.pi / 2)
+    assert not oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 0.69).found  # beyond max range
+
+
+def test_a_partly_visible_cylinder_is_seen_where_the_field_of_view_edge_enters_it():
+    # Facing +y with ±45°: the cylinder's closest point (0.2 m, bearing -90°) is outside the
+    # view, but the right edge ray (world 45°) enters it at 0.7071 - sqrt(0.64 - 0.5).
+    oracle = SensingOracle([cylinder(1.0, 0.0, 0.8)])
+    seen = oracle.closest_obstacle(Pose(0.0, 0.0, math.pi / 2), math.pi / 2, 2.0)
+    assert seen.found
+    assert seen.range == pytest.approx(math.sqrt(0.5) - math.sqrt(0.14))
+    assert seen.bearing == pytest.approx(-math.pi / 4)
+    small = SensingOracle([cylinder(1.0, 0.0, 0.5)])  # the edge ray passes 0.707 m from it
+    assert not small.closest_obstacle(Pose(0.0, 0.0, math.pi / 2), math.pi / 2, 2.0).found
+
+
+def test_closest_point_of_a_box_turned_and_not():
+    oracle = SensingOracle([box(2.0, 0.0, 0.5, 0.25)])
+    ahead = oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 2.0)
+    assert ahead.range == pytest.approx(1.5) and ahead.bearing == pytest.approx(0.0)
+    corner = oracle.closest_obstacle(Pose(0.0, 1.0, 0.0), FULL_CIRCLE, 2.0)  # nearest (1.5, 0.25)
+    assert corner.range == pytest.approx(math.hypot(1.5, 0.75))
+    assert corner.bearing == pytest.approx(math.atan2(-0.75, 1.5))
+    assert not oracle.closest_obstacle(Pose(0.0, 1.0, 0.0), FULL_CIRCLE, 1.6).found
+    turned = SensingOracle([box(2.0, 0.0, 0.5, 0.25, math.pi / 2)])  # now 0.25 deep along x
+    assert turned.closest_obstacle(ORIGIN, FULL_CIRCLE, 2.0).range == pytest.approx(1.75)
+    # Partly visible box: a wall x in [1.75, 2.25], y in [-0.5, 2.5]; facing +y with ±45°
+    # its closest point (1.75, 0) is out of view and the edge ray y = x enters at x = 1.75.
+    wall = SensingOracle([box(2.0, 1.0, 1.5, 0.25, math.pi / 2)])
+    partly = wall.closest_obstacle(Pose(0.0, 0.0, math.pi / 2), math.pi / 2, 3.0)
+    assert partly.found and partly.range == pytest.approx(1.75 * math.sqrt(2)) and partly.bearing == pytest.approx(-math.pi / 4)
+
+
+def test_the_nearest_visible_obstacle_wins_and_what_is_behind_does_not_count():
+    oracle = SensingOracle([cylinder(-0.5, 0.0, 0.1), cylinder(1.0, 0.0, 0.2), box(3.0, 0.0, 0.5, 0.5)])
+    assert oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 5.0).range == pytest.approx(0.4)  # behind, all-round view
+    ahead = oracle.closest_obstacle(ORIGIN, math.pi / 2, 5.0)
+    assert ahead.range == pytest.approx(0.8) and ahead.bearing == pytest.approx(0.0)
+    assert not oracle.closest_obstacle(Pose(0.0, 0.0, math.pi / 2), 0.2, 5.0).found  # nothing up there
+    assert not EMPTY.closest_obstacle(ORIGIN, FULL_CIRCLE, 5.0).found
+
+
+def test_standing_inside_an_obstacle_reads_range_zero():
+    seen = SensingOracle([box(0.0, 0.0, 0.5, 0.5)]).closest_obstacle(Pose(0.1, 0.0, 0.0), FULL_CIRCLE, 1.0)
+    assert seen.found and seen.range == 0.0 and seen.bearing == pytest.approx(-math.pi)
+    assert SensingOracle([cylinder(0.0, 0.0, 0.5)]).closest_obstacle(Pose(0.1, 0.0, 0.0), 0.5, 1.0).range == 0.0
+
+
+# --- noise --------------------------------------------------------------------------------
+
+
+def test_noise_is_seeded_unbiased_and_keeps_replies_in_bounds():
+    oracle = SensingOracle([cylinder(1.0, 0.0, 0.3)], SensorNoise(bearing_std=0.02, range_std=0.05))
+    other = Pose(2.0, 1.0, 0.0)
+    exact = oracle.line_of_sight(ORIGIN, other, FULL_CIRCLE, True)
+    first = oracle.line_of_sight(ORIGIN, other, FULL_CIRCLE, True, np.random.default_rng(5))
+    assert first == oracle.line_of_sight(ORIGIN, other, FULL_CIRCLE, True, np.random.default_rng(5))
+    assert first != exact
+    rng = np.random.default_rng(1)
+    draws = [oracle.line_of_sight(ORIGIN, other, FULL_CIRCLE, True, rng) for _ in range(2000)]
+    bearings = np.array([d.bearing for d in draws])
+    assert abs(bearings.mean() - exact.bearing) < 0.003 and bearings.std() == pytest.approx(0.02, rel=0.1)
+    near = [oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 0.72, rng) for _ in range(200)]
+    assert all(d.found and 0.0 <= d.range <= 0.72 for d in near)
+    with pytest.raises(ValueError, match="range_std"):
+        SensorNoise(range_std=-1.0)
+
+
+# --- moving the whole world changes nothing a robot sees ----------------------------------
+
+
+def moved(pose: Pose, dx: float, dy: float, dyaw: float) -> Pose:
+    c, s = math.cos(dyaw), math.sin(dyaw)
+    return Pose(c * pose.x - s * pose.y + dx, s * pose.x + c * pose.y + dy, pose.yaw + dyaw)
+
+
+def moved_obstacle(o: Obstacle, dx: float, dy: float, dyaw: float) -> Obstacle:
+    p = moved(Pose(o.x, o.y, o.yaw), dx, dy, dyaw)
+    return Obstacle(o.kind, p.x, p.y, wrap_angle(p.yaw), o.radius, o.half_x, o.half_y)
+
+
+def same_angle(a, b):
+    return a is None and b is None or abs(wrap_angle(a - b)) < 1e-9
+
+
+def test_answers_are_invariant_under_a_rigid_motion_of_the_world():
+    rng = np.random.default_rng(42)
+    obstacles = [cylinder(0.5, 0.6, 0.3), cylinder(-1.0, -0.4, 0.2), box(1.2, -0.8, 0.4, 0.15, 0.7),
+                 box(-0.3, 1.5, 0.2, 0.6, -1.1)]
+    poses = [Pose(*rng.uniform(-2.0, 2.0, 2), rng.uniform(-math.pi, math.pi)) for _ in range(12)]
+    base = SensingOracle(obstacles)
+    for dx, dy, dyaw in [(3.0, -7.0, 0.0), (0.0, 0.0, 2.1), (-5.5, 1.25, -2.9)]:
+        moved_oracle = SensingOracle([moved_obstacle(o, dx, dy, dyaw) for o in obstacles])
+        for i, asker in enumerate(poses):
+            far = moved(asker, dx, dy, dyaw)
+            for fov in (FULL_CIRCLE, 2.0, 0.9):
+                a = base.closest_obstacle(asker, fov, 1.5)
+                b = moved_oracle.closest_obstacle(far, fov, 1.5)
+                assert a.found == b.found and same_angle(a.bearing, b.bearing)
+                assert a.range is None and b.range is None or abs(a.range - b.range) < 1e-9
+                other = poses[(i + 1) % len(poses)]
+                s = base.line_of_sight(asker, other, fov, True)
+                t = moved_oracle.line_of_sight(far, moved(other, dx, dy, dyaw), fov, True)
+                assert s.visible == t.visible and same_angle(s.bearing, t.bearing)
+                assert s.range is None and t.range is None or abs(s.range - t.range) < 1e-9
+
+
+# --- the service that answers the wire requests -------------------------------------------
+
+SCENARIO = {
+    "name": "service", "duration_s": 1.0, "capture_radius_m": 0.2, "seed": 3,
+    "obstacles": [{"kind": "cylinder", "x": 1.0, "y": 0.0, "radius": 0.3}],
+    "robots": [{"name": "red", "role": "pursuer", "x": 0.0, "y": 0.0, "yaw": 0.0},
+               {"name": "blue", "role": "evader", "x": 2.0, "y": 1.0, "yaw": math.pi},
+               {"name": "green", "role": "evader", "x": 2.0, "y": 0.0, "yaw": 0.0}],
+    "sensing": {"field_of_view_rad": {"evader": 2.0}, "max_range_m": 1.0, "line_of_sight_rate_hz": 25.0},
+}
+
+
+def poses_of(scenario, shift=0.0):
+    return {r.name: Pose(r.x + shift, r.y, r.yaw) for r in scenario.robots}
+
+
+def test_service_picks_the_nearest_visible_opponent_and_holds_camera_measurements():
+    scenario = scenario_from_mapping(SCENARIO)
+    service = SensingService(scenario)
+    with pytest.raises(SensingError, match="not begun"):
+        service.line_of_sight(LineOfSightRequest(robot="red", tick=0))
+    assert service.hold_ticks == 4  # 25 Hz camera at 100 Hz control
+    for tick in range(6):  # the robots slide along x; measurements at ticks 0 and 4
+        service.update(tick, tick * 0.01, poses_of(scenario, 0.01 * tick))
+    reply = service.line_of_sight(LineOfSightRequest(robot="red", tick=5))
+    assert isinstance(reply, LineOfSightReply) and reply.tick == 4 and reply.time == pytest.approx(0.04)
+    # green (2 m, straight ahead) hides behind the cylinder; blue (2.24 m) is seen.
+    assert reply.target == "blue" and reply.visible and reply.range is None
+    assert reply.bearing == pytest.approx(math.atan2(1.0, 2.0))
+    blue = service.line_of_sight(LineOfSightRequest(robot="blue", tick=5))
+    assert blue.target == "red" and blue.visible and blue.range == pytest.approx(math.hypot(2.0, 1.0))
+    assert blue.bearing == pytest.approx(wrap_angle(math.atan2(-1.0, -2.0) - math.pi))
+    green = service.line_of_sight(LineOfSightRequest(robot="green", tick=5))  # faces away, 2 rad view
+    assert green.target == "red" and not green.visible and green.bearing is None
+    obstacle = service.closest_obstacle(ObstacleRequest(robot="red", tick=5))
+    assert isinstance(obstacle, ObstacleReply) and obstacle.tick == 5 and obstacle.found
+    assert obstacle.range == pytest.approx(0.65) and obstacle.max_range == 1.0  # red is at x = 0.05 now
+    assert obstacle.field_of_view == pytest.approx(FULL_CIRCLE)
+    assert service.closest_obstacle(ObstacleRequest(robot="green", tick=5)).field_of_view == 2.0
+    with pytest.raises(SensingError, match="no robot 'white'"):
+        service.closest_obstacle(ObstacleRequest(robot="white", tick=5))
+
+
+def test_service_answers_do_not_change_when_the_world_moves():
+    scenario = scenario_from_mapping(SCENARIO)
+    far = scenario.transformed(12.0, -3.0, 1.3)
+    near_service, far_service = SensingService(scenario), SensingService(far)
+    near_service.update(0, 0.0, poses_of(scenario))
+    far_service.update(0, 0.0, poses_of(far))
+    for robot in ("red", "blue", "green"):
+        a = near_service.line_of_sight(LineOfSightRequest(robot=robot, tick=0))
+        b = far_service.line_of_sight(LineOfSightRequest(robot=robot, tick=0))
+        assert (a.target, a.visible) == (b.target, b.visible) and same_angle(a.bearing, b.bearing)
+        c = near_service.closest_obstacle(ObstacleRequest(robot=robot, tick=0))
+        d = far_service.closest_obstacle(ObstacleRequest(robot=robot, tick=0))
+        assert c.found == d.found and same_angle(c.bearing, d.bearing)
+
+
+def test_service_noise_depends_on_seed_robot_and_tick_not_on_query_order():
+    noisy = dict(SCENARIO, sensing=dict(SCENARIO["sensing"], bearing_noise_std_rad=0.05, range_noise_std_m=0.05))
+    scenario = scenario_from_mapping(noisy)
+    first, second = SensingService(scenario), SensingService(scenario)
+    for service in (first, second):
+        service.update(0, 0.0, poses_of(scenario))
+    a = [first.closest_obstacle(ObstacleRequest(robot=r, tick=0)) for r in ("red", "blue")]
+    b = [second.closest_obstacle(ObstacleRequest(robot=r, tick=0)) for r in ("blue", "red")][::-1]
+    assert a == b
+    assert first.line_of_sight(LineOfSightRequest(robot="blue", tick=0)) == \
+        second.line_of_sight(LineOfSightRequest(robot="blue", tick=0))
+    other_seed = SensingService(scenario.with_seed(4))
+    other_seed.update(0, 0.0, poses_of(scenario))
+    assert other_seed.closest_obstacle(ObstacleRequest(robot="red", tick=0)) != a[0]

@@ -1,0 +1,115 @@
+"""Scenario files: the shipped ones load, every malformed field is named, the controller
+table passes untouched, and `transformed` moves the whole world rigidly."""
+
+import copy
+import math
+from pathlib import Path
+
+import pytest
+
+from world_sim.oracle import FULL_CIRCLE
+from world_sim.scenario import ScenarioError, load_scenario, scenario_from_mapping
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "deploy" / "scenarios"
+
+GOOD = {
+    "name": "test", "duration_s": 2.0, "seed": 5, "capture_radius_m": 0.3,
+    "obstacles": [{"kind": "cylinder", "x": 1.0, "y": 0.5, "radius": 0.3},
+                  {"kind": "box", "x": -1.0, "y": 1.0, "yaw": 0.4, "half_x": 0.5, "half_y": 0.1, "height": 0.8}],
+    "robots": [{"name": "red", "role": "pursuer", "x": -1.0, "y": 0.0},
+               {"name": "blue", "role": "evader", "x": 0.5, "y": -0.5, "yaw": 3.0, "field_of_view_rad": 1.5}],
+    "sensing": {"field_of_view_rad": {"pursuer": 3.0}, "max_range_m": 1.5, "bearing_noise_std_rad": 0.01},
+    "controller": {"velocity": {"v_bar": 0.1, "whatever": [1, 2]}},
+}
+
+
+def broken(change):
+    data = copy.deepcopy(GOOD)
+    change(data)
+    return data
+
+
+def test_shipped_scenarios_load():
+    cylinder = load_scenario(SCENARIOS / "cylinder.toml")
+    assert cylinder.name == "cylinder" and cylinder.control_period_s == 0.01
+    assert [o.kind for o in cylinder.obstacles] == ["cylinder"] and cylinder.obstacles[0].radius == pytest.approx(0.3)
+    assert {r.role for r in cylinder.robots} == {"pursuer", "evader"}
+    assert cylinder.controller["velocity"]["v_bar"] == 0.1
+    open_field = load_scenario(SCENARIOS / "open.toml")
+    assert open_field.obstacles == () and open_field.field_of_view("blue") == pytest.approx(FULL_CIRCLE)
+
+
+def test_fields_defaults_and_field_of_view_by_role_and_robot():
+    s = scenario_from_mapping(GOOD)
+    assert s.control_period_s == 0.01 and s.n_ticks == 200 and s.noise_seed == 5
+    assert s.field_of_view("red") == 3.0  # its role's
+    assert s.field_of_view("blue") == 1.5  # its own beats the evaders' default of 2π
+    assert s.sensing.line_of_sight_rate_hz is None and s.sensing.range_noise_std_m == 0.0
+    assert s.obstacles[1].height == 0.8 and s.obstacles[0].height == 0.5
+    assert s.controller == GOOD["controller"] and s.controller is not GOOD["controller"]
+    one_number = scenario_from_mapping(broken(lambda d: d["sensing"].update(field_of_view_rad=6.2832)))
+    assert one_number.field_of_view("red") == FULL_CIRCLE  # written 6.2832, clamped to 2π
+    assert scenario_from_mapping(broken(lambda d: d.pop("sensing"))).sensing.max_range_m == 2.0
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d.update(colour="red"), r"^colour: unknown key"),
+    (lambda d: d["robots"][1].update(rol="evader"), r"^robots\[1\]\.rol: unknown key"),
+    (lambda d: d["robots"][0].update(role="hunter"), r"robots\[0\]\.role: 'hunter' is not one of"),
+    (lambda d: d["robots"][0].update(x="1"), r"robots\[0\]\.x: expected a number, got str"),
+    (lambda d: d["robots"][0].update(name="red/1"), r"robots\[0\]\.name: bad name"),
+    (lambda d: d["robots"][1].update(name="red"), r"robots\[1\]\.name: 'red' is not unique"),
+    (lambda d: d["robots"][0].pop("y"), r"robots\[0\]\.y: missing"),
+    (lambda d: d.update(robots=[]), r"robots: must hold at least one"),
+    (lambda d: d.update(duration_s=-1), r"duration_s: must be positive"),
+    (lambda d: d.update(duration_s=True), r"duration_s: expected a number, got bool"),
+    (lambda d: d.update(seed=1.5), r"seed: expected an integer"),
+    (lambda d: d.update(name=""), r"name: must not be empty"),
+    (lambda d: d["obstacles"][0].update(kind="sphere"), r"obstacles\[0\]\.kind: 'sphere' is not one of"),
+    (lambda d: d["obstacles"][0].update(half_x=0.2), r"obstacles\[0\]\.half_x: unknown key"),
+    (lambda d: d["obstacles"][1].pop("half_y"), r"obstacles\[1\]\.half_y: missing"),
+    (lambda d: d["obstacles"][0].update(radius=0), r"obstacles\[0\]\.radius: must be positive"),
+    (lambda d: d["sensing"].update(field_of_view_rad={"hunter": 1.0}), r"sensing\.field_of_view_rad\.hunter: unknown key"),
+    (lambda d: d["sensing"].update(field_of_view_rad=7.0), r"sensing\.field_of_view_rad: must be <= 6\.28"),
+    (lambda d: d["sensing"].update(line_of_sight_rate_hz=500.0), r"line_of_sight_rate_hz: .* faster than the control rate"),
+    (lambda d: d["sensing"].update(range_noise_std_m=-0.1), r"sensing\.range_noise_std_m: must be >= 0"),
+    (lambda d: d["sensing"].update(max_range=1.0), r"sensing\.max_range: unknown key"),
+    (lambda d: d.update(controller=3), r"controller: expected a table"),
+    (lambda d: d["robots"][0].update(x=1.0, y=0.5), r"robots\[0\]: starts inside obstacles\[0\]"),
+    (lambda d: d["robots"][0].update(x=0.4, y=-0.4), r"red and blue start within capture_radius_m"),
+    (lambda d: d.update(obstacles={"kind": "box"}), r"obstacles: expected an array of tables"),
+])
+def test_a_bad_field_is_named(change, message):
+    with pytest.raises(ScenarioError, match=message):
+        scenario_from_mapping(broken(change))
+
+
+def test_a_bad_file_is_named(tmp_path):
+    with pytest.raises(ScenarioError, match="cannot read"):
+        load_scenario(tmp_path / "absent.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = \n")
+    with pytest.raises(ScenarioError, match=r"bad\.toml: not valid TOML"):
+        load_scenario(bad)
+    typo = tmp_path / "typo.toml"
+    typo.write_text('name = "x"\nduration_s = 1.0\ncapture_radius_m = 0.3\n'
+                    '[[robots]]\nname = "red"\nrole = "pursuer"\nx = 0\ny = 0\nheading = 1\n')
+    with pytest.raises(ScenarioError, match=r"typo\.toml: robots\[0\]\.heading: unknown key"):
+        load_scenario(typo)
+
+
+def test_transformed_moves_everything_rigidly():
+    s = scenario_from_mapping(GOOD)
+    t = s.transformed(2.0, -1.0, math.pi / 2)
+    red, blue = t.robot("red"), t.robot("blue")
+    # (-1, 0) turned a quarter to (0, -1), then shifted by (2, -1).
+    assert (red.x, red.y, red.yaw) == pytest.approx((2.0, -2.0, math.pi / 2))
+    assert blue.yaw == pytest.approx(3.0 + math.pi / 2 - 2 * math.pi)
+    assert (t.obstacles[1].x, t.obstacles[1].y, t.obstacles[1].yaw) == pytest.approx((1.0, -2.0, 0.4 + math.pi / 2))
+    assert t.obstacles[0].radius == s.obstacles[0].radius and t.controller == s.controller
+    before = math.hypot(s.robots[0].x - s.obstacles[0].x, s.robots[0].y - s.obstacles[0].y)
+    after = math.hypot(red.x - t.obstacles[0].x, red.y - t.obstacles[0].y)
+    assert after == pytest.approx(before)
+    back = t.transformed(-2.0, 1.0, 0.0).transformed(0.0, 0.0, -math.pi / 2)  # undoes it
+    for a, b in zip(back.robots, s.robots):
+        assert (a.x, a.y, math.cos(a.yaw), math.sin(a.yaw)) == pytest.approx((b.x, b.y, math.cos(b.yaw), math.sin(b.yaw)))
