@@ -1,0 +1,243 @@
+"""The MuJoCo physics backend: N simulated NAOs among the scenario's obstacles.
+
+It plays the part of each robot's body (what its sensors read, how its servos follow a
+`JointCommand`) and of the world's ground truth (poses, falls, obstacle contacts). Nothing
+here talks to the network; `world_sim.process` does.
+
+Decisions:
+- One control step is `control_period / timestep` MuJoCo steps (5 × 2 ms at 100 Hz),
+  followed by `mj_forward`, so that sensors, contacts and body poses all describe the
+  instant the agents are told about (MuJoCo's sensors otherwise lag one substep).
+- Servos: each joint has a position servo (kp) and a velocity servo (kv) in the model, so
+  a command's position target and velocity feed-forward give the torque
+  kp·(q* − q) + kv·(q̇* − q̇). Stiffness s ∈ [0, 1] scales both gains (s·kp, s·kv),
+  like a NAO's stiffness scales its motors' torque: 0 is limp, 1 is the model's servo.
+- Torso angles are the IMU's roll and pitch as a NAO's inertial unit reports them: the
+  roll (about x) and pitch (about y, positive leaning forward) of the torso's orientation
+  relative to gravity, independent of its yaw (Z-Y-X Euler angles).
+- A body never sends what the wire rejects: readings beyond the schema's sanity bounds
+  (a joint spinning after a fall, an impact above 1000 N) are clipped to them.
+- Fallen: the torso origin below `fall_height` or the torso's z axis tilted more than
+  `fall_tilt` from the vertical.
+- Obstacle contacts are MuJoCo's contacts between a robot's geoms and the obstacle geoms;
+  clearance is `mj_geomDistance` between the robot's colliding geoms and every obstacle
+  (negative when penetrating), saturated at `clearance_horizon`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from messages.body import (
+    CENTER_OF_PRESSURE_BOUND, FOOT_FORCE_RANGE, JOINT_ANGLE_BOUND, JOINT_SPEED_BOUND, JointCommand, Proprioception,
+)
+from messages.robot import FOOT_NAMES, N_JOINTS
+from messages.world import RobotState, WorldState
+from world_sim.contacts import foot_pressures
+from world_sim.oracle import Pose
+from world_sim.scenario import Scenario
+from world_sim.scene import RobotHandles, all_robot_handles, build_scene, initial_data
+
+FIDELITY = "mujoco"
+DEFAULT_FALL_HEIGHT = 0.18  # m; the torso origin stands at 0.30 m with bent knees
+DEFAULT_FALL_TILT = math.radians(45.0)
+DEFAULT_CLEARANCE_HORIZON = 1.0  # m; farther obstacles all read this
+
+
+def yaw_of_matrix(rotation: np.ndarray) -> float:
+    """Heading of a body whose rotation matrix (3×3, body to world) is ``rotation``."""
+    return math.atan2(rotation[1, 0], rotation[0, 0])
+
+
+def roll_pitch_of_matrix(rotation: np.ndarray) -> tuple[float, float]:
+    roll = math.atan2(rotation[2, 1], rotation[2, 2])
+    pitch = math.asin(max(-1.0, min(1.0, -rotation[2, 0])))
+    return roll, pitch
+
+
+def quat_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+    matrix = np.empty(9)
+    mujoco.mju_quat2Mat(matrix, np.asarray(quat_wxyz, dtype=float))
+    return matrix.reshape(3, 3)
+
+
+class MujocoWorld:
+    fidelity = FIDELITY
+
+    def __init__(self, scenario: Scenario, fall_height: float = DEFAULT_FALL_HEIGHT,
+                 fall_tilt: float = DEFAULT_FALL_TILT, clearance_horizon: float = DEFAULT_CLEARANCE_HORIZON) -> None:
+        self.scenario = scenario
+        self.model = build_scene(scenario.placements(), scenario.obstacles)
+        self.data = initial_data(self.model)
+        self.handles: dict[str, RobotHandles] = all_robot_handles(self.model)
+        self.robots: tuple[str, ...] = tuple(self.handles)
+        substeps = scenario.control_period_s / self.model.opt.timestep
+        if abs(substeps - round(substeps)) > 1e-6 or round(substeps) < 1:
+            raise ValueError(f"control_period_s {scenario.control_period_s!r} is not a whole number of "
+                             f"physics steps of {self.model.opt.timestep!r} s")
+        self.substeps = round(substeps)
+        self.fall_height = fall_height
+        self.fall_tilt = fall_tilt
+        self.clearance_horizon = clearance_horizon
+        self._bodies = {name: self._robot_bodies(name) for name in self.robots}
+        self._link_names = tuple(self.model.body(b).name.split("/", 1)[1] for b in self._bodies[self.robots[0]])
+        obstacle_geoms = [i for i in range(self.model.ngeom) if self.model.geom(i).name.startswith("obstacle/")]
+        self._obstacle_geoms = np.array(obstacle_geoms, dtype=int)
+        self._colliding_geoms = {name: self._robot_colliding_geoms(name) for name in self.robots}
+        self._robot_of_geom = np.full(self.model.ngeom, -1)
+        for index, name in enumerate(self.robots):
+            self._robot_of_geom[np.isin(self.model.geom_bodyid, self._bodies[name])] = index
+        self._is_obstacle_geom = np.zeros(self.model.ngeom, dtype=bool)
+        self._is_obstacle_geom[self._obstacle_geoms] = True
+        self._base_kp = {name: self.model.actuator_gainprm[h.position_actuators, 0].copy() for name, h in self.handles.items()}
+        self._base_kv = {name: self.model.actuator_gainprm[h.velocity_actuators, 0].copy() for name, h in self.handles.items()}
+        self._stiffness = {name: np.ones(N_JOINTS) for name in self.robots}
+        self._fromto = np.zeros(6)
+
+    # --- time --------------------------------------------------------------------------
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def step(self) -> None:
+        """Advance one control period."""
+        for _ in range(self.substeps):
+            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
+
+    # --- the bodies ----------------------------------------------------------------------
+
+    def apply(self, robot: str, command: JointCommand) -> None:
+        """Servo targets from ``command`` for ``robot`` until the next one."""
+        if command.robot != robot:
+            raise ValueError(f"a command for {command.robot!r} cannot drive {robot!r}")
+        handles = self.handles[robot]
+        if not np.array_equal(command.stiffness, self._stiffness[robot]):
+            self._set_stiffness(robot, handles, command.stiffness)
+        handles.command(self.data, command.joint_position, command.joint_velocity)
+
+    def _set_stiffness(self, robot: str, handles: RobotHandles, stiffness: np.ndarray) -> None:
+        kp = stiffness * self._base_kp[robot]
+        kv = stiffness * self._base_kv[robot]
+        # Position servo: force = kp·ctrl − kp·q; velocity servo: force = kv·ctrl − kv·q̇.
+        self.model.actuator_gainprm[handles.position_actuators, 0] = kp
+        self.model.actuator_biasprm[handles.position_actuators, 1] = -kp
+        self.model.actuator_gainprm[handles.velocity_actuators, 0] = kv
+        self.model.actuator_biasprm[handles.velocity_actuators, 2] = -kv
+        self._stiffness[robot] = np.array(stiffness, dtype=float)
+
+    def proprioception(self, robot: str, tick: int) -> Proprioception:
+        """What ``robot``'s own sensors read now, as its body would send it."""
+        h = self.handles[robot]
+        data = self.data
+        pressures = foot_pressures(data, h)
+        rotation = quat_to_matrix(h.orientation(data))
+        roll, pitch = roll_pitch_of_matrix(rotation)
+        return Proprioception(
+            robot=robot, tick=tick, time=self.time,
+            joint_position=np.clip(h.joint_positions(data), -JOINT_ANGLE_BOUND, JOINT_ANGLE_BOUND),
+            joint_velocity=np.clip(h.joint_velocities(data), -JOINT_SPEED_BOUND, JOINT_SPEED_BOUND),
+            accelerometer=h.accelerometer(data),
+            gyroscope=h.gyro(data),
+            torso_angles=np.array([roll, pitch]),
+            foot_force=np.clip(np.concatenate([pressures[f].fsr for f in FOOT_NAMES]), *FOOT_FORCE_RANGE),
+            center_of_pressure=np.clip(np.array([pressures[f].cop_sole for f in FOOT_NAMES]),
+                                       -CENTER_OF_PRESSURE_BOUND, CENTER_OF_PRESSURE_BOUND),
+            joint_stiffness=self._stiffness[robot].copy(),
+        )
+
+    # --- ground truth ----------------------------------------------------------------------
+
+    def robot_pose(self, robot: str) -> Pose:
+        """The robot frame for the sensing oracle: torso ground projection and yaw."""
+        body = self.handles[robot].torso_body
+        x, y, _ = self.data.xpos[body]
+        return Pose(float(x), float(y), yaw_of_matrix(self.data.xmat[body].reshape(3, 3)))
+
+    def poses(self) -> dict[str, Pose]:
+        return {name: self.robot_pose(name) for name in self.robots}
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """Rows of `RobotState.link_poses`: every body of a robot, without its prefix."""
+        return self._link_names
+
+    def world_state(self, tick: int, with_links: bool = True) -> WorldState:
+        return WorldState(tick=tick, time=self.time,
+                          robots=tuple(self._robot_state(name, with_links) for name in self.robots))
+
+    def _robot_state(self, name: str, with_links: bool) -> RobotState:
+        h = self.handles[name]
+        data = self.data
+        bodies = self._bodies[name]
+        quats = data.xquat[bodies]
+        quats = quats / np.linalg.norm(quats, axis=1, keepdims=True)
+        link_poses = np.hstack([data.xpos[bodies], quats])
+        soles = [np.array([*data.site_xpos[s][:2], yaw_of_matrix(data.site_xmat[s].reshape(3, 3))]) for s in h.sole_sites]
+        return RobotState(
+            name=name, base_pose=link_poses[0], com=data.subtree_com[h.torso_body].copy(),
+            left_sole=soles[0], right_sole=soles[1], link_poses=link_poses if with_links else None)
+
+    def fall_reason(self, robot: str) -> str | None:
+        """Why ``robot`` counts as fallen, or None while it stands."""
+        body = self.handles[robot].torso_body
+        height = float(self.data.xpos[body][2])
+        if height < self.fall_height:
+            return f"torso at {height:.2f} m, below {self.fall_height:.2f} m"
+        tilt = math.acos(max(-1.0, min(1.0, float(self.data.xmat[body][8]))))
+        if tilt > self.fall_tilt:
+            return f"torso tilted {math.degrees(tilt):.0f} degrees"
+        return None
+
+    def obstacle_contacts(self) -> dict[str, int]:
+        """Per robot, how many MuJoCo contacts its geoms have with obstacles now."""
+        counts = dict.fromkeys(self.robots, 0)
+        n = self.data.ncon
+        if n == 0 or not len(self._obstacle_geoms):
+            return counts
+        g1 = self.data.contact.geom1[:n]
+        g2 = self.data.contact.geom2[:n]
+        for robot_geom, other in ((g1, g2), (g2, g1)):
+            owners = self._robot_of_geom[robot_geom]
+            hit = (owners >= 0) & self._is_obstacle_geom[other]
+            for index in owners[hit].tolist():
+                counts[self.robots[index]] += 1
+        return counts
+
+    def obstacle_clearance(self, robot: str) -> float:
+        """The smallest distance between ``robot``'s colliding geoms and any obstacle (m;
+        negative when penetrating), at most the clearance horizon; inf without obstacles."""
+        if not len(self._obstacle_geoms):
+            return math.inf
+        best = self.clearance_horizon
+        for geom in self._colliding_geoms[robot]:
+            for obstacle in self._obstacle_geoms.tolist():
+                distance = mujoco.mj_geomDistance(self.model, self.data, geom, obstacle, self.clearance_horizon,
+                                                  self._fromto)
+                best = min(best, distance)
+        return float(best)
+
+    # --- lookups ------------------------------------------------------------------------
+
+    def _robot_bodies(self, name: str) -> np.ndarray:
+        """The robot's bodies, torso first, in model order."""
+        torso = self.handles[name].torso_body
+        return np.array([b for b in range(self.model.nbody)
+                         if b == torso or self._is_descendant(b, torso)], dtype=int)
+
+    def _is_descendant(self, body: int, ancestor: int) -> bool:
+        while body > 0:
+            body = int(self.model.body_parentid[body])
+            if body == ancestor:
+                return True
+        return False
+
+    def _robot_colliding_geoms(self, name: str) -> list[int]:
+        bodies = set(self._bodies[name].tolist())
+        model = self.model
+        return [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in bodies
+                and (model.geom_contype[g] or model.geom_conaffinity[g])]
