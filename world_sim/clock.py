@@ -1,0 +1,256 @@
+"""When the world steps, and with which command: the lockstep and real-time clocks.
+
+The world loop drives a clock the same way in both modes, once per tick:
+
+    clock.open(tick)              # proprioception for ``tick`` has just been published
+    clock.wait(stop)              # lockstep: until every robot answered or the deadline;
+                                  # real time: until the tick's wall-clock slot ends
+    outcome = clock.close()       # the command to apply per robot, and who missed
+    ... apply outcome.commands, step the physics ...
+
+while the network threads call ``clock.offer(command)`` for every command that arrives.
+The clocks hold no sockets, so their bookkeeping is tested by feeding them events.
+
+Lockstep: a command answering the open tick is on time. One answering an older tick is
+late: it arrived after its tick was stepped, so it is counted and, being the agent's
+newest wish, held for the next tick in case that one gets no answer either. A robot
+without an answer when the tick closes has missed it, and the world steps it with the
+command it holds (its last one; the scene's initial servo targets before any). A command
+for a tick not yet published is refused.
+
+Real time: the world keeps to the wall clock (tick k is stepped at start + (k+1)·period)
+and uses each robot's newest command, whatever tick it answers; a robot that sent nothing
+new during a tick has missed it. When the world falls more than ``max_lag_ticks`` behind
+(a stalled machine), it re-anchors its schedule instead of rushing to catch up.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Callable, Iterable
+
+from messages.body import JointCommand
+
+LATENCY_SAMPLES = 10_000  # per robot, for percentiles; the counts are exact
+
+
+class Arrival(StrEnum):
+    ON_TIME = "on_time"  # answers the open tick (real time: any newer command)
+    LATE = "late"  # lockstep: answers a tick already stepped
+    DUPLICATE = "duplicate"  # a second answer to the same tick; the newest is kept
+    STALE = "stale"  # older than the command already held: ignored
+    EARLY = "early"  # answers a tick not published yet: refused
+    UNKNOWN = "unknown"  # from a robot not in the episode: refused
+
+
+@dataclass
+class CommandStats:
+    """One robot's command bookkeeping since the clock was made."""
+
+    on_time: int = 0
+    late: int = 0
+    missed: int = 0
+    duplicate: int = 0
+    stale: int = 0
+    early: int = 0
+    # Seconds from a tick's opening to its on-time answer: the lockstep round trip.
+    latencies: deque = field(default_factory=lambda: deque(maxlen=LATENCY_SAMPLES))
+
+    def summary(self) -> dict[str, object]:
+        ordered = sorted(self.latencies)
+        counts = {name: getattr(self, name) for name in ("on_time", "late", "missed", "duplicate", "stale", "early")}
+        if ordered:
+            counts["round_trip_ms"] = {
+                "median": round(1e3 * ordered[len(ordered) // 2], 3),
+                "p99": round(1e3 * ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))], 3),
+                "max": round(1e3 * ordered[-1], 3),
+            }
+        return counts
+
+
+@dataclass(frozen=True)
+class TickOutcome:
+    tick: int
+    commands: dict[str, JointCommand | None]  # what to apply per robot (None: never commanded)
+    missed: tuple[str, ...]  # robots whose command for this tick did not arrive in time
+    started_missing: tuple[str, ...]  # of those, the ones that answered the previous tick
+
+
+class _Clock:
+    """What both clocks share: the held commands, the statistics and the waiting."""
+
+    mode = ""
+
+    def __init__(self, robots: Iterable[str], clock: Callable[[], float]) -> None:
+        self.robots = tuple(robots)
+        self._clock = clock
+        self._condition = threading.Condition()
+        self._held: dict[str, JointCommand | None] = dict.fromkeys(self.robots)
+        self._stats = {robot: CommandStats() for robot in self.robots}
+        self._fresh: set[str] = set()  # robots with a command counted for the open tick
+        self._missing_before: set[str] = set()
+        self._tick = -1
+        self._open = False
+        self._opened_at = 0.0
+        self._deadline = 0.0
+
+    @property
+    def tick(self) -> int:
+        return self._tick
+
+    def stats(self) -> dict[str, dict[str, object]]:
+        with self._condition:
+            return {robot: stats.summary() for robot, stats in self._stats.items()}
+
+    def counts(self, robot: str) -> CommandStats:
+        return self._stats[robot]
+
+    def held(self, robot: str) -> JointCommand | None:
+        with self._condition:
+            return self._held[robot]
+
+    def open(self, tick: int, now: float | None = None) -> None:
+        now = self._clock() if now is None else now
+        with self._condition:
+            if tick <= self._tick:
+                raise ValueError(f"tick {tick} opened after tick {self._tick}")
+            self._tick = tick
+            self._open = True
+            self._opened_at = now
+            self._deadline = self._deadline_for(tick, now)
+
+    def _deadline_for(self, tick: int, now: float) -> float:
+        raise NotImplementedError
+
+    def complete(self) -> bool:
+        """Whether waiting any longer cannot change this tick's outcome."""
+        return False
+
+    def remaining(self, now: float | None = None) -> float:
+        now = self._clock() if now is None else now
+        return max(0.0, self._deadline - now)
+
+    def wait(self, stop: threading.Event | None = None, poll: float = 0.05) -> None:
+        """Block until the tick may close: its deadline passed, or (lockstep) every robot
+        answered, or ``stop`` was set (checked every ``poll`` seconds)."""
+        with self._condition:
+            while not self.complete():
+                remaining = self.remaining()
+                if remaining <= 0.0 or (stop is not None and stop.is_set()):
+                    return
+                self._condition.wait(min(remaining, poll))
+
+    def close(self) -> TickOutcome:
+        with self._condition:
+            self._open = False
+            missed = tuple(robot for robot in self.robots if robot not in self._fresh)
+            for robot in missed:
+                self._stats[robot].missed += 1
+            started = tuple(robot for robot in missed if robot not in self._missing_before)
+            self._missing_before = set(missed)
+            # Reset here, not at open: in real time a command arriving while the world
+            # steps already counts for the coming tick.
+            self._fresh = set()
+            return TickOutcome(self._tick, dict(self._held), missed, started)
+
+    def offer(self, command: JointCommand, now: float | None = None) -> Arrival:
+        now = self._clock() if now is None else now
+        with self._condition:
+            robot = command.robot
+            if robot not in self._held:
+                return Arrival.UNKNOWN
+            arrival = self._classify(command)
+            stats = self._stats[robot]
+            if arrival is Arrival.ON_TIME:
+                stats.on_time += 1
+                if command.tick == self._tick:
+                    stats.latencies.append(now - self._opened_at)
+                self._fresh.add(robot)
+                self._held[robot] = command
+                if self.complete():
+                    self._condition.notify_all()
+            elif arrival is Arrival.DUPLICATE:
+                stats.duplicate += 1
+                self._held[robot] = command
+            elif arrival is Arrival.LATE:
+                stats.late += 1
+                held = self._held[robot]
+                if held is None or command.tick > held.tick:
+                    self._held[robot] = command
+            elif arrival is Arrival.STALE:
+                stats.stale += 1
+            else:
+                stats.early += 1
+            return arrival
+
+    def _classify(self, command: JointCommand) -> Arrival:
+        raise NotImplementedError
+
+
+class LockstepClock(_Clock):
+    """Steps as soon as every robot answered the open tick, or at its deadline."""
+
+    mode = "lockstep"
+
+    def __init__(self, robots: Iterable[str], deadline_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+        if not deadline_s > 0:
+            raise ValueError(f"deadline_s must be positive, got {deadline_s!r}")
+        super().__init__(robots, clock)
+        self.deadline_s = deadline_s
+
+    def _deadline_for(self, tick: int, now: float) -> float:
+        return now + self.deadline_s
+
+    def complete(self) -> bool:
+        return self._open and len(self._fresh) == len(self.robots)
+
+    def _classify(self, command: JointCommand) -> Arrival:
+        if command.tick > self._tick:
+            return Arrival.EARLY
+        if command.tick < self._tick or not self._open:
+            held = self._held[command.robot]
+            if held is not None and command.tick < held.tick:
+                return Arrival.STALE
+            return Arrival.LATE
+        return Arrival.DUPLICATE if command.robot in self._fresh else Arrival.ON_TIME
+
+
+class RealtimeClock(_Clock):
+    """Keeps tick k's step at start + (k+1)·period of wall time; newest command wins."""
+
+    mode = "realtime"
+
+    def __init__(self, robots: Iterable[str], period_s: float, max_lag_ticks: int = 5,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not period_s > 0:
+            raise ValueError(f"period_s must be positive, got {period_s!r}")
+        super().__init__(robots, clock)
+        self.period_s = period_s
+        self.max_lag_ticks = max_lag_ticks
+        self._anchor: float | None = None  # wall time of tick 0's opening
+        self._anchor_tick = 0
+        self.reanchors = 0  # how often the world fell too far behind and gave up catching up
+
+    def _deadline_for(self, tick: int, now: float) -> float:
+        if self._anchor is None:
+            self._anchor, self._anchor_tick = now, tick
+        deadline = self._anchor + (tick - self._anchor_tick + 1) * self.period_s
+        if now - deadline > self.max_lag_ticks * self.period_s:
+            self.reanchors += 1
+            self._anchor, self._anchor_tick = now, tick
+            deadline = now + self.period_s
+        return deadline
+
+    def _classify(self, command: JointCommand) -> Arrival:
+        if command.tick > self._tick:
+            return Arrival.EARLY
+        held = self._held[command.robot]
+        if held is not None and command.tick < held.tick:
+            return Arrival.STALE
+        if held is not None and command.tick == held.tick:
+            return Arrival.DUPLICATE
+        return Arrival.ON_TIME
