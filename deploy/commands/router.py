@@ -1,0 +1,86 @@
+"""`pursuit router`: the run's Zenoh router, until SIGINT or SIGTERM.
+
+No zenoh router binary comes with the Python packages, but a Python session in mode
+"router" is one: it forwards between its clients (world, agents, recorder), and it is
+where access control, when configured, is enforced.
+
+    pursuit router                                  # deploy/zenoh/router.json5: tcp/127.0.0.1:7447
+    pursuit router --listen tcp/127.0.0.1:7500      # another port
+    pursuit router --config deploy/zenoh/multi-host-router.json5
+
+Also runnable as `python -m deploy.commands.router`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from deploy.cli import UsageError
+from world_sim.zenoh_session import SessionConfigError, load_config, open_session
+
+DEFAULT_ROUTER_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "router.json5"
+
+log = logging.getLogger("router")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "router", help="run the zenoh router every process of a run connects to",
+        description="A zenoh session in router mode, running until SIGINT or SIGTERM.")
+    parser.add_argument("--config", type=Path, default=DEFAULT_ROUTER_CONFIG, metavar="FILE",
+                        help="zenoh JSON5 config (default: deploy/zenoh/router.json5); its mode is forced to router")
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                        help="replace the config's listen endpoints, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
+    stop = stop or threading.Event()
+    # Handlers first: a client may connect, and a launcher send SIGTERM, as soon as the
+    # router listens, which is before `open_session` returns.
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        def handler(signum: int, _frame: object) -> None:
+            stop.set()
+
+        previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        try:
+            config = load_config(args.config, mode="router", listen=tuple(args.listen))
+            session = open_session(config)
+        except SessionConfigError as exc:
+            raise UsageError(str(exc)) from None
+        try:
+            log.info("router: up, listening on %s (zid %s)", config.get_json("listen/endpoints"), session.zid())
+            while not stop.wait(0.5):
+                pass
+            log.info("router: stopping")
+        finally:
+            session.close()
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """This one subcommand on its own, for `python -m deploy.commands.router`."""
+    parser = argparse.ArgumentParser(prog="pursuit")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["router", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return run(args)
+    except UsageError as exc:
+        print(f"pursuit router: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,127 @@
+"""`pursuit world`: run the world process (MuJoCo, sensing oracle, episode) for one session.
+
+    pursuit world --scenario cylinder --session run-1
+    pursuit world --scenario path/to/my.toml --session run-1 --connect tcp/10.0.0.5:7447 --realtime
+
+Also runnable without the full CLI: `python -m deploy.commands.world --scenario ...`.
+Prints the episode's summary as one JSON line on stdout; logs go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from deploy.cli import UsageError
+from messages.names import name_problem
+from world_sim.process import WorldOptions, run_world
+from world_sim.scenario import Scenario, ScenarioError, load_scenario
+from world_sim.zenoh_session import SessionConfigError
+
+DEPLOY_DIR = Path(__file__).resolve().parents[1]
+SCENARIO_DIR = DEPLOY_DIR / "scenarios"
+ZENOH_DIR = DEPLOY_DIR / "zenoh"
+DEFAULT_CLIENT_CONFIG = ZENOH_DIR / "local-client.json5"
+
+
+def find_scenario(name_or_path: str) -> Path:
+    """A scenario file: an existing path as given, else a shipped scenario's name
+    (``cylinder`` is ``deploy/scenarios/cylinder.toml``)."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = SCENARIO_DIR / f"{name_or_path}.toml"
+    if "/" not in name_or_path and path.suffix == "" and shipped.is_file():
+        return shipped
+    known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
+    raise UsageError(f"no scenario {name_or_path!r}: not a file, nor a shipped scenario ({known})")
+
+
+def resolve_scenario(name_or_path: str) -> Scenario:
+    try:
+        return load_scenario(find_scenario(name_or_path))
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "world", help="run the world: MuJoCo physics, sensing oracle, episode",
+        description="Simulate the scenario's robots and obstacles for one session: publish each robot's "
+                    "proprioception, apply its joint commands, answer its sensing queries, publish the "
+                    "ground truth and the episode's events.")
+    parser.add_argument("--scenario", required=True, metavar="NAME|PATH",
+                        help="a TOML file, or the name of one under deploy/scenarios")
+    parser.add_argument("--session", required=True, metavar="NAME", help="the session name in every key")
+    parser.add_argument("--config", type=Path, default=DEFAULT_CLIENT_CONFIG, metavar="FILE",
+                        help=f"zenoh JSON5 config (default: {DEFAULT_CLIENT_CONFIG.relative_to(DEPLOY_DIR.parent)})")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                        help="replace the config's connect endpoints, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                        help="replace the config's listen endpoints (repeatable)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", dest="clock", action="store_const", const="lockstep",
+                      help="each tick waits for every robot's command, up to the deadline (default)")
+    mode.add_argument("--realtime", dest="clock", action="store_const", const="realtime",
+                      help="keep to the wall clock and use each robot's newest command")
+    parser.set_defaults(clock="lockstep")
+    parser.add_argument("--deadline-ms", type=float, default=100.0, metavar="N",
+                        help="lockstep: how long a tick waits for the commands (default 100)")
+    parser.add_argument("--seed", type=int, default=None, metavar="N", help="replace the scenario's seed")
+    parser.add_argument("--duration", type=float, default=None, metavar="S", help="replace the scenario's duration")
+    parser.add_argument("--wait-agents", type=float, default=30.0, metavar="S",
+                        help="wait up to S seconds for every robot's agent before tick 0 (0: start at once)")
+    parser.add_argument("--state-every", type=int, default=1, metavar="N",
+                        help="publish the ground truth every N-th tick (default 1)")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
+    problem = name_problem(args.session)
+    if problem is not None:
+        raise UsageError(f"--session: {problem}")
+    if not args.deadline_ms > 0:
+        raise UsageError("--deadline-ms must be positive")
+    if args.state_every < 1:
+        raise UsageError("--state-every must be at least 1")
+    scenario = resolve_scenario(args.scenario)
+    try:
+        if args.seed is not None:
+            scenario = scenario.with_seed(args.seed)
+        if args.duration is not None:
+            scenario = scenario.with_duration(args.duration)
+    except ScenarioError as exc:
+        raise UsageError(f"--seed/--duration: {exc}") from None
+    options = WorldOptions(
+        scenario=scenario, session=args.session, config=args.config, connect=tuple(args.connect),
+        listen=tuple(args.listen), clock=args.clock, deadline_s=args.deadline_ms / 1e3,
+        wait_agents_s=args.wait_agents, state_every=args.state_every)
+    try:
+        summary = run_world(options)
+    except SessionConfigError as exc:
+        raise UsageError(str(exc)) from None
+    print(json.dumps(summary), flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """This one subcommand on its own, for `python -m deploy.commands.world`."""
+    parser = argparse.ArgumentParser(prog="pursuit")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["world", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return run(args)
+    except UsageError as exc:
+        print(f"pursuit world: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,430 @@
+"""The world process: MuJoCo bodies, the sensing oracle and the episode, over Zenoh.
+
+Per tick k (keys from `messages.keys.Keys`):
+    world/state         WorldState k        ground truth: for the recorder and metrics only.
+                                            No agent may subscribe to it: an agent knows only
+                                            its own sensors and the sensing replies.
+    sensors/<robot>     Proprioception k    every robot's own measurements
+    command/<robot>     JointCommand k      awaited (lockstep) or taken as it comes (real time)
+    los/<robot>, obstacle/<robot>           queryables: the oracle's answer in the asker's frame
+    episode             EpisodeInfo         at the start, and as a queryable for late joiners
+    world/events        EpisodeEvent        start, deadline_miss, robot_lost, capture, fall, end
+    alive/world/<name>  liveliness token while the world runs
+
+Before tick 0 the world waits (up to `wait_agents_s`) for every robot's agent to announce
+itself with the token `alive/agent/<robot>`: an agent declares it after its subscribers,
+so that tick 0 does not go unheard. The episode ends when its duration is reached, a
+pursuer comes within the capture radius of an evader, a robot falls, or on SIGINT/SIGTERM;
+the session is closed in every case.
+
+Nothing from the wire is trusted: commands and requests are decoded with the schema's
+validation; a malformed one is dropped (a request gets `reply_err` with the reason) and
+counted, with a log line for the first few of each kind, and the world keeps running.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import queue
+import signal
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator, Mapping
+
+import numpy as np
+import zenoh
+
+from messages.body import JointCommand
+from messages.errors import WireError
+from messages.keys import Keys
+from messages.sensing import LineOfSightRequest, ObstacleRequest
+from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry
+from world_sim.clock import LockstepClock, RealtimeClock
+from world_sim.oracle import Pose
+from world_sim.physics import MujocoWorld
+from world_sim.scenario import Scenario
+from world_sim.sensing import SensingError, SensingService
+from world_sim.zenoh_session import load_config, open_session
+
+log = logging.getLogger("world")
+
+MSGPACK = zenoh.Encoding("application/msgpack")
+WORLD_NAME = "world"
+# Before closing the session: lets the last events leave the process.
+FLUSH_GRACE_S = 0.2
+DROPS_LOGGED_FIRST = 5
+DROPS_LOGGED_EVERY = 100
+
+
+@dataclass(frozen=True)
+class WorldOptions:
+    scenario: Scenario
+    session: str
+    config: Path | None = None  # a JSON5 zenoh config; None: Zenoh's defaults (a peer)
+    connect: tuple[str, ...] = ()  # replaces the config's connect endpoints
+    listen: tuple[str, ...] = ()  # replaces the config's listen endpoints
+    clock: str = "lockstep"  # or "realtime"
+    deadline_s: float = 0.1  # lockstep: how long a tick waits for the commands
+    wait_agents_s: float = 30.0  # before tick 0; 0 starts at once
+    connect_retry_s: float = 10.0
+    state_every: int = 1  # publish the world state every n-th tick
+    name: str = WORLD_NAME
+
+
+class DropLog:
+    """Counts what the world refused from the wire, and says so without flooding the log."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._counts: dict[str, int] = {}
+
+    def drop(self, what: str, key: str, reason: str) -> None:
+        with self._lock:
+            count = self._counts.get(what, 0) + 1
+            self._counts[what] = count
+        if count <= DROPS_LOGGED_FIRST or count % DROPS_LOGGED_EVERY == 0:
+            log.warning("world: dropped %s on %s: %s (%d so far)", what, key, reason, count)
+
+    def counts(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self._counts)
+
+
+def episode_info(scenario: Scenario, clock: str, link_names: tuple[str, ...], fidelity: str) -> EpisodeInfo:
+    obstacles = []
+    for o in scenario.obstacles:
+        half = (o.radius, o.radius) if o.kind == "cylinder" else (o.half_x, o.half_y)
+        obstacles.append(WireObstacle(kind=o.kind, pose=np.array([o.x, o.y, o.yaw]),
+                                      half_extents=np.array([*half, o.height / 2])))
+    return EpisodeInfo(
+        scenario=scenario.name, seed=scenario.seed, fidelity=fidelity, clock=clock,
+        control_period=scenario.control_period_s, capture_radius=scenario.capture_radius_m,
+        robots=tuple(RobotEntry(name=r.name, role=r.role) for r in scenario.robots),
+        obstacles=tuple(obstacles), link_names=link_names)
+
+
+def _milliseconds(samples: deque) -> dict[str, float]:
+    if not samples:
+        return {}
+    ordered = sorted(samples)
+    return {"median": round(1e3 * ordered[len(ordered) // 2], 3),
+            "p99": round(1e3 * ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))], 3),
+            "max": round(1e3 * ordered[-1], 3)}
+
+
+def judge(scenario: Scenario, tick: int, poses: Mapping[str, Pose],
+          fall_reasons: Mapping[str, str | None]) -> tuple[str, str, str | None] | None:
+    """Whether the episode ends at ``tick``: (event kind, detail, robot concerned), where
+    the kind is "capture" (a pursuer within the capture radius of an evader, torso to
+    torso in the floor plane), "fall", or "end" when the duration is reached; else None."""
+    for pursuer in scenario.robots:
+        for evader in scenario.robots:
+            if pursuer.role != "pursuer" or evader.role != "evader":
+                continue
+            a, b = poses[pursuer.name], poses[evader.name]
+            distance = math.hypot(a.x - b.x, a.y - b.y)
+            if distance < scenario.capture_radius_m:
+                return "capture", f"{pursuer.name} caught {evader.name} at {distance:.2f} m", evader.name
+    for robot, reason in fall_reasons.items():
+        if reason is not None:
+            return "fall", f"{robot} fell: {reason}", robot
+    if tick >= scenario.n_ticks:
+        return "end", "duration", None
+    return None
+
+
+@dataclass
+class _ObstacleMetrics:
+    min_clearance_m: float = math.inf
+    contact_ticks: int = 0
+    max_contacts: int = 0
+
+
+@dataclass
+class _Presence:
+    """Which robots' agents are up, fed by the liveliness callback thread."""
+
+    robots: frozenset[str]
+    up: set[str] = field(default_factory=set)
+    changes: queue.SimpleQueue = field(default_factory=queue.SimpleQueue)
+    all_up: threading.Event = field(default_factory=threading.Event)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def seen(self, robot: str, alive: bool) -> None:
+        with self.lock:
+            was = robot in self.up
+            (self.up.add if alive else self.up.discard)(robot)
+            if self.up >= self.robots:
+                self.all_up.set()
+            else:
+                self.all_up.clear()
+        if was != alive:
+            self.changes.put((robot, alive))
+
+
+class World:
+    """One episode on an open session."""
+
+    def __init__(self, options: WorldOptions, session: zenoh.Session, stop: threading.Event) -> None:
+        self.options = options
+        self.session = session
+        self.stop = stop
+        self.keys = Keys(options.session)
+        self.scenario = options.scenario
+        self.physics = MujocoWorld(self.scenario)
+        self.sensing = SensingService(self.scenario)
+        robots = self.physics.robots
+        if options.clock == "lockstep":
+            self.clock = LockstepClock(robots, options.deadline_s)
+        elif options.clock == "realtime":
+            self.clock = RealtimeClock(robots, self.scenario.control_period_s)
+        else:
+            raise ValueError(f"clock must be lockstep or realtime, got {options.clock!r}")
+        self.info = episode_info(self.scenario, self.clock.mode, self.physics.link_names, self.physics.fidelity)
+        self.drops = DropLog()
+        self.presence = _Presence(frozenset(robots))
+        self.queries = {"los": 0, "obstacle": 0, "episode": 0, "refused": 0}
+        self._queries_lock = threading.Lock()
+        self.tick_costs: deque = deque(maxlen=100_000)
+        self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
+        self._publishers: dict[str, zenoh.Publisher] = {}
+
+    # --- wiring ----------------------------------------------------------------------------
+
+    def declare(self) -> None:
+        s, k = self.session, self.keys
+        fast = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP,
+                    priority=zenoh.Priority.REAL_TIME, express=True)
+        # Rare and meaningful: wait for room rather than lose them.
+        sure = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK,
+                    reliability=zenoh.Reliability.RELIABLE)
+        for robot in self.physics.robots:
+            self._publishers[f"sensors/{robot}"] = s.declare_publisher(k.sensors(robot), **fast)
+            s.declare_subscriber(k.command(robot), self._command_handler(robot))
+            s.declare_queryable(k.los_query(robot), self._query_handler(robot, "los"))
+            s.declare_queryable(k.obstacle_query(robot), self._query_handler(robot, "obstacle"))
+        self._publishers["state"] = s.declare_publisher(k.world_state(), encoding=MSGPACK,
+                                                        congestion_control=zenoh.CongestionControl.DROP)
+        self._publishers["events"] = s.declare_publisher(k.world_events(), **sure)
+        self._publishers["episode"] = s.declare_publisher(k.episode(), **sure)
+        s.declare_queryable(k.episode(), self._on_episode_query)
+        s.liveliness().declare_subscriber(k.every_token(), self._on_token, history=True)
+        s.liveliness().declare_token(k.liveliness("world", self.options.name))
+
+    def _command_handler(self, robot: str):
+        key = self.keys.command(robot)
+
+        def on_command(sample: zenoh.Sample) -> None:
+            if sample.kind != zenoh.SampleKind.PUT:
+                self.drops.drop("command", key, "a DELETE, not a command")
+                return
+            try:
+                command = JointCommand.decode(sample.payload.to_bytes())
+            except WireError as exc:
+                self.drops.drop("command", key, str(exc))
+                return
+            if command.robot != robot:
+                self.drops.drop("command", key, f"names robot {command.robot!r}")
+                return
+            self.clock.offer(command)
+
+        return on_command
+
+    def _query_handler(self, robot: str, kind: str):
+        key = self.keys.los_query(robot) if kind == "los" else self.keys.obstacle_query(robot)
+        request_type = LineOfSightRequest if kind == "los" else ObstacleRequest
+
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                if query.payload is None:
+                    raise WireError(request_type.__name__, "", "no payload")
+                request = request_type.decode(query.payload.to_bytes())
+                if request.robot != robot:
+                    raise SensingError(f"{request.robot!r} asked on the key of {robot!r}: ask on your own")
+                reply = (self.sensing.line_of_sight(request) if kind == "los"
+                         else self.sensing.closest_obstacle(request))
+            except (WireError, SensingError) as exc:
+                with self._queries_lock:
+                    self.queries["refused"] += 1
+                self.drops.drop(f"{request_type.__name__}", key, str(exc))
+                query.reply_err(str(exc))
+                return
+            with self._queries_lock:
+                self.queries[kind] += 1
+            try:
+                query.reply(key, reply.encode(), encoding=MSGPACK)
+            except zenoh.ZError as exc:  # the asker gave up (timeout) or went away
+                log.info("world: could not reply on %s: %s", key, exc)
+
+        return on_query
+
+    def _on_episode_query(self, query: zenoh.Query) -> None:
+        with self._queries_lock:
+            self.queries["episode"] += 1
+        query.reply(self.keys.episode(), self.info.encode(), encoding=MSGPACK)
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        try:
+            participant, name = self.keys.parse_token(str(sample.key_expr))
+        except ValueError as exc:
+            self.drops.drop("liveliness token", str(sample.key_expr), str(exc))
+            return
+        if participant == "agent" and name in self.presence.robots:
+            self.presence.seen(name, sample.kind == zenoh.SampleKind.PUT)
+
+    # --- the episode -----------------------------------------------------------------------
+
+    def wait_for_agents(self) -> None:
+        wait = self.options.wait_agents_s
+        if wait <= 0:
+            return
+        give_up = time.monotonic() + wait
+        while not self.presence.all_up.is_set() and not self.stop.is_set():
+            if time.monotonic() >= give_up:
+                with self.presence.lock:
+                    absent = sorted(self.presence.robots - self.presence.up)
+                log.warning("world: no agent for %s after %.1f s; starting anyway", ", ".join(absent), wait)
+                return
+            self.presence.all_up.wait(0.05)
+        # Drain: arrivals before the start are not news.
+        while not self.presence.changes.empty():
+            self.presence.changes.get_nowait()
+
+    def run(self) -> dict[str, object]:
+        self.declare()
+        log.info("world: session %s, scenario %s, %s, robots %s", self.options.session, self.scenario.name,
+                 self.clock.mode, ", ".join(self.physics.robots))
+        self.wait_for_agents()
+        self._publishers["episode"].put(self.info.encode())
+        self._event("start", 0, f"{self.scenario.name}: {self.scenario.n_ticks} ticks of "
+                                f"{self.scenario.control_period_s * 1e3:g} ms, {self.clock.mode}")
+        verdict, tick = None, 0
+        for tick in range(self.scenario.n_ticks + 1):
+            started = time.perf_counter()
+            verdict = self._observe(tick)
+            if verdict is not None or self.stop.is_set():
+                break
+            self._advance(tick, started)
+        kind, detail, robot = verdict or ("end", "interrupted", None)
+        if kind != "end":  # a capture or a fall: its own event, then the end
+            self._event(kind, tick, detail, robot)
+            detail = kind
+        summary = self.summary(tick, detail)
+        self._event("end", tick, self._end_text(summary))
+        return summary
+
+    def _observe(self, tick: int) -> tuple[str, str, str | None] | None:
+        """The world at ``tick``: ground truth out, sensing snapshot in, is it over?"""
+        poses = self.physics.poses()
+        self.sensing.update(tick, self.physics.time, poses)
+        if tick == self.scenario.n_ticks or tick % self.options.state_every == 0:
+            self._publishers["state"].put(self.physics.world_state(tick).encode())
+        self._track_obstacles()
+        self._report_presence(tick)
+        falls = {robot: self.physics.fall_reason(robot) for robot in self.physics.robots}
+        return judge(self.scenario, tick, poses, falls)
+
+    def _advance(self, tick: int, started: float) -> None:
+        """Tell every body what it feels at ``tick``, collect the commands, step."""
+        # Open before publishing: a quick agent's answer may arrive before put returns.
+        self.clock.open(tick)
+        for robot in self.physics.robots:
+            self._publishers[f"sensors/{robot}"].put(self.physics.proprioception(robot, tick).encode())
+        busy = time.perf_counter() - started
+        self.clock.wait(self.stop)
+        outcome = self.clock.close()
+        resumed = time.perf_counter()
+        for robot in outcome.started_missing:
+            self._event("deadline_miss", tick, f"{robot} sent no command in time for tick {tick}; holding its "
+                                               f"last ({self.clock.counts(robot).missed} missed so far)", robot)
+        for robot, command in outcome.commands.items():
+            if command is not None:
+                self.physics.apply(robot, command)
+        self.physics.step()
+        # What the world itself spends per tick, without the wait for the agents.
+        self.tick_costs.append(busy + time.perf_counter() - resumed)
+
+    def _track_obstacles(self) -> None:
+        contacts = self.physics.obstacle_contacts()
+        for robot, metrics in self.obstacle_metrics.items():
+            metrics.min_clearance_m = min(metrics.min_clearance_m, self.physics.obstacle_clearance(robot))
+            if contacts[robot]:
+                metrics.contact_ticks += 1
+                metrics.max_contacts = max(metrics.max_contacts, contacts[robot])
+
+    def _report_presence(self, tick: int) -> None:
+        while not self.presence.changes.empty():
+            robot, alive = self.presence.changes.get_nowait()
+            if alive:
+                log.info("world: agent %s is back at tick %d", robot, tick)
+            else:
+                self._event("robot_lost", tick, f"the agent of {robot} went away", robot)
+
+    def _event(self, kind: str, tick: int, detail: str, robot: str | None = None) -> None:
+        if len(detail) > MAX_DETAIL_TEXT:
+            detail = detail[: MAX_DETAIL_TEXT - 3] + "..."
+        log.info("world: %s at tick %d: %s", kind, tick, detail)
+        self._publishers["events"].put(EpisodeEvent(kind=kind, tick=tick, time=self.physics.time,
+                                                    detail=detail, robot=robot).encode())
+
+    def summary(self, tick: int, reason: str) -> dict[str, object]:
+        with self._queries_lock:
+            queries = dict(self.queries)
+        obstacles = {}
+        for robot, metrics in self.obstacle_metrics.items():
+            clearance = metrics.min_clearance_m
+            obstacles[robot] = {"min_clearance_m": None if math.isinf(clearance) else round(clearance, 4),
+                                "contact_ticks": metrics.contact_ticks, "max_contacts": metrics.max_contacts}
+        return {
+            "scenario": self.scenario.name, "session": self.options.session, "clock": self.clock.mode,
+            "end": reason, "last_tick": tick, "sim_time_s": round(self.physics.time, 6),
+            "commands": self.clock.stats(), "dropped": self.drops.counts(), "queries": queries,
+            "tick_cost_ms": _milliseconds(self.tick_costs), "obstacles": obstacles,
+        }
+
+    @staticmethod
+    def _end_text(summary: dict[str, object]) -> str:
+        parts = [str(summary["end"])]
+        for robot, counts in summary["commands"].items():
+            parts.append(f"{robot}: {counts['on_time']} on time, {counts['late']} late, {counts['missed']} missed")
+        return "; ".join(parts)
+
+
+@contextlib.contextmanager
+def _stop_on_signals(stop: threading.Event) -> Iterator[None]:
+    """SIGINT and SIGTERM end the episode cleanly (the loop sees ``stop``); only the main
+    thread may install handlers, so elsewhere (an in-process test) this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, _frame: object) -> None:
+        log.info("world: %s, ending the episode", signal.Signals(signum).name)
+        stop.set()
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def run_world(options: WorldOptions, stop: threading.Event | None = None) -> dict[str, object]:
+    """Run one episode; returns its summary (the command prints it as JSON)."""
+    stop = stop or threading.Event()
+    with _stop_on_signals(stop):
+        config = load_config(options.config, connect=options.connect, listen=options.listen)
+        session = open_session(config, options.connect_retry_s, stop)
+        try:
+            world = World(options, session, stop)
+            summary = world.run()
+            time.sleep(FLUSH_GRACE_S)  # even when stopped by a signal: the end event matters
+            return summary
+        finally:
+            session.close()
