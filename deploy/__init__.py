@@ -1,0 +1,1 @@
+"""The `pursuit` command line, launchers, harnesses joining core and plants, configs."""

@@ -1,0 +1,1 @@
+"""The world: the NAO model, scene building, physics backends and the sensing oracle."""
