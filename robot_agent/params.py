@@ -1,0 +1,237 @@
+"""The controller's parameter set, with the paper's Section V values as defaults.
+
+Values the paper leaves open (CoM height, obstacle safety distance λ, swing height, the
+evader's safety-area radius, solver settings) have defaults chosen for a NAO and say so.
+Every parameter can be overridden from a TOML file whose tables mirror the dataclasses:
+
+    [velocity]
+    v_bar = 0.08
+    [mpc]
+    tail = "anticipative"
+
+Unknown tables or keys, wrong types and out-of-range values raise `ParamsError` naming the
+field, so a typo never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, get_args, get_type_hints
+
+STABILITY_TAILS = ("truncated", "periodic", "anticipative", "none")
+Tail = Literal["truncated", "periodic", "anticipative", "none"]
+
+
+class ParamsError(ValueError):
+    """A parameter file or override is malformed; the message names the field."""
+
+
+def _check(cond: bool, name: str, what: str) -> None:
+    if not cond:
+        raise ParamsError(f"{name}: {what}")
+
+
+@dataclass(frozen=True)
+class VelocityParams:
+    """Unicycle laws (1)-(2) and the evader's trigger (assumptions A1-A2)."""
+
+    v_bar: float = 0.1  # m/s, driving speed magnitude (Section V)
+    k: float = 0.2  # 1/s, heading gain of (2) (Section V)
+    safety_radius: float = 1.0  # m, evader starts evading when the pursuer is closer (open in the paper)
+    release_radius: float = math.inf  # m, evader goes idle again beyond this; inf latches evasion
+    omega_max: float = 1.0  # rad/s, clamp on (2) so a large bearing error cannot ask for a spin
+
+    def validate(self) -> None:
+        _check(self.v_bar >= 0.0, "velocity.v_bar", "must be >= 0")
+        _check(self.k > 0.0, "velocity.k", "must be > 0")
+        _check(self.safety_radius > 0.0, "velocity.safety_radius", "must be > 0")
+        _check(self.release_radius >= self.safety_radius, "velocity.release_radius", "must be >= safety_radius")
+        _check(self.omega_max > 0.0, "velocity.omega_max", "must be > 0")
+
+
+@dataclass(frozen=True)
+class FootstepParams:
+    """Footstep orientation QP (3)."""
+
+    k_obs: float = 0.05  # weight of the obstacle term (Section V)
+    theta_max: float = math.pi / 16  # rad, bound on |θj − θj−1| (Section V)
+    # Shape of w(θobs): 1 within ±flat_half_angle of the robot's walking direction, then a
+    # cosine taper to 0 at ±zero_half_angle (the edge of the front/back half-plane).
+    weight_flat_half_angle: float = math.pi / 6
+    weight_zero_half_angle: float = math.pi / 2
+    min_obstacle_distance: float = 0.02  # m, floor on d in kobs/d² so the weight stays finite
+
+    def validate(self) -> None:
+        _check(self.k_obs >= 0.0, "footsteps.k_obs", "must be >= 0")
+        _check(0.0 < self.theta_max <= math.pi / 2, "footsteps.theta_max", "must be in (0, π/2]")
+        _check(
+            0.0 <= self.weight_flat_half_angle < self.weight_zero_half_angle <= math.pi,
+            "footsteps.weight_flat_half_angle",
+            "must satisfy 0 <= flat < zero_half_angle <= π",
+        )
+        _check(self.min_obstacle_distance > 0.0, "footsteps.min_obstacle_distance", "must be > 0")
+
+
+@dataclass(frozen=True)
+class MpcParams:
+    """IS-MPC (4)-(9) and the gait timing."""
+
+    k_vel_x: float = 10.0  # weight of the sagittal velocity term of (5) (Section V)
+    k_vel_y: float = 10.0  # weight of the coronal velocity term of (5) (Section V)
+    delta: float = 0.01  # s, control sampling δ (Section V)
+    horizon: float = 0.6  # s, prediction horizon Th (Section V)
+    single_support: float = 0.2  # s (Section V)
+    double_support: float = 0.1  # s (Section V)
+    start_double_support: float = 0.3  # s, first weight shift from standing (open in the paper)
+    zmp_box_x: float = 0.02  # m, x_z^max of (6) (Section V); the ZMP stays within ±x_z^max/2
+    zmp_box_y: float = 0.02  # m, y_z^max of (6) (Section V)
+    step_width: float = 0.125  # m, L of (8) (Section V)
+    footstep_box_x: float = 0.05  # m, x_f^max of (8) (Section V)
+    footstep_box_y: float = 0.025  # m, y_f^max of (8) (Section V)
+    # (8) printed literally allows ±x_f^max/2 = ±0.025 m per step, i.e. at most 0.083 m/s with
+    # 0.3 s steps: below the paper's own v̄ = 0.1 m/s. We read x_f^max, y_f^max as half-extents
+    # by default; set this to true for the literal reading (and a slower robot).
+    footstep_box_halved: bool = False
+    com_height: float = 0.26  # m, h of (4); NAO with bent knees (open in the paper)
+    gravity: float = 9.81  # m/s²
+    obstacle_safety: float = 0.15  # m, λ of (9): sole front (0.10 m) plus a margin (open)
+    tail: Tail = "truncated"  # stability constraint (7): the paper's truncated tail by default
+    preview_steps: int = 3  # footsteps beyond the horizon used by the anticipative tail
+    footstep_regularization: float = 1e-3  # pulls footsteps not fixed by (5) to nominal ones
+    fallback_weight: float = 1e6  # weight of (7) and (9) when a tick's QP is infeasible
+    solver_eps: float = 1e-3  # OSQP absolute and relative tolerance (m, m/s scale)
+    solver_rho: float = 1.0  # OSQP ADMM step size, fixed
+    solver_max_iter: int = 4000
+
+    @property
+    def n_samples(self) -> int:
+        """N = Th / δ."""
+        return int(round(self.horizon / self.delta))
+
+    @property
+    def step_duration(self) -> float:
+        return self.single_support + self.double_support
+
+    @property
+    def n_footsteps(self) -> int:
+        """M = ceil(Th / Ts): footsteps landing inside the horizon."""
+        return int(math.ceil(self.horizon / self.step_duration - 1e-9))
+
+    @property
+    def eta(self) -> float:
+        return math.sqrt(self.gravity / self.com_height)
+
+    def ticks(self, seconds: float) -> int:
+        return int(round(seconds / self.delta))
+
+    def validate(self) -> None:
+        for name in ("k_vel_x", "k_vel_y", "footstep_regularization"):
+            _check(getattr(self, name) >= 0.0, f"mpc.{name}", "must be >= 0")
+        for name in (
+            "delta", "horizon", "single_support", "double_support", "start_double_support",
+            "zmp_box_x", "zmp_box_y", "step_width", "footstep_box_x", "footstep_box_y",
+            "com_height", "gravity", "obstacle_safety", "fallback_weight", "solver_eps", "solver_rho",
+        ):
+            _check(getattr(self, name) > 0.0, f"mpc.{name}", "must be > 0")
+        _check(self.tail in STABILITY_TAILS, "mpc.tail", f"must be one of {STABILITY_TAILS}")
+        for name in ("horizon", "single_support", "double_support", "start_double_support"):
+            ratio = getattr(self, name) / self.delta
+            _check(abs(ratio - round(ratio)) < 1e-6, f"mpc.{name}", "must be a multiple of delta")
+        _check(self.n_samples >= 2, "mpc.horizon", "must hold at least two samples")
+        _check(self.preview_steps >= 0, "mpc.preview_steps", "must be >= 0")
+        _check(self.solver_max_iter > 0, "mpc.solver_max_iter", "must be > 0")
+
+
+@dataclass(frozen=True)
+class SwingParams:
+    """Swing-foot trajectory."""
+
+    height: float = 0.02  # m, apex of the swing foot above the floor (NAO walks lift 8-20 mm)
+
+    def validate(self) -> None:
+        _check(self.height >= 0.0, "swing.height", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    velocity: VelocityParams = field(default_factory=VelocityParams)
+    footsteps: FootstepParams = field(default_factory=FootstepParams)
+    mpc: MpcParams = field(default_factory=MpcParams)
+    swing: SwingParams = field(default_factory=SwingParams)
+
+    def __post_init__(self) -> None:
+        for section in dataclasses.fields(self):
+            getattr(self, section.name).validate()
+
+    @classmethod
+    def from_mapping(cls, data: dict[str, Any], source: str = "parameters") -> ControllerParams:
+        """Defaults overridden by `data` ({section: {key: value}})."""
+        return cls().with_overrides(data, source)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> ControllerParams:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except OSError as exc:
+            raise ParamsError(f"{path}: cannot read ({exc.strerror})") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise ParamsError(f"{path}: not valid TOML ({exc})") from exc
+        return cls.from_mapping(data, str(path))
+
+    def with_overrides(self, data: dict[str, Any], source: str = "parameters") -> ControllerParams:
+        if not isinstance(data, dict):
+            raise ParamsError(f"{source}: expected a table of sections")
+        sections = {f.name: f for f in dataclasses.fields(self)}
+        updated = {}
+        for section_name, values in data.items():
+            if section_name not in sections:
+                raise ParamsError(f"{source}: unknown section [{section_name}] (known: {', '.join(sections)})")
+            if not isinstance(values, dict):
+                raise ParamsError(f"{source}: [{section_name}] must be a table")
+            current = getattr(self, section_name)
+            updated[section_name] = _override(current, values, f"{section_name}")
+        try:
+            return dataclasses.replace(self, **updated)
+        except ParamsError as exc:
+            raise ParamsError(f"{source}: {exc}") from None
+
+
+def _override(current: Any, values: dict[str, Any], prefix: str) -> Any:
+    hints = get_type_hints(type(current))
+    known = {f.name for f in dataclasses.fields(current)}
+    changes = {}
+    for key, value in values.items():
+        name = f"{prefix}.{key}"
+        if key not in known:
+            raise ParamsError(f"{name}: unknown parameter (known: {', '.join(sorted(known))})")
+        changes[key] = _coerce(value, hints[key], name)
+    return dataclasses.replace(current, **changes)
+
+
+def _coerce(value: Any, hint: Any, name: str) -> Any:
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ParamsError(f"{name}: expected true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParamsError(f"{name}: expected an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParamsError(f"{name}: expected a number, got {value!r}")
+        value = float(value)
+        if math.isnan(value):
+            raise ParamsError(f"{name}: expected a number, got NaN")
+        return value
+    choices = get_args(hint)
+    if choices:
+        if value not in choices:
+            raise ParamsError(f"{name}: expected one of {choices}, got {value!r}")
+        return value
+    raise ParamsError(f"{name}: unsupported parameter type")  # pragma: no cover - a coding error
