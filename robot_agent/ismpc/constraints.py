@@ -1,0 +1,221 @@
+"""The IS-MPC's constraint families, one small unit each, Section IV-B.
+
+Each unit has a fixed sparsity pattern (`pattern`: local row and column of every entry)
+and fills values and bounds per tick (`fill`), so the QP's structure is built once and
+only numbers change while walking. The ZMP at sample i is z_0 + δ Σ_{l≤i} ż_l.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot_agent.ismpc.layout import AXES, VariableLayout
+from robot_agent.ismpc.support import Regions, SupportPlan
+from robot_agent.lip import LipState
+from robot_agent.params import MpcParams
+from robot_agent.timeline import GaitWindow
+
+INF = math.inf
+
+
+@dataclass(frozen=True)
+class HalfPlane:
+    """Footsteps must satisfy normal · (f − point) ≥ 0: constraint (9)."""
+
+    normal: np.ndarray  # unit, from the obstacle towards the robot
+    point: np.ndarray  # B, at distance λ from the closest obstacle point
+
+
+@dataclass(frozen=True)
+class MpcTick:
+    """Everything that changes from one tick to the next."""
+
+    state: LipState
+    window: GaitWindow
+    plan: SupportPlan
+    regions: Regions  # the ZMP box at samples 1..N
+    obstacle: HalfPlane | None
+    committed: np.ndarray | None  # footstep 1 pinned here (its swing is about to land)
+    relaxed: bool  # fallback: (7) and (9) become weighted costs
+
+
+Filled = tuple[np.ndarray, np.ndarray, np.ndarray]  # values, lower, upper
+
+
+class ZmpBalance:
+    """Balance (6): the ZMP stays in a box of the support foot's orientation. Beyond the
+    paper, in double support too (see `SupportPlan.regions`)."""
+
+    def __init__(self, lay: VariableLayout, params: MpcParams) -> None:
+        self.lay, self.delta = lay, params.delta
+        self.half = np.array([params.zmp_box_x, params.zmp_box_y]) / 2.0
+        self.n_rows = 2 * lay.n
+        rows, cols, kinds, js, irs = [], [], [], [], []
+        m = lay.m
+        for i in range(lay.n):
+            for r in range(2):
+                row = 2 * i + r
+                entries = [(c, 0, 0) for c in lay.u(0)[: i + 1]] + [(c, 1, 0) for c in lay.u(1)[: i + 1]]
+                entries += [(lay.footstep(0)[j], 2, j) for j in range(m)] + [(lay.footstep(1)[j], 3, j) for j in range(m)]
+                for col, kind, j in entries:
+                    rows.append(row), cols.append(col), kinds.append(kind), js.append(j), irs.append(row)
+        self._pattern = (np.array(rows), np.array(cols))
+        self._kind = np.array(kinds)
+        self._j = np.array(js)
+        self._row = np.array(irs)
+        self._sample = self._row // 2
+
+    def pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._pattern
+
+    def fill(self, tick: MpcTick) -> Filled:
+        reg = tick.regions
+        c, s = np.cos(reg.theta), np.sin(reg.theta)
+        rx = np.stack([c, -s], axis=1).ravel()  # per row: x-component of the box axis
+        ry = np.stack([s, c], axis=1).ravel()
+        erx, ery = rx[self._row], ry[self._row]
+        coef = reg.coef[self._sample, self._j]
+        kind = self._kind
+        values = np.where(kind == 0, self.delta * erx, np.where(kind == 1, self.delta * ery, np.where(kind == 2, -erx * coef, -ery * coef)))
+        z0 = tick.state.zmp
+        offset = rx * np.repeat(reg.const[:, 0] - z0[0], 2) + ry * np.repeat(reg.const[:, 1] - z0[1], 2)
+        half = np.tile(self.half, self.lay.n) + reg.widen.ravel()
+        return values, offset - half, offset + half
+
+
+class Stability:
+    """The stability constraint (7): the divergent component x_u = c + ċ/η matches the
+    discounted future ZMP motion, which keeps the CoM bounded whatever the horizon.
+
+    Tails: `truncated` (ZMP at rest after the horizon), `periodic` (the horizon's inputs
+    repeat; the paper's printed form), `anticipative` (after the horizon the ZMP follows
+    the centre of the footsteps previewed beyond it), `none` (the constraint removed: the
+    CoM is then free to diverge, which is what the tests show)."""
+
+    def __init__(self, lay: VariableLayout, params: MpcParams) -> None:
+        self.lay, self.tail = lay, params.tail
+        eta, delta, n = params.eta, params.delta, lay.n
+        self.eta, self.horizon = eta, n * delta
+        i = np.arange(1, n + 1)
+        k = (np.exp(-eta * (i - 1) * delta) - np.exp(-eta * i * delta)) / eta
+        if self.tail == "periodic":
+            k = k / (1.0 - math.exp(-eta * n * delta))
+        self.discount = math.exp(-eta * self.horizon)
+        if self.tail == "anticipative":
+            k = k - self.discount * delta  # the jump from z_N to the tail's centre
+        self.k = k
+        self.n_rows = 2
+        rows, cols = [], []
+        for axis in AXES:
+            entries = [*lay.u(axis), *lay.footstep(axis), lay.stability_slack(axis)]
+            rows += [axis] * len(entries)
+            cols += entries
+        self._pattern = (np.array(rows), np.array(cols))
+
+    def pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._pattern
+
+    def fill(self, tick: MpcTick) -> Filled:
+        n, m = self.lay.n, self.lay.m
+        values = np.zeros((2, n + m + 1))
+        values[:, :n] = self.k
+        values[:, -1] = 1.0
+        z0 = tick.state.zmp
+        rhs = tick.state.divergent_component(self.eta) - z0
+        if self.tail == "anticipative":
+            centre = tick.plan.regions(np.array([self.horizon]))
+            motion_coef, motion_const = tick.plan.tail_integral(self.horizon, self.eta)
+            values[:, n: n + m] = self.discount * centre.coef[0] + motion_coef
+            rhs = rhs - self.discount * (centre.const[0] - z0) - motion_const
+        if self.tail == "none":
+            return values.ravel(), np.full(2, -INF), np.full(2, INF)
+        return values.ravel(), rhs, rhs
+
+
+class KinematicFeasibility:
+    """Kinematic feasibility (8): each footstep lies in a box of the previous footstep's
+    frame, ±L to the side (the sign alternates with the foot)."""
+
+    def __init__(self, lay: VariableLayout, params: MpcParams) -> None:
+        self.lay = lay
+        box = np.array([params.footstep_box_x, params.footstep_box_y])
+        self.half = box / 2.0 if params.footstep_box_halved else box
+        self.width = params.step_width
+        self.n_rows = 2 * lay.m
+        rows, cols = [], []
+        for j in range(lay.m):
+            for r in range(2):
+                entries = [lay.footstep(0)[j], lay.footstep(1)[j]]
+                if j > 0:
+                    entries += [lay.footstep(0)[j - 1], lay.footstep(1)[j - 1]]
+                rows += [2 * j + r] * len(entries)
+                cols += entries
+        self._pattern = (np.array(rows), np.array(cols))
+
+    def pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._pattern
+
+    def fill(self, tick: MpcTick) -> Filled:
+        values, lower, upper = [], np.empty(self.n_rows), np.empty(self.n_rows)
+        support = tick.window.support
+        for j in range(self.lay.m):
+            theta_prev = tick.plan.theta[j + 1]  # footstep j's predecessor (table row j + 1)
+            c, s = math.cos(theta_prev), math.sin(theta_prev)
+            side = 1.0 if tick.window.sides[j] == "left" else -1.0
+            centre = np.array([0.0, side * self.width])
+            for r, (rx, ry) in enumerate(((c, s), (-s, c))):
+                values += [rx, ry] if j == 0 else [rx, ry, -rx, -ry]
+                shift = rx * support.x + ry * support.y if j == 0 else 0.0
+                lower[2 * j + r] = centre[r] - self.half[r] + shift
+                upper[2 * j + r] = centre[r] + self.half[r] + shift
+        return np.array(values), lower, upper
+
+
+class ObstacleAvoidance:
+    """The obstacle constraint (9): no footstep beyond the line through B normal to the
+    direction of the closest obstacle point."""
+
+    def __init__(self, lay: VariableLayout) -> None:
+        self.lay = lay
+        self.n_rows = lay.m
+        rows, cols = [], []
+        for j in range(lay.m):
+            rows += [j, j, j]
+            cols += [lay.footstep(0)[j], lay.footstep(1)[j], lay.obstacle_slack]
+        self._pattern = (np.array(rows), np.array(cols))
+
+    def pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._pattern
+
+    def fill(self, tick: MpcTick) -> Filled:
+        m = self.lay.m
+        if tick.obstacle is None:
+            return np.zeros(3 * m), np.full(m, -INF), np.full(m, INF)
+        n, b = tick.obstacle.normal, tick.obstacle.point
+        return np.tile([n[0], n[1], 1.0], m), np.full(m, float(n @ b)), np.full(m, INF)
+
+
+class Pins:
+    """Bounds on single variables: the committed footstep, and the slacks (zero unless
+    the tick falls back to the relaxed problem)."""
+
+    def __init__(self, lay: VariableLayout) -> None:
+        self.lay = lay
+        cols = [lay.footstep(0)[0], lay.footstep(1)[0], lay.stability_slack(0), lay.stability_slack(1), lay.obstacle_slack]
+        self.n_rows = len(cols)
+        self._pattern = (np.arange(self.n_rows), np.array(cols))
+
+    def pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._pattern
+
+    def fill(self, tick: MpcTick) -> Filled:
+        lower = np.array([-INF, -INF, 0.0, 0.0, 0.0])
+        upper = np.array([INF, INF, 0.0, 0.0, 0.0])
+        if tick.committed is not None:
+            lower[:2] = upper[:2] = tick.committed
+        if tick.relaxed:
+            lower[2:4], upper[2:] = -INF, INF
+        return np.ones(self.n_rows), lower, upper

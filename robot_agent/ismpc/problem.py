@@ -1,0 +1,252 @@
+"""The intrinsically stable MPC (4)-(9) as one OSQP problem, Section IV-B.
+
+Cost (5): Σi (ż_x)² + k_vel,x (ẋc − v cos(θ + iωδ))² + the same for y, where θ is the
+robot's heading in the odometry frame (the paper writes it in the robot frame, θ = 0).
+A small regularisation pulls footsteps towards nominal ones; (5) does not involve the
+footsteps, so without it the ones the horizon does not constrain would be arbitrary.
+
+The decision variables are the paper's (ZMP velocities, footsteps); predicted states are
+eliminated through the exact model (4). The Hessian is constant; the sparsity pattern
+is built once; each tick updates A's values, the bounds and the linear cost, and
+warm-starts from the previous solution. If the QP is infeasible, the
+tick is solved again with (7) and (9) as heavily weighted costs (fallback 1); if even
+that fails, the previous plan is shifted by one sample (fallback 2). Every fallback is
+counted; the MPC never raises on a bad tick and never returns non-finite numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from robot_agent.ismpc.constraints import (
+    HalfPlane,
+    KinematicFeasibility,
+    MpcTick,
+    ObstacleAvoidance,
+    Pins,
+    Stability,
+    ZmpBalance,
+)
+from robot_agent.ismpc.layout import AXES, VariableLayout
+from robot_agent.ismpc.support import SupportPlan, plan_support
+from robot_agent.lip import LipState, Prediction, discrete_lip
+from robot_agent.params import MpcParams
+from robot_agent.timeline import GaitWindow
+
+SOLVED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+
+
+@dataclass(frozen=True)
+class MpcSolution:
+    zmp_velocity: np.ndarray  # (N, 2): ż over samples 1..N; apply the first
+    com: np.ndarray  # (N, 2) predicted CoM at samples 1..N
+    com_velocity: np.ndarray  # (N, 2)
+    zmp: np.ndarray  # (N, 2)
+    footsteps: np.ndarray  # (M, 3): x, y, θ of footsteps 1..M
+    fallback: int  # 0 solved, 1 relaxed (7)/(9), 2 previous plan shifted
+    iterations: int
+    solve_ms: float  # update + solve, wall clock
+
+
+@dataclass
+class MpcStats:
+    ticks: int = 0
+    fallbacks: int = 0  # ticks that needed fallback 1 or 2
+    failures: int = 0  # ticks that needed fallback 2
+    statuses: dict[str, int] = field(default_factory=dict)
+
+
+class IsMpc:
+    def __init__(self, params: MpcParams) -> None:
+        params.validate()
+        self.p = params
+        self.lay = VariableLayout(params.n_samples, params.n_footsteps)
+        self.a, self.b = discrete_lip(params.eta, params.delta)
+        self.pred = Prediction.build(self.a, self.b, self.lay.n)
+        self.sample_times = params.delta * np.arange(1, self.lay.n + 1)
+        self.stats = MpcStats()
+        self._families = [
+            ZmpBalance(self.lay, params),
+            Stability(self.lay, params),
+            KinematicFeasibility(self.lay, params),
+            ObstacleAvoidance(self.lay),
+            Pins(self.lay),
+        ]
+        self._build()
+        self._previous: MpcSolution | None = None
+        self._last_x: np.ndarray | None = None
+        self._last_y: np.ndarray | None = None
+        self._last_support = None
+        self._zmp_rows = self._row_slices[0]
+
+    # -- construction -------------------------------------------------------------------
+
+    def _build(self) -> None:
+        rows, cols, offset, entries = [], [], 0, 0
+        self._entry_slices, self._row_slices = [], []
+        for fam in self._families:
+            r, c = fam.pattern()
+            self._entry_slices.append(slice(entries, entries + len(r)))
+            self._row_slices.append(slice(offset, offset + fam.n_rows))
+            rows.append(r + offset)
+            cols.append(c)
+            offset += fam.n_rows
+            entries += len(r)
+        rows_all, cols_all = np.concatenate(rows), np.concatenate(cols)
+        nnz = len(rows_all)
+        # CSC order of the COO entries: build with values 1..nnz and read the permutation.
+        order = sp.coo_matrix((np.arange(1, nnz + 1, dtype=float), (rows_all, cols_all)), shape=(offset, self.lay.size)).tocsc()
+        if order.nnz != nnz:
+            raise AssertionError("duplicate entries in the IS-MPC sparsity pattern")
+        self._csc_perm = order.data.astype(np.int64) - 1
+        self._a_template = order
+        self._n_rows = offset
+        self._values = np.zeros(nnz)
+        self._lower = np.zeros(offset)
+        self._upper = np.zeros(offset)
+
+        p, lay = self.p, self.lay
+        # Cost (5): Σ ż² + k_vel (ẋc − v_ref)², with ẋc = Γ ż + (terms of the state).
+        gamma = self.pred.from_inputs[1]
+        blocks = []
+        for axis in AXES:
+            k_vel = p.k_vel_x if axis == 0 else p.k_vel_y
+            blocks.append(2.0 * (np.eye(lay.n) + k_vel * gamma.T @ gamma))
+        tail = np.concatenate([
+            np.full(2 * lay.m, 2.0 * p.footstep_regularization),
+            np.full(3, 2.0 * p.fallback_weight),
+        ])
+        self._p_matrix = sp.triu(sp.block_diag([*blocks, sp.diags(tail)]), format="csc")
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P=self._p_matrix, q=np.zeros(lay.size), A=self._with_values(np.ones(nnz)),
+            l=-np.ones(offset), u=np.ones(offset),
+            verbose=False, eps_abs=p.solver_eps, eps_rel=p.solver_eps, max_iter=p.solver_max_iter,
+            # A fixed ρ: adaptive ρ refactorises the KKT matrix (about 0.5 ms here) every few
+            # solves, and ρ = 1 took the fewest iterations on the turning-walk benchmark.
+            polishing=False, warm_starting=True, adaptive_rho=False, rho=p.solver_rho, check_termination=5,
+        )
+
+    def _with_values(self, values: np.ndarray) -> sp.csc_matrix:
+        t = self._a_template
+        return sp.csc_matrix((values[self._csc_perm], t.indices, t.indptr), shape=t.shape)
+
+    # -- one tick -----------------------------------------------------------------------
+
+    def plan_support(self, window: GaitWindow, thetas: np.ndarray, v: float, omega: float) -> SupportPlan:
+        p = self.p
+        return plan_support(window, thetas, self.lay.m, v * p.step_duration, p.step_width, omega * p.step_duration)
+
+    def solve(
+        self,
+        state: LipState,
+        window: GaitWindow,
+        thetas: np.ndarray,
+        v: float,
+        omega: float,
+        heading: float,
+        obstacle: HalfPlane | None = None,
+    ) -> MpcSolution:
+        """Plan from `state` (odometry frame) given footstep orientations `thetas` (M,),
+        the reference (v, ω) and the robot's heading."""
+        start = time.perf_counter()
+        plan = self.plan_support(window, thetas, v, omega)
+        committed = None
+        if window.committed and self._previous is not None:
+            committed = self._previous.footsteps[0, :2]
+        q = self._linear_cost(state, plan, v, omega, heading)
+        regions = plan.regions(self.sample_times)
+        tick = MpcTick(state, window, plan, regions, obstacle, committed, relaxed=False)
+        self.stats.ticks += 1
+        result = self._solve_tick(tick, q)
+        fallback = 0
+        if result is None:
+            fallback = 1
+            result = self._solve_tick(MpcTick(state, window, plan, regions, obstacle, committed, relaxed=True), q)
+        elapsed_ms = (time.perf_counter() - start) * 1e3
+        if result is None:
+            fallback = 2
+            solution = self._shifted_previous(state, thetas, elapsed_ms)
+        else:
+            x, iters = result
+            solution = self._unpack(state, x, thetas, fallback, iters, elapsed_ms)
+        if fallback:
+            self.stats.fallbacks += 1
+            self.stats.failures += fallback == 2
+        self._previous = solution
+        return solution
+
+    def _linear_cost(self, state: LipState, plan: SupportPlan, v: float, omega: float, heading: float) -> np.ndarray:
+        p, lay = self.p, self.lay
+        q = np.zeros(lay.size)
+        angles = heading + omega * self.sample_times
+        gamma, free = self.pred.from_inputs[1], self.pred.from_state[1]
+        refs = (v * np.cos(angles), v * np.sin(angles))
+        for axis in AXES:
+            k_vel = p.k_vel_x if axis == 0 else p.k_vel_y
+            q[lay.u(axis)] = 2.0 * k_vel * gamma.T @ (free @ state.axis(axis) - refs[axis])
+            q[lay.footstep(axis)] = -2.0 * p.footstep_regularization * plan.nominal[:, axis]
+        return q
+
+    def _solve_tick(self, tick: MpcTick, q: np.ndarray) -> tuple[np.ndarray, int] | None:
+        for fam, entries, rows in zip(self._families, self._entry_slices, self._row_slices):
+            values, lower, upper = fam.fill(tick)
+            self._values[entries] = values
+            self._lower[rows] = lower
+            self._upper[rows] = upper
+        self._solver.update(Ax=self._values[self._csc_perm], q=q, l=self._lower, u=self._upper)
+        if self._last_x is not None:
+            self._solver.warm_start(x=self._shifted_primal(tick), y=self._shifted_dual())
+        res = self._solver.solve(raise_error=False)
+        if res.info.status_val in SOLVED:
+            self._last_x, self._last_y = res.x.copy(), res.y.copy()
+            self._last_support = tick.window.support
+        status = str(res.info.status)
+        self.stats.statuses[status] = self.stats.statuses.get(status, 0) + 1
+        if res.info.status_val not in SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
+            return None
+        return res.x, int(res.info.iter)
+
+    def _shifted_primal(self, tick: MpcTick) -> np.ndarray:
+        """Last solution moved one sample on: the best guess of this tick's (warm start)."""
+        x, lay = self._last_x.copy(), self.lay
+        for axis in AXES:
+            u = lay.u(axis)
+            x[u[:-1]] = x[u[1:]]
+            f = lay.footstep(axis)
+            if tick.window.support is not self._last_support:  # a footstep landed: shift them too
+                x[f[:-1]] = x[f[1:]]
+        return x
+
+    def _shifted_dual(self) -> np.ndarray:
+        y = self._last_y.copy()
+        rows = np.arange(self._zmp_rows.start, self._zmp_rows.stop)
+        y[rows[:-2]] = y[rows[2:]]
+        return y
+
+    def _unpack(self, state: LipState, x: np.ndarray, thetas: np.ndarray, fallback: int, iters: int, ms: float) -> MpcSolution:
+        lay, pred = self.lay, self.pred
+        u = np.stack([x[lay.u(0)], x[lay.u(1)]], axis=1)
+        s0 = [state.axis(axis) for axis in AXES]
+        states = [np.stack([pred.from_state[k] @ s0[a] + pred.from_inputs[k] @ u[:, a] for a in AXES], axis=1) for k in range(3)]
+        steps = np.column_stack([x[lay.footstep(0)], x[lay.footstep(1)], thetas])
+        return MpcSolution(u, states[0], states[1], states[2], steps, fallback, iters, ms)
+
+    def _shifted_previous(self, state: LipState, thetas: np.ndarray, ms: float) -> MpcSolution:
+        prev = self._previous
+        if prev is None:
+            # Nothing to shift: hold the ZMP still, keep the footsteps where they are.
+            n = self.lay.n
+            steps = np.column_stack([np.tile(state.zmp, (self.lay.m, 1)), thetas])
+            zero = np.zeros((n, 2))
+            return MpcSolution(zero, np.tile(state.com, (n, 1)), zero, np.tile(state.zmp, (n, 1)), steps, 2, 0, ms)
+        shift = lambda a: np.vstack([a[1:], a[-1:]])  # noqa: E731 - local shorthand
+        u = shift(prev.zmp_velocity)
+        u[-1] = 0.0
+        return MpcSolution(u, shift(prev.com), shift(prev.com_velocity), shift(prev.zmp), prev.footsteps.copy(), 2, 0, ms)
