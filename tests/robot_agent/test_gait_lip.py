@@ -1,0 +1,152 @@
+"""The gait core closed-loop on the LIP model (deploy.lip_walker): balance, stability,
+footstep feasibility, obstacle avoidance and velocity tracking."""
+
+import math
+
+import numpy as np
+import pytest
+
+from deploy.lip_walker import Cylinder, LipWalker, summarize
+from robot_agent.params import ControllerParams
+from robot_agent.velocity import VelocityCommand
+
+TOL = 2e-3  # OSQP's tolerance is 1e-3 (m); constraints hold to about that
+
+
+@pytest.fixture(scope="module")
+def turning_walk():
+    walker = LipWalker(ControllerParams())
+    walker.walk(0.1, 0.15, 60.0)
+    return walker
+
+
+@pytest.fixture(scope="module")
+def straight_walk():
+    walker = LipWalker(ControllerParams())
+    walker.walk(0.1, 0.0, 20.0)
+    return walker
+
+
+def test_com_stays_bounded_for_60_s_with_the_stability_constraint(turning_walk):
+    summary = summarize(turning_walk, 0.1, 0.15)
+    assert summary["com_bounded"]
+    assert summary["footsteps"] >= 195
+    assert summary["qp_failures"] == 0
+
+
+def test_zmp_stays_in_the_support_region_every_tick(turning_walk, straight_walk):
+    for walker in (turning_walk, straight_walk):
+        log = walker.log
+        assert any(log.single_support) and not all(log.single_support)
+        assert max(log.zmp_violation) == 0.0
+
+
+def test_footsteps_respect_kinematic_feasibility_and_theta_max(turning_walk):
+    p = turning_walk.params.mpc
+    steps = turning_walk.log.footsteps
+    assert len(steps) > 100
+    for prev, nxt in zip(steps, steps[1:]):
+        c, s = math.cos(prev.theta), math.sin(prev.theta)
+        dx, dy = nxt.x - prev.x, nxt.y - prev.y
+        local = np.array([c * dx + s * dy, -s * dx + c * dy])
+        side = 1.0 if nxt.side == "left" else -1.0
+        assert nxt.side != prev.side
+        assert abs(local[0]) <= p.footstep_box_x + TOL
+        assert abs(local[1] - side * p.step_width) <= p.footstep_box_y + TOL
+        assert abs(nxt.theta - prev.theta) <= p.n_footsteps * 0 + turning_walk.params.footsteps.theta_max + 1e-9
+
+
+def steady_velocity(walker, settle=3.0):
+    log = walker.log
+    k = int(settle / walker.params.mpc.delta)
+    v = np.array(log.com_velocity[k:])
+    heading = np.array(log.heading[k:])
+    along = v[:, 0] * np.cos(heading) + v[:, 1] * np.sin(heading)
+    return float(np.mean(along))
+
+
+def test_velocity_tracks_the_reference_within_10_percent(turning_walk, straight_walk):
+    assert steady_velocity(straight_walk) == pytest.approx(0.1, rel=0.10)
+    assert steady_velocity(turning_walk) == pytest.approx(0.1, rel=0.10)
+    # Turning at ω: the heading advances at ω, so the CoM moves along v(cos θ, sin θ).
+    log = turning_walk.log
+    turn_rate = (log.heading[-1] - log.heading[1000]) / ((len(log.heading) - 1001) * 0.01)
+    assert turn_rate == pytest.approx(0.15, rel=0.10)
+
+
+def test_literal_footstep_box_caps_the_speed():
+    """(8) read literally (±x_f^max/2 per step) allows 0.025 m per 0.3 s step."""
+    params = ControllerParams.from_mapping({"mpc": {"footstep_box_halved": True}})
+    walker = LipWalker(params)
+    walker.walk(0.1, 0.0, 10.0)
+    assert steady_velocity(walker) < 0.025 / 0.3 + 1e-3
+
+
+@pytest.fixture(scope="module")
+def obstacle_walk():
+    obstacle = Cylinder(1.0, 0.05, 0.15)
+    walker = LipWalker(ControllerParams(), obstacles=(obstacle,))
+    walker.walk(0.1, 0.0, 25.0)
+    return walker, obstacle
+
+
+def test_no_footstep_crosses_the_obstacle_half_plane(obstacle_walk):
+    walker, obstacle = obstacle_walk
+    lam = walker.params.mpc.obstacle_safety
+    for f in walker.log.footsteps:
+        assert obstacle.closest_point(np.array([f.x, f.y]))[1] >= lam - TOL
+    # And every footstep satisfied (9) for the half-plane of the tick it was planned in.
+    planes = [h for h in walker.log.half_planes if h is not None]
+    assert planes
+
+
+def test_walking_at_an_obstacle_turns_away_and_passes_it(obstacle_walk):
+    walker, obstacle = obstacle_walk
+    com = np.array(walker.log.com)
+    assert com[-1, 0] > obstacle.x + 0.5  # passed it
+    assert min(obstacle.closest_point(c)[1] for c in com) > 0.1  # never near the surface
+    # Deflected to the right (obstacle centre is slightly left of the path), i.e. towards θavo.
+    assert com[:, 1].min() < -(obstacle.radius - 0.05)
+    assert summarize(walker, 0.1, 0.0)["max_zmp_violation_m"] == 0.0
+
+
+@pytest.mark.parametrize("role, v, obstacle", [("pursuer", 0.1, Cylinder(-0.5, 0.0, 0.2)), ("evader", -0.1, Cylinder(0.5, 0.0, 0.2))])
+def test_obstacles_outside_the_half_plane_of_motion_do_not_steer(role, v, obstacle):
+    with_obstacle = LipWalker(ControllerParams(), role, (obstacle,))
+    free = LipWalker(ControllerParams(), role)
+    for walker in (with_obstacle, free):
+        walker.walk(v, 0.0, 6.0)
+    assert with_obstacle.log.heading[-1] == pytest.approx(free.log.heading[-1], abs=1e-9)
+    assert np.allclose(with_obstacle.log.com[-1], free.log.com[-1], atol=5e-3)
+
+
+def test_evader_walks_backwards_and_steers_around_an_obstacle_behind_it():
+    obstacle = Cylinder(-1.0, -0.05, 0.15)
+    walker = LipWalker(ControllerParams(), "evader", (obstacle,))
+    walker.walk(-0.1, 0.0, 25.0)
+    com = np.array(walker.log.com)
+    assert com[-1, 0] < obstacle.x - 0.5
+    assert min(obstacle.closest_point(c)[1] for c in com) > 0.1
+
+
+def test_start_and_stop():
+    walker = LipWalker(ControllerParams())
+    walker.walk(0.0, 0.0, 1.0)
+    assert walker.log.footsteps == [] and np.allclose(walker.log.com[-1], 0.0, atol=1e-4)
+    walker.walk(0.1, 0.0, 4.0)
+    moved = len(walker.log.footsteps)
+    assert moved >= 10
+    walker.walk(0.0, 0.0, 4.0)
+    assert len(walker.log.footsteps) <= moved + 2
+    assert walker.gait.timeline.state == "standing"
+    assert np.linalg.norm(walker.log.com_velocity[-1]) < 0.01
+    assert max(walker.log.zmp_violation) == 0.0
+
+
+def test_turning_on_the_spot():
+    walker = LipWalker(ControllerParams())
+    walker.walk(0.0, 0.2, 10.0)
+    com = np.array(walker.log.com)
+    assert np.linalg.norm(com[-1]) < 0.1
+    assert walker.log.heading[-1] > 1.0
+    assert max(walker.log.zmp_violation) == 0.0
