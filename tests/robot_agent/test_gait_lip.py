@@ -150,3 +150,25 @@ def test_turning_on_the_spot():
     assert np.linalg.norm(com[-1]) < 0.1
     assert walker.log.heading[-1] > 1.0
     assert max(walker.log.zmp_violation) == 0.0
+
+
+def walk_until_divergence(tail, horizon, seconds):
+    walker = LipWalker(ControllerParams.from_mapping({"mpc": {"tail": tail, "horizon": horizon}}))
+    command = VelocityCommand(0.1, 0.15, 0.0, False)
+    for _ in range(int(seconds / 0.01)):
+        walker.tick(command)
+        if not np.all(np.isfinite(walker.state.com)) or np.linalg.norm(walker.state.com) > 20.0:
+            break
+    return walker
+
+
+def test_the_stability_constraint_is_what_keeps_a_short_horizon_bounded():
+    """IS-MPC's claim: (7) bounds the CoM whatever the horizon. At Th = 0.2 s the same
+    MPC without (7) runs away within seconds; with it the CoM stays over the feet. (At
+    Th = 0.6 s the velocity term of (5) alone happens to stabilise this LIP walk: a 60 s
+    run without (7) stayed bounded, so the contrast is shown where the horizon is short.)"""
+    without = walk_until_divergence("none", 0.2, 10.0)
+    assert not summarize(without, 0.1, 0.15)["com_bounded"]
+    with_constraint = walk_until_divergence("truncated", 0.2, 10.0)
+    summary = summarize(with_constraint, 0.1, 0.15)
+    assert summary["com_bounded"] and summary["max_zmp_violation_m"] == 0.0
