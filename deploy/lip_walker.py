@@ -143,6 +143,7 @@ def summarize(walker: LipWalker, v: float, omega: float, settle: float = 3.0) ->
         "footsteps": len(supports),
         "qp_fallbacks": int(walker.gait.stats.fallbacks),
         "qp_failures": int(walker.gait.stats.failures),
+        "qp_inexact": int(walker.gait.stats.inexact),
         "final_com": com[-1].tolist() if len(com) else None,
         "final_heading_rad": float(log.heading[-1]) if log.heading else 0.0,
         "mpc_ms": percentiles(log.mpc_ms),

@@ -69,7 +69,8 @@ class GaitGenerator:
         start = time.perf_counter()
         walk = abs(command.v) > 1e-9 or abs(command.omega) > 1e-9
         self.timeline.request(walk, first_swing="left" if command.omega >= 0.0 else "right")
-        window = self.timeline.window(self.params.mpc.n_footsteps)
+        mp = self.params.mpc
+        window = self.timeline.window(mp.n_footsteps + (mp.preview_steps if mp.tail == "anticipative" else 0))
         heading = self.heading()
         support = window.support
         thetas = self.footstep_qp.solve(support.theta, command.omega, heading, self.role, obstacle)

@@ -105,7 +105,8 @@ class MpcParams:
     fallback_weight: float = 1e6  # weight of (7) and (9) when a tick's QP is infeasible
     solver_eps: float = 1e-3  # OSQP absolute and relative tolerance (m, m/s scale)
     solver_rho: float = 1.0  # OSQP ADMM step size, fixed
-    solver_max_iter: int = 4000
+    solver_max_iter: int = 150  # per attempt: ~30 µs each here, so a hard tick stays inside 10 ms
+    solver_inexact_tolerance: float = 3e-3  # m, largest constraint violation of an early-stopped iterate
 
     @property
     def n_samples(self) -> int:
@@ -135,6 +136,7 @@ class MpcParams:
             "delta", "horizon", "single_support", "double_support", "start_double_support",
             "zmp_box_x", "zmp_box_y", "step_width", "footstep_box_x", "footstep_box_y",
             "com_height", "gravity", "obstacle_safety", "fallback_weight", "solver_eps", "solver_rho",
+            "solver_inexact_tolerance",
         ):
             _check(getattr(self, name) > 0.0, f"mpc.{name}", "must be > 0")
         _check(self.tail in STABILITY_TAILS, "mpc.tail", f"must be one of {STABILITY_TAILS}")

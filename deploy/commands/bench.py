@@ -34,6 +34,7 @@ def bench_gait(ticks: int) -> dict:
         "mpc_update_solve_ms": percentiles(log.mpc_ms[warmup:]),
         "core_tick_ms": percentiles(log.tick_ms[warmup:]),
         "qp_fallbacks": walker.gait.stats.fallbacks,
+        "qp_inexact": walker.gait.stats.inexact,
         "min_footstep_clearance_m": min(
             (walker.obstacles[0].closest_point([f.x, f.y])[1] for f in log.footsteps), default=None
         ),

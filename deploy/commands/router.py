@@ -68,19 +68,3 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
         for sig, old in previous.items():
             signal.signal(sig, old)
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """This one subcommand on its own, for `python -m deploy.commands.router`."""
-    parser = argparse.ArgumentParser(prog="pursuit")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["router", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return run(args)
-    except UsageError as exc:
-        print(f"pursuit router: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

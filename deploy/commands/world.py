@@ -107,21 +107,3 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     print(json.dumps(summary), flush=True)
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """This one subcommand on its own, for `python -m deploy.commands.world`."""
-    parser = argparse.ArgumentParser(prog="pursuit")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["world", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return run(args)
-    except UsageError as exc:
-        print(f"pursuit world: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

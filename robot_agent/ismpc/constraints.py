@@ -199,12 +199,14 @@ class ObstacleAvoidance:
 
 
 class Pins:
-    """Bounds on single variables: the committed footstep, and the slacks (zero unless
-    the tick falls back to the relaxed problem)."""
+    """Bounds on single variables: a committed footstep (its swing is about to land),
+    footsteps that will not land at all (standing, or past the final footstep: pinned to
+    their nominal place, so nothing in the problem is left undetermined), and the slacks
+    (zero unless the tick falls back to the relaxed problem)."""
 
     def __init__(self, lay: VariableLayout) -> None:
         self.lay = lay
-        cols = [lay.footstep(0)[0], lay.footstep(1)[0], lay.stability_slack(0), lay.stability_slack(1), lay.obstacle_slack]
+        cols = [*lay.footstep(0), *lay.footstep(1), lay.stability_slack(0), lay.stability_slack(1), lay.obstacle_slack]
         self.n_rows = len(cols)
         self._pattern = (np.arange(self.n_rows), np.array(cols))
 
@@ -212,10 +214,14 @@ class Pins:
         return self._pattern
 
     def fill(self, tick: MpcTick) -> Filled:
-        lower = np.array([-INF, -INF, 0.0, 0.0, 0.0])
-        upper = np.array([INF, INF, 0.0, 0.0, 0.0])
+        m = self.lay.m
+        lower = np.concatenate([np.full(2 * m, -INF), [0.0, 0.0, 0.0]])
+        upper = np.concatenate([np.full(2 * m, INF), [0.0, 0.0, 0.0]])
+        for j in range(m):
+            if not math.isfinite(tick.window.landing[j]):
+                lower[[j, m + j]] = upper[[j, m + j]] = tick.plan.nominal[j]
         if tick.committed is not None:
-            lower[:2] = upper[:2] = tick.committed
+            lower[[0, m]] = upper[[0, m]] = tick.committed
         if tick.relaxed:
-            lower[2:4], upper[2:] = -INF, INF
+            lower[2 * m: 2 * m + 2], upper[2 * m:] = -INF, INF
         return np.ones(self.n_rows), lower, upper

@@ -59,6 +59,7 @@ class MpcStats:
     ticks: int = 0
     fallbacks: int = 0  # ticks that needed fallback 1 or 2
     failures: int = 0  # ticks that needed fallback 2
+    inexact: int = 0  # solves stopped by the iteration limit and used as they were
     statuses: dict[str, int] = field(default_factory=dict)
 
 
@@ -168,7 +169,8 @@ class IsMpc:
         fallback = 0
         if result is None:
             fallback = 1
-            result = self._solve_tick(MpcTick(state, window, plan, regions, obstacle, committed, relaxed=True), q)
+            relaxed = MpcTick(state, window, plan, regions, obstacle, committed, relaxed=True)
+            result = self._solve_tick(relaxed, q)
         elapsed_ms = (time.perf_counter() - start) * 1e3
         if result is None:
             fallback = 2
@@ -195,6 +197,8 @@ class IsMpc:
         return q
 
     def _solve_tick(self, tick: MpcTick, q: np.ndarray) -> tuple[np.ndarray, int] | None:
+        """One OSQP solve. The relaxed problem is always feasible, so its iterate is used
+        even when the iteration limit stopped it; the hard one only if it nearly holds."""
         for fam, entries, rows in zip(self._families, self._entry_slices, self._row_slices):
             values, lower, upper = fam.fill(tick)
             self._values[entries] = values
@@ -204,13 +208,20 @@ class IsMpc:
         if self._last_x is not None:
             self._solver.warm_start(x=self._shifted_primal(tick), y=self._shifted_dual())
         res = self._solver.solve(raise_error=False)
-        if res.info.status_val in SOLVED:
-            self._last_x, self._last_y = res.x.copy(), res.y.copy()
-            self._last_support = tick.window.support
         status = str(res.info.status)
         self.stats.statuses[status] = self.stats.statuses.get(status, 0) + 1
-        if res.info.status_val not in SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
+        if res.x is None or not np.all(np.isfinite(res.x)):
             return None
+        if res.info.status_val not in SOLVED:
+            # Out of iterations: the iterate is still usable if it nearly satisfies every
+            # constraint (the ZMP box is ±10 mm; this admits a few mm).
+            if res.info.status_val != osqp.SolverStatus.OSQP_MAX_ITER_REACHED:
+                return None
+            if not tick.relaxed and res.info.prim_res > self.p.solver_inexact_tolerance:
+                return None
+            self.stats.inexact += 1
+        self._last_x, self._last_y = res.x.copy(), res.y.copy()
+        self._last_support = tick.window.support
         return res.x, int(res.info.iter)
 
     def _shifted_primal(self, tick: MpcTick) -> np.ndarray:

@@ -103,7 +103,7 @@ def client(endpoint: str) -> zenoh.Session:
 def start_world(scenario: Path, session: str, endpoint: str, *extra: str) -> subprocess.Popen:
     # Its own process group, so that afterwards we can check nothing of it is left.
     return subprocess.Popen(
-        [sys.executable, "-m", "deploy.commands.world", "--scenario", str(scenario), "--session", session,
+        [sys.executable, "-m", "deploy.cli", "world", "--scenario", str(scenario), "--session", session,
          "--connect", endpoint, "--wait-agents", "15", *extra],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
 
@@ -416,7 +416,7 @@ def test_scenarios_are_found_by_name_or_path(tmp_path):
 
 def test_pursuit_router_forwards_between_clients_and_stops_on_sigterm():
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router_process = subprocess.Popen([sys.executable, "-m", "deploy.commands.router", "--listen", endpoint],
+    router_process = subprocess.Popen([sys.executable, "-m", "deploy.cli", "router", "--listen", endpoint],
                                       cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                       start_new_session=True)
     sessions = []
