@@ -15,6 +15,7 @@ from messages.codec import MAX_PAYLOAD_BYTES, Message, Record, decode_any, messa
 from messages.errors import WireError
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from messages.telemetry import ROLES, SIDES, Plan, Status
+from messages.template import TEMPLATE_FIDELITIES, BodyVelocityCommand, LipCommand, TemplateSensors
 from messages.version import SCHEMA_VERSION
 from messages.world import (
     CLOCK_MODES,
@@ -31,10 +32,10 @@ from messages.world import (
 
 __all__ = [
     "CLOCK_MODES", "EVENT_KINDS", "FIDELITIES", "MAX_PAYLOAD_BYTES", "OBSTACLE_KINDS", "ROLES",
-    "SCHEMA_VERSION", "SIDES",
-    "EpisodeEvent", "EpisodeInfo", "JointCommand", "LineOfSightReply", "LineOfSightRequest",
+    "SCHEMA_VERSION", "SIDES", "TEMPLATE_FIDELITIES",
+    "BodyVelocityCommand", "EpisodeEvent", "EpisodeInfo", "JointCommand", "LipCommand", "LineOfSightReply", "LineOfSightRequest",
     "Message", "Obstacle", "ObstacleReply", "ObstacleRequest", "Plan", "Proprioception", "Record",
-    "RobotEntry", "RobotState", "Status", "WireError", "WorldState",
+    "RobotEntry", "RobotState", "Status", "TemplateSensors", "WireError", "WorldState",
     "decode", "decode_as", "message_types",
 ]
 

@@ -112,7 +112,9 @@ SAMPLES = one_of_each()
 
 
 def test_every_message_type_has_a_sample() -> None:
-    assert {type(m).__name__ for m in SAMPLES} == set(message_types())
+    from test_template import template_samples  # the template fidelities' types, tested there
+
+    assert {type(m).__name__ for m in SAMPLES + template_samples()} == set(message_types())
 
 
 def assert_same_fields(a: Any, b: Any) -> None:
