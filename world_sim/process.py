@@ -4,8 +4,10 @@ Per tick k (keys from `messages.keys.Keys`):
     world/state         WorldState k        ground truth: for the recorder and metrics only.
                                             No agent may subscribe to it: an agent knows only
                                             its own sensors and the sensing replies.
-    sensors/<robot>     Proprioception k    every robot's own measurements
-    command/<robot>     JointCommand k      awaited (lockstep) or taken as it comes (real time)
+    sensors/<robot>     Proprioception k    every robot's own measurements (TemplateSensors
+                                            at the unicycle and lip fidelities)
+    command/<robot>     JointCommand k      awaited (lockstep) or taken as it comes (real time);
+                                            BodyVelocityCommand (unicycle) or LipCommand (lip)
     los/<robot>, obstacle/<robot>           queryables: the oracle's answer in the asker's frame
     episode             EpisodeInfo         at the start, and as a queryable for late joiners
     world/events        EpisodeEvent        start, deadline_miss, robot_lost, capture, fall, end
@@ -39,14 +41,13 @@ from typing import Iterator, Mapping
 import numpy as np
 import zenoh
 
-from messages.body import JointCommand
 from messages.errors import WireError
 from messages.keys import Keys
 from messages.sensing import LineOfSightRequest, ObstacleRequest
 from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry
 from world_sim.clock import LockstepClock, RealtimeClock
 from world_sim.oracle import Pose
-from world_sim.physics import MujocoWorld
+from world_sim.templates import make_physics
 from world_sim.scenario import Scenario
 from world_sim.sensing import SensingError, SensingService
 from world_sim.zenoh_session import load_config, open_session
@@ -74,6 +75,7 @@ class WorldOptions:
     connect_retry_s: float = 10.0
     state_every: int = 1  # publish the world state every n-th tick
     name: str = WORLD_NAME
+    fidelity: str = "mujoco"  # or "unicycle", "lip": see world_sim.templates
 
 
 class DropLog:
@@ -176,7 +178,8 @@ class World:
         self.stop = stop
         self.keys = Keys(options.session)
         self.scenario = options.scenario
-        self.physics = MujocoWorld(self.scenario)
+        self.physics = make_physics(self.scenario, options.fidelity)
+        self.command_type = self.physics.command_type  # what command/<robot> carries at this fidelity
         self.sensing = SensingService(self.scenario)
         robots = self.physics.robots
         if options.clock == "lockstep":
@@ -224,7 +227,7 @@ class World:
                 self.drops.drop("command", key, "a DELETE, not a command")
                 return
             try:
-                command = JointCommand.decode(sample.payload.to_bytes())
+                command = self.command_type.decode(sample.payload.to_bytes())
             except WireError as exc:
                 self.drops.drop("command", key, str(exc))
                 return

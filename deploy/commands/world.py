@@ -74,6 +74,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="replace the scenario's duration")
     parser.add_argument("--wait-agents", type=float, default=30.0, metavar="S",
                         help="wait up to S seconds for every robot's agent before tick 0 (0: start at once)")
+    parser.add_argument("--fidelity", choices=("mujoco", "unicycle", "lip"), default="mujoco",
+                        help="what simulates the robots: MuJoCo NAOs (default), unicycles, or LIPs with kinematic feet")
     parser.add_argument("--state-every", type=int, default=1, metavar="N",
                         help="publish the ground truth every N-th tick (default 1)")
     parser.set_defaults(run=run)
@@ -100,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     options = WorldOptions(
         scenario=scenario, session=args.session, config=args.config, connect=tuple(args.connect),
         listen=tuple(args.listen), clock=args.clock, deadline_s=args.deadline_ms / 1e3,
-        wait_agents_s=args.wait_agents, state_every=args.state_every)
+        wait_agents_s=args.wait_agents, state_every=args.state_every, fidelity=args.fidelity)
     try:
         summary = run_world(options)
     except SessionConfigError as exc:
