@@ -2,7 +2,7 @@
 
 Each unit has a fixed sparsity pattern (`pattern`: local row and column of every entry)
 and fills values and bounds per tick (`fill`), so the QP's structure is built once and
-only numbers change while walking. The ZMP at sample i is z_0 + δ Σ_{l≤i} ż_l.
+only numbers change while walking.
 """
 
 from __future__ import annotations
@@ -50,23 +50,16 @@ class ZmpBalance:
     paper, in double support too (see `SupportPlan.regions`)."""
 
     def __init__(self, lay: VariableLayout, params: MpcParams) -> None:
-        self.lay, self.delta = lay, params.delta
+        self.lay = lay
         self.half = np.array([params.zmp_box_x, params.zmp_box_y]) / 2.0
         self.n_rows = 2 * lay.n
-        rows, cols, kinds, js, irs = [], [], [], [], []
-        m = lay.m
+        rows, cols = [], []
         for i in range(lay.n):
             for r in range(2):
-                row = 2 * i + r
-                entries = [(c, 0, 0) for c in lay.u(0)[: i + 1]] + [(c, 1, 0) for c in lay.u(1)[: i + 1]]
-                entries += [(lay.footstep(0)[j], 2, j) for j in range(m)] + [(lay.footstep(1)[j], 3, j) for j in range(m)]
-                for col, kind, j in entries:
-                    rows.append(row), cols.append(col), kinds.append(kind), js.append(j), irs.append(row)
+                entries = [lay.zmp(0)[i], lay.zmp(1)[i], *lay.footstep(0), *lay.footstep(1)]
+                rows += [2 * i + r] * len(entries)
+                cols += entries
         self._pattern = (np.array(rows), np.array(cols))
-        self._kind = np.array(kinds)
-        self._j = np.array(js)
-        self._row = np.array(irs)
-        self._sample = self._row // 2
 
     def pattern(self) -> tuple[np.ndarray, np.ndarray]:
         return self._pattern
@@ -74,43 +67,45 @@ class ZmpBalance:
     def fill(self, tick: MpcTick) -> Filled:
         reg = tick.regions
         c, s = np.cos(reg.theta), np.sin(reg.theta)
-        rx = np.stack([c, -s], axis=1).ravel()  # per row: x-component of the box axis
-        ry = np.stack([s, c], axis=1).ravel()
-        erx, ery = rx[self._row], ry[self._row]
-        coef = reg.coef[self._sample, self._j]
-        kind = self._kind
-        values = np.where(kind == 0, self.delta * erx, np.where(kind == 1, self.delta * ery, np.where(kind == 2, -erx * coef, -ery * coef)))
-        z0 = tick.state.zmp
-        offset = rx * np.repeat(reg.const[:, 0] - z0[0], 2) + ry * np.repeat(reg.const[:, 1] - z0[1], 2)
+        rx = np.stack([c, -s], axis=1)  # (N, 2): per row, the box axis' x and y components
+        ry = np.stack([s, c], axis=1)
+        values = np.concatenate(
+            [rx[..., None], ry[..., None], -rx[..., None] * reg.coef[:, None, :], -ry[..., None] * reg.coef[:, None, :]],
+            axis=2,
+        )
+        offset = (rx * reg.const[:, None, 0] + ry * reg.const[:, None, 1]).ravel()
         half = np.tile(self.half, self.lay.n) + reg.widen.ravel()
-        return values, offset - half, offset + half
+        return values.ravel(), offset - half, offset + half
 
 
 class Stability:
     """The stability constraint (7): the divergent component x_u = c + ċ/η matches the
-    discounted future ZMP motion, which keeps the CoM bounded whatever the horizon.
+    discounted future ZMP motion, which keeps the CoM bounded whatever the horizon:
+    Σ k_i ż_i (+ the tail) = x_u − z_0, written in the ZMP positions (see `layout`).
 
     Tails: `truncated` (ZMP at rest after the horizon), `periodic` (the horizon's inputs
     repeat; the paper's printed form), `anticipative` (after the horizon the ZMP follows
     the centre of the footsteps previewed beyond it), `none` (the constraint removed: the
-    CoM is then free to diverge, which is what the tests show)."""
+    CoM is then free to diverge)."""
 
     def __init__(self, lay: VariableLayout, params: MpcParams) -> None:
         self.lay, self.tail = lay, params.tail
         eta, delta, n = params.eta, params.delta, lay.n
-        self.eta, self.horizon = eta, n * delta
+        self.eta, self.horizon, self.delta = eta, n * delta, delta
         i = np.arange(1, n + 1)
         k = (np.exp(-eta * (i - 1) * delta) - np.exp(-eta * i * delta)) / eta
         if self.tail == "periodic":
             k = k / (1.0 - math.exp(-eta * n * delta))
         self.discount = math.exp(-eta * self.horizon)
+        # Σ k_i (z_i − z_{i−1})/δ = Σ (k_i − k_{i+1})/δ · z_i − k_1 z_0/δ
+        self.zmp_coef = (k - np.append(k[1:], 0.0)) / delta
         if self.tail == "anticipative":
-            k = k - self.discount * delta  # the jump from z_N to the tail's centre
-        self.k = k
+            self.zmp_coef[-1] -= self.discount  # the jump from z_N to the previewed centre
+        self.k1 = k[0]
         self.n_rows = 2
         rows, cols = [], []
         for axis in AXES:
-            entries = [*lay.u(axis), *lay.footstep(axis), lay.stability_slack(axis)]
+            entries = [*lay.zmp(axis), *lay.footstep(axis), lay.stability_slack(axis)]
             rows += [axis] * len(entries)
             cols += entries
         self._pattern = (np.array(rows), np.array(cols))
@@ -121,15 +116,15 @@ class Stability:
     def fill(self, tick: MpcTick) -> Filled:
         n, m = self.lay.n, self.lay.m
         values = np.zeros((2, n + m + 1))
-        values[:, :n] = self.k
+        values[:, :n] = self.zmp_coef
         values[:, -1] = 1.0
         z0 = tick.state.zmp
-        rhs = tick.state.divergent_component(self.eta) - z0
+        rhs = tick.state.divergent_component(self.eta) - z0 + self.k1 * z0 / self.delta
         if self.tail == "anticipative":
             centre = tick.plan.regions(np.array([self.horizon]))
             motion_coef, motion_const = tick.plan.tail_integral(self.horizon, self.eta)
             values[:, n: n + m] = self.discount * centre.coef[0] + motion_coef
-            rhs = rhs - self.discount * (centre.const[0] - z0) - motion_const
+            rhs = rhs - self.discount * centre.const[0] - motion_const
         if self.tail == "none":
             return values.ravel(), np.full(2, -INF), np.full(2, INF)
         return values.ravel(), rhs, rhs

@@ -1,9 +1,12 @@
 """Where each decision variable of the IS-MPC lives in the QP's variable vector.
 
-The decision variables are the paper's: N ZMP velocities and M footstep positions per
-axis. Predicted states are not variables; they are linear in the inputs (`lip.Prediction`),
-which keeps the problem small and OSQP's ADMM well conditioned (with states as variables
-tied by 6N model equalities, ADMM needed thousands of iterations here). Three slack
+The paper's decision variables are N ZMP velocities and M footstep positions per axis.
+We solve for the N ZMP *positions* instead, an invertible change of variables
+(ż_i = (z_i − z_{i−1})/δ, z_0 the current ZMP): the ZMP constraints (6) then touch one
+variable each instead of a growing prefix of inputs, which keeps OSQP's KKT matrix — which
+it must refactorise every tick, since the constraint values change — small and sparse.
+Predicted CoM states are not variables; they are linear in the inputs (`lip.Prediction`):
+with them as variables tied by model equalities, ADMM needed thousands of iterations. Three slack
 variables let the stability constraint (7) and the obstacle constraint (9) turn into
 heavily weighted costs when a tick's QP is infeasible; they are pinned to zero otherwise.
 """
@@ -22,8 +25,8 @@ class VariableLayout:
     n: int  # samples N
     m: int  # footsteps M
 
-    def u(self, axis: int) -> np.ndarray:
-        """ZMP velocities of samples 1..N."""
+    def zmp(self, axis: int) -> np.ndarray:
+        """ZMP positions at samples 1..N."""
         return axis * self.n + np.arange(self.n)
 
     def footstep(self, axis: int) -> np.ndarray:

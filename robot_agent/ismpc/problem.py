@@ -5,8 +5,9 @@ robot's heading in the odometry frame (the paper writes it in the robot frame, �
 A small regularisation pulls footsteps towards nominal ones; (5) does not involve the
 footsteps, so without it the ones the horizon does not constrain would be arbitrary.
 
-The decision variables are the paper's (ZMP velocities, footsteps); predicted states are
-eliminated through the exact model (4). The Hessian is constant; the sparsity pattern
+The decision variables are the paper's (footsteps, and the ZMP velocities through the
+ZMP positions they integrate to, see `layout`); predicted CoM states are eliminated
+through the exact model (4). The Hessian is constant; the sparsity pattern
 is built once; each tick updates A's values, the bounds and the linear cost, and
 warm-starts from the previous solution. If the QP is infeasible, the
 tick is solved again with (7) and (9) as heavily weighted costs (fallback 1); if even
@@ -113,12 +114,16 @@ class IsMpc:
         self._upper = np.zeros(offset)
 
         p, lay = self.p, self.lay
-        # Cost (5): Σ ż² + k_vel (ẋc − v_ref)², with ẋc = Γ ż + (terms of the state).
+        # Cost (5) in the ZMP positions: ż = D z − w with D the differences over δ and
+        # w = e1·z0/δ; ẋc = Γ ż + (terms of the state) = G z + (the rest), G = Γ D.
+        n = lay.n
+        self._diff = (np.eye(n) - np.eye(n, k=-1)) / p.delta
         gamma = self.pred.from_inputs[1]
+        self._g = gamma @ self._diff
         blocks = []
         for axis in AXES:
             k_vel = p.k_vel_x if axis == 0 else p.k_vel_y
-            blocks.append(2.0 * (np.eye(lay.n) + k_vel * gamma.T @ gamma))
+            blocks.append(2.0 * (self._diff.T @ self._diff + k_vel * self._g.T @ self._g))
         tail = np.concatenate([
             np.full(2 * lay.m, 2.0 * p.footstep_regularization),
             np.full(3, 2.0 * p.fallback_weight),
@@ -184,6 +189,12 @@ class IsMpc:
         self._previous = solution
         return solution
 
+    def _zmp_velocity_offset(self, z0: float) -> np.ndarray:
+        """w with ż = D z − w: only the first difference involves the current ZMP."""
+        w = np.zeros(self.lay.n)
+        w[0] = z0 / self.p.delta
+        return w
+
     def _linear_cost(self, state: LipState, plan: SupportPlan, v: float, omega: float, heading: float) -> np.ndarray:
         p, lay = self.p, self.lay
         q = np.zeros(lay.size)
@@ -192,7 +203,9 @@ class IsMpc:
         refs = (v * np.cos(angles), v * np.sin(angles))
         for axis in AXES:
             k_vel = p.k_vel_x if axis == 0 else p.k_vel_y
-            q[lay.u(axis)] = 2.0 * k_vel * gamma.T @ (free @ state.axis(axis) - refs[axis])
+            w = self._zmp_velocity_offset(state.zmp[axis])
+            rest = free @ state.axis(axis) - gamma @ w
+            q[lay.zmp(axis)] = -2.0 * self._diff.T @ w + 2.0 * k_vel * self._g.T @ (rest - refs[axis])
             q[lay.footstep(axis)] = -2.0 * p.footstep_regularization * plan.nominal[:, axis]
         return q
 
@@ -228,8 +241,8 @@ class IsMpc:
         """Last solution moved one sample on: the best guess of this tick's (warm start)."""
         x, lay = self._last_x.copy(), self.lay
         for axis in AXES:
-            u = lay.u(axis)
-            x[u[:-1]] = x[u[1:]]
+            z = lay.zmp(axis)
+            x[z[:-1]] = x[z[1:]]
             f = lay.footstep(axis)
             if tick.window.support is not self._last_support:  # a footstep landed: shift them too
                 x[f[:-1]] = x[f[1:]]
@@ -243,11 +256,14 @@ class IsMpc:
 
     def _unpack(self, state: LipState, x: np.ndarray, thetas: np.ndarray, fallback: int, iters: int, ms: float) -> MpcSolution:
         lay, pred = self.lay, self.pred
-        u = np.stack([x[lay.u(0)], x[lay.u(1)]], axis=1)
+        zmp = np.stack([x[lay.zmp(0)], x[lay.zmp(1)]], axis=1)
+        u = np.stack([self._diff @ zmp[:, a] - self._zmp_velocity_offset(state.zmp[a]) for a in AXES], axis=1)
         s0 = [state.axis(axis) for axis in AXES]
-        states = [np.stack([pred.from_state[k] @ s0[a] + pred.from_inputs[k] @ u[:, a] for a in AXES], axis=1) for k in range(3)]
+        com, com_velocity = (
+            np.stack([pred.from_state[k] @ s0[a] + pred.from_inputs[k] @ u[:, a] for a in AXES], axis=1) for k in (0, 1)
+        )
         steps = np.column_stack([x[lay.footstep(0)], x[lay.footstep(1)], thetas])
-        return MpcSolution(u, states[0], states[1], states[2], steps, fallback, iters, ms)
+        return MpcSolution(u, com, com_velocity, zmp, steps, fallback, iters, ms)
 
     def _shifted_previous(self, state: LipState, thetas: np.ndarray, ms: float) -> MpcSolution:
         prev = self._previous

@@ -173,3 +173,13 @@ def test_the_stability_constraint_is_what_keeps_a_short_horizon_bounded():
     with_constraint = walk_until_divergence("truncated", 0.2, 10.0)
     summary = summarize(with_constraint, 0.1, 0.15)
     assert summary["com_bounded"] and summary["max_zmp_violation_m"] == 0.0
+
+
+@pytest.mark.parametrize("tail", ["truncated", "periodic", "anticipative"])
+def test_every_stability_tail_walks(tail):
+    walker = LipWalker(ControllerParams.from_mapping({"mpc": {"tail": tail}}))
+    walker.walk(0.1, 0.15, 12.0)
+    summary = summarize(walker, 0.1, 0.15)
+    assert summary["com_bounded"] and summary["max_zmp_violation_m"] == 0.0
+    assert summary["qp_failures"] == 0
+    assert steady_velocity(walker) == pytest.approx(0.1, rel=0.15)
