@@ -1,0 +1,70 @@
+"""`pursuit record`: record every key of a session into a Rerun file, until SIGINT/SIGTERM.
+
+    pursuit record --out runs/run-1.rrd --session run-1
+    pursuit record --out run-1.rrd --session run-1 --connect tcp/10.0.0.5:7447 --scenario cylinder
+
+Writes FILE.rrd and, at the end, FILE.counts.json (messages received per key, malformed
+ones per key); prints the same summary as one JSON line on stdout. Open the recording
+with `pursuit replay FILE.rrd`. `--scenario` only tells the drawings each robot's field
+of view and obstacle range (they are not on the wire); without it the scenario defaults
+are drawn (full turn, 2 m).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from deploy.cli import UsageError
+from deploy.commands.world import DEFAULT_CLIENT_CONFIG, DEPLOY_DIR, resolve_scenario
+from deploy.recording.recorder import RecorderOptions, run_recorder
+from deploy.recording.robots import Sensing
+from messages.names import name_problem
+from robot_agent.params import VelocityParams
+from world_sim.zenoh_session import SessionConfigError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "record", help="record a session into a Rerun file (.rrd)",
+        description="Subscribe to every key of a session, decode each message and log it into a Rerun "
+                    "recording on the sim_time and tick timelines, until SIGINT or SIGTERM.")
+    parser.add_argument("--out", required=True, type=Path, metavar="FILE.rrd", help="the recording to write")
+    parser.add_argument("--session", required=True, metavar="NAME", help="the session name in every key")
+    parser.add_argument("--config", type=Path, default=DEFAULT_CLIENT_CONFIG, metavar="FILE",
+                        help=f"zenoh JSON5 config (default: {DEFAULT_CLIENT_CONFIG.relative_to(DEPLOY_DIR.parent)})")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                        help="replace the config's connect endpoints, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    parser.add_argument("--scenario", default=None, metavar="NAME|PATH",
+                        help="the run's scenario, for the fields of view and obstacle range the drawings show")
+    parser.add_argument("--name", default="recorder", metavar="NAME", help="this recorder's liveliness name")
+    parser.set_defaults(run=run)
+
+
+def sensing_of(scenario_name: str | None) -> Sensing:
+    safety = VelocityParams().safety_radius
+    if scenario_name is None:
+        return Sensing(safety_radius=safety)
+    scenario = resolve_scenario(scenario_name)
+    return Sensing(field_of_view={r.name: scenario.field_of_view(r.name) for r in scenario.robots},
+                   max_range=scenario.sensing.max_range_m, safety_radius=safety)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
+    for option, value in (("--session", args.session), ("--name", args.name)):
+        problem = name_problem(value)
+        if problem is not None:
+            raise UsageError(f"{option}: {problem}")
+    options = RecorderOptions(out=args.out, session=args.session, config=args.config,
+                              connect=tuple(args.connect), name=args.name, sensing=sensing_of(args.scenario))
+    try:
+        summary = run_recorder(options)
+    except SessionConfigError as exc:
+        raise UsageError(str(exc)) from None
+    print(json.dumps(summary), flush=True)
+    return 0

@@ -1,0 +1,55 @@
+"""The text log: episode events, what the agents' status says changed (QP fallbacks,
+evasion, falls), processes joining and leaving (liveliness), and what the recorder
+refused."""
+
+from __future__ import annotations
+
+import rerun as rr
+
+from messages.telemetry import Status
+from messages.world import EpisodeEvent
+
+_EVENT_LEVELS = {"capture": "WARN", "fall": "ERROR", "deadline_miss": "WARN", "robot_lost": "WARN"}
+
+
+class LogsView:
+    def __init__(self, rec: rr.RecordingStream) -> None:
+        self.rec = rec
+        self.last: dict[str, Status] = {}
+
+    def event(self, e: EpisodeEvent) -> None:
+        who = f" [{e.robot}]" if e.robot else ""
+        self.rec.log("log/events", rr.TextLog(f"{e.kind}{who} at tick {e.tick}: {e.detail}",
+                                              level=_EVENT_LEVELS.get(e.kind, "INFO")))
+
+    def status(self, s: Status) -> list[str]:
+        """Log what changed since the robot's last status; returns the lines (for tests)."""
+        before = self.last.get(s.robot)
+        self.last[s.robot] = s
+        lines = []
+        if before is None:
+            lines.append((f"{s.robot} ({s.role}) reports: {s.state}", "INFO"))
+        else:
+            if s.qp_fallbacks > before.qp_fallbacks:
+                lines.append((f"{s.robot}: {s.qp_fallbacks - before.qp_fallbacks} QP fallback(s), "
+                              f"{s.qp_fallbacks} since start", "WARN"))
+            if s.evading != before.evading:
+                lines.append((f"{s.robot}: evasion {'started' if s.evading else 'ended'}", "INFO"))
+            if s.fell and not before.fell:
+                lines.append((f"{s.robot}: fell", "ERROR"))
+            if s.state != before.state:
+                lines.append((f"{s.robot}: {before.state} → {s.state}", "DEBUG"))
+        for text, level in lines:
+            self.rec.log("log/agents", rr.TextLog(text, level=level))
+        return [text for text, _ in lines]
+
+    def presence(self, participant: str, name: str, alive: bool) -> None:
+        self.rec.log("log/liveliness", rr.TextLog(f"{participant} {name} {'joined' if alive else 'left'}",
+                                                  level="INFO" if alive else "WARN"))
+
+    def refused(self, key: str, reason: str, count: int) -> None:
+        self.rec.log("log/recorder", rr.TextLog(f"refused a payload on {key} ({count} so far): {reason}",
+                                                level="WARN"))
+
+    def note(self, text: str, level: str = "INFO") -> None:
+        self.rec.log("log/recorder", rr.TextLog(text, level=level))

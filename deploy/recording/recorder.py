@@ -1,0 +1,322 @@
+"""The recorder process: every key of a session into one Rerun recording.
+
+    subscriber callback (zenoh thread) ──► unbounded FIFO ──► logging loop (main thread)
+    liveliness callback, episode query ──┘                    decode ─► draw ─► .rrd
+
+The callbacks only copy the payload into the FIFO, so Zenoh never waits on us and no
+sample is dropped here (in lockstep the world waits for the agents anyway); Rerun's time
+is per thread, so one thread sets the time and logs. Every payload is counted under its
+key as it arrives; one that does not decode, is of the wrong type for its key, or names
+another robot than its key is counted as malformed, logged, and skipped. On SIGINT or
+SIGTERM the loop stops, the session is closed, what is queued is still logged, the counts
+are written (``FILE.counts.json`` next to the recording, and as a text log entry), and
+the recording is flushed and closed so that it verifies.
+
+Timelines: ``sim_time`` (a duration, the message's own simulation time) and ``tick`` (a
+sequence). Messages without a time of their own (commands, liveliness) take the last
+simulation time seen (a command: its tick's time, when the episode's period is known).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import queue
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rerun as rr
+import zenoh
+
+from deploy.recording.logs import LogsView
+from deploy.recording.plans import PlansView
+from deploy.recording.robots import RobotsView, Sensing
+from deploy.recording.scene import blueprint, log_scene, scene_extent
+from deploy.recording.series import SeriesView
+from messages.body import JointCommand, Proprioception
+from messages.errors import WireError
+from messages.keys import Keys, Kind
+from messages.schema import decode
+from messages.telemetry import Plan, Status
+from messages.world import EpisodeEvent, EpisodeInfo, WorldState
+from world_sim.zenoh_session import load_config, open_session
+
+log = logging.getLogger("recorder")
+
+APP_ID = "humanoid-pursuit"
+EXPECTED: dict[Kind, type] = {
+    Kind.SENSORS: Proprioception, Kind.COMMAND: JointCommand, Kind.PLAN: Plan, Kind.STATUS: Status,
+    Kind.WORLD_STATE: WorldState, Kind.WORLD_EVENTS: EpisodeEvent, Kind.EPISODE: EpisodeInfo,
+}
+REFUSALS_LOGGED_FIRST = 5
+REFUSALS_LOGGED_EVERY = 100
+EPISODE_QUERY_TIMEOUT_S = 1.0
+EPISODE_RETRY_S = 1.0
+_STOP = object()
+
+
+def counts_path(out: Path) -> Path:
+    """``run.rrd`` → ``run.counts.json``."""
+    return out.with_name(out.stem + ".counts.json") if out.suffix == ".rrd" else out.with_name(out.name + ".counts.json")
+
+
+class SessionLog:
+    """Decodes one session's payloads and draws them; knows nothing of Zenoh (the
+    benchmark and the process both feed it)."""
+
+    def __init__(self, rec: rr.RecordingStream, keys: Keys, sensing: Sensing = Sensing()) -> None:
+        self.rec = rec
+        self.keys = keys
+        self.robots = RobotsView(rec, sensing)
+        self.plans = PlansView(rec)
+        self.series = SeriesView(rec)
+        self.logs = LogsView(rec)
+        self.received: dict[str, int] = {}
+        self.malformed: dict[str, int] = {}
+        self.info: EpisodeInfo | None = None
+        self.info_from_query = False
+        self.sim_time = 0.0
+        self.tick = 0
+        self.liveliness = {"joined": 0, "left": 0}
+        self.handle_s: list[float] = []
+
+    # --- input -------------------------------------------------------------------------
+
+    def sample(self, key: str, payload: bytes | None) -> None:
+        """One sample of a data key (None: a DELETE)."""
+        started = time.perf_counter()
+        self.received[key] = self.received.get(key, 0) + 1
+        try:
+            kind, robot = self.keys.parse(key)
+        except ValueError as exc:
+            self._refuse(key, str(exc))
+            return
+        if payload is None:
+            self._refuse(key, "a DELETE, not a message")
+            return
+        try:
+            message = decode(payload)
+        except WireError as exc:
+            self._refuse(key, str(exc))
+            return
+        expected = EXPECTED.get(kind)
+        if expected is None or type(message) is not expected:
+            self._refuse(key, f"a {type(message).__name__} on a {kind} key")
+            return
+        if robot is not None and getattr(message, "robot", robot) != robot:
+            self._refuse(key, f"names robot {message.robot!r}")
+            return
+        self._draw(kind, message)
+        self.handle_s.append(time.perf_counter() - started)
+
+    def token(self, key: str, alive: bool) -> None:
+        try:
+            participant, name = self.keys.parse_token(key)
+        except ValueError as exc:
+            log.warning("recorder: ignored liveliness token %s: %s", key, exc)
+            return
+        self.liveliness["joined" if alive else "left"] += 1
+        self._at(self.sim_time, self.tick)
+        self.logs.presence(participant, name, alive)
+        log.info("recorder: %s %s %s", participant, name, "joined" if alive else "left")
+
+    def queried_episode(self, payload: bytes) -> None:
+        """The episode, fetched by the recorder's query (not counted as received)."""
+        if self.info is not None:
+            return
+        try:
+            info = EpisodeInfo.decode(payload)
+        except WireError as exc:
+            log.warning("recorder: the episode query's reply does not decode: %s", exc)
+            return
+        self.info_from_query = True
+        self._episode(info)
+
+    # --- drawing -----------------------------------------------------------------------
+
+    def _at(self, sim_time: float, tick: int) -> None:
+        self.rec.set_time("sim_time", duration=sim_time)
+        self.rec.set_time("tick", sequence=tick)
+
+    def _draw(self, kind: Kind, m: Any) -> None:
+        if kind is Kind.EPISODE:
+            self._episode(m)
+            return
+        if kind is Kind.COMMAND:
+            period = self.info.control_period if self.info is not None else None
+            t = m.tick * period if period is not None else self.sim_time
+        else:
+            t = m.time
+        self._at(t, m.tick)
+        if m.tick >= self.tick:
+            self.sim_time, self.tick = max(self.sim_time, t), m.tick
+        if kind is Kind.WORLD_STATE:
+            self.plans.note_world(m)
+            self.robots.log(m)
+        elif kind is Kind.PLAN:
+            self.plans.log(m)
+        elif kind is Kind.STATUS:
+            self.robots.set_evading(m.robot, m.evading)
+            self.series.log_status(m)
+            self.logs.status(m)
+        elif kind is Kind.WORLD_EVENTS:
+            self.logs.event(m)
+        elif kind is Kind.SENSORS:
+            self.series.log_sensors(m)
+        # Commands are counted (and their ticks advance the timelines); nothing to draw.
+
+    def _episode(self, info: EpisodeInfo) -> None:
+        if self.info is not None and self.info == info:
+            return
+        self.info = info
+        self.robots.set_episode(info)
+        log_scene(self.rec, info, scene_extent(info, []))
+        for p in info.robots:
+            for e in info.robots:
+                if p.role == "pursuer" and e.role == "evader":
+                    self.series.style_pair(f"{p.name}-{e.name}")
+        log.info("recorder: episode %s (%s, %s), robots %s", info.scenario, info.fidelity, info.clock,
+                 ", ".join(r.name for r in info.robots))
+
+    def _refuse(self, key: str, reason: str) -> None:
+        count = self.malformed.get(key, 0) + 1
+        self.malformed[key] = count
+        if count <= REFUSALS_LOGGED_FIRST or count % REFUSALS_LOGGED_EVERY == 0:
+            log.warning("recorder: refused a payload on %s: %s (%d so far)", key, reason, count)
+            self._at(self.sim_time, self.tick)
+            self.logs.refused(key, reason[:200], count)
+
+    # --- the end -----------------------------------------------------------------------
+
+    def summary(self) -> dict[str, Any]:
+        ordered = sorted(self.handle_s)
+
+        def pct(q: float) -> float | None:
+            return round(1e6 * ordered[min(len(ordered) - 1, int(q * len(ordered)))], 1) if ordered else None
+
+        return {
+            "session": self.keys.session,
+            "received": dict(sorted(self.received.items())),
+            "malformed": dict(sorted(self.malformed.items())),
+            "messages": sum(self.received.values()),
+            "liveliness": dict(self.liveliness),
+            "episode": None if self.info is None else self.info.scenario,
+            "episode_from_query": self.info_from_query,
+            "plans_not_anchored": dict(self.plans.unanchored),
+            "handle_us": {"p50": pct(0.5), "p99": pct(0.99)},
+        }
+
+
+@dataclass(frozen=True)
+class RecorderOptions:
+    out: Path
+    session: str
+    config: Path | None = None
+    connect: tuple[str, ...] = ()
+    name: str = "recorder"
+    sensing: Sensing = field(default_factory=Sensing)
+    connect_retry_s: float = 10.0
+
+
+class Recorder:
+    """The process: one session, one recording, until ``stop`` is set."""
+
+    def __init__(self, options: RecorderOptions, stop: threading.Event) -> None:
+        self.options = options
+        self.stop = stop
+        self.keys = Keys(options.session)
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+
+    def run(self) -> dict[str, Any]:
+        o = self.options
+        o.out.parent.mkdir(parents=True, exist_ok=True)
+        rec = rr.RecordingStream(APP_ID, recording_id=f"{o.session}-{int(time.time())}")
+        rec.save(o.out, default_blueprint=blueprint())
+        rec.send_recording_name(f"pursuit session {o.session}")
+        book = SessionLog(rec, self.keys, o.sensing)
+        config = load_config(o.config, connect=o.connect)
+        session = open_session(config, o.connect_retry_s, self.stop)
+        try:
+            self._declare(session)
+            threading.Thread(target=self._fetch_episode, args=(session, book), daemon=True,
+                             name="episode-query").start()
+            log.info("recorder: recording session %s into %s", o.session, o.out)
+            while not self.stop.is_set():
+                try:
+                    item = self.inbox.get(timeout=0.1)
+                except queue.Empty:
+                    continue
+                self._handle(book, item)
+        finally:
+            session.close()  # no callback runs after this
+        self.inbox.put(_STOP)
+        while (item := self.inbox.get()) is not _STOP:  # what came before the close
+            self._handle(book, item)
+        summary = book.summary()
+        counts_path(o.out).write_text(json.dumps(summary, indent=2) + "\n")
+        book.logs.note("counts: " + json.dumps(summary))
+        rec.flush()
+        rec.disconnect()
+        return summary
+
+    def _declare(self, session: zenoh.Session) -> None:
+        inbox = self.inbox
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            put = sample.kind == zenoh.SampleKind.PUT
+            inbox.put(("sample", str(sample.key_expr), sample.payload.to_bytes() if put else None))
+
+        def on_token(sample: zenoh.Sample) -> None:
+            inbox.put(("token", str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
+
+        session.declare_subscriber(self.keys.everything(), on_sample)
+        session.liveliness().declare_subscriber(self.keys.every_token(), on_token, history=True)
+        # Held: a dropped token is undeclared.
+        self.token = session.liveliness().declare_token(self.keys.liveliness("recorder", self.options.name))
+
+    def _fetch_episode(self, session: zenoh.Session, book: SessionLog) -> None:
+        """For a recorder that starts after the episode did: ask the world's queryable
+        until the episode is known (published or answered)."""
+        while not self.stop.is_set() and book.info is None:
+            try:
+                for reply in session.get(self.keys.episode(), timeout=EPISODE_QUERY_TIMEOUT_S):
+                    if reply.ok is not None:
+                        self.inbox.put(("episode", reply.ok.payload.to_bytes()))
+                        return
+            except zenoh.ZError:  # the session is closing
+                return
+            self.stop.wait(EPISODE_RETRY_S)
+
+    @staticmethod
+    def _handle(book: SessionLog, item: tuple) -> None:
+        what = item[0]
+        try:
+            if what == "sample":
+                book.sample(item[1], item[2])
+            elif what == "token":
+                book.token(item[1], item[2])
+            else:
+                book.queried_episode(item[1])
+        except Exception:  # noqa: BLE001 - one bad drawing must not end a recording
+            log.exception("recorder: could not log %s on %s", what, item[1] if len(item) > 1 else "")
+
+
+def run_recorder(options: RecorderOptions, stop: threading.Event | None = None) -> dict[str, Any]:
+    stop = stop or threading.Event()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        def handler(signum: int, _frame: object) -> None:
+            log.info("recorder: %s, closing the recording", signal.Signals(signum).name)
+            stop.set()
+
+        previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return Recorder(options, stop).run()
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)

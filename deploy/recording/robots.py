@@ -1,0 +1,217 @@
+"""Ground truth per tick (WorldState): the robots' links, CoM trails, placed footsteps,
+the line of sight, the evader's safety area, each robot's field of view and closest
+obstacle, and the pursuer–evader distances.
+
+Sight, field of view and closest obstacle are what the world's oracle answers (noise
+free), recomputed here from the ground truth with the same code (`world_sim.oracle`):
+query replies travel only between an agent and the world, so no subscriber sees them.
+The field of view and obstacle range are not on the wire; they come from the scenario
+when the recorder is given one, else from the scenario defaults (full turn, 2 m).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import rerun as rr
+
+from deploy.recording.geometry import SOLE_HALF, LinkShapes, circle, nao_link_shapes, quat_rotate, sole_boxes, \
+    wedge, wxyz_to_xyzw, yaw_of
+from deploy.recording.style import Styles, rgba
+from messages.world import EpisodeInfo, RobotState, WorldState
+from world_sim.oracle import Pose, SensingOracle
+from world_sim.scene import Obstacle as SceneObstacle
+
+COM_TRAIL = 400  # samples of the CoM trail (4 s at 100 Hz)
+PLACED_KEPT = 60  # placed footsteps drawn per robot
+STILL_M = 1e-3  # a sole that moved less than this in a tick stands
+NEW_STEP_M = 0.02  # a standing sole this far from its last placement is a new footstep
+NEW_STEP_RAD = 0.05
+ROLE_COLORS = {"pursuer": (220, 60, 50), "evader": (50, 110, 220)}
+OTHER_COLOR = (120, 120, 120)
+OVERLAY_EVERY = 5  # ticks between redraws of trail, field of view, closest obstacle, safety area, sight
+TORSO_HALF = (0.045, 0.06, 0.09)
+TORSO_OFFSET = (-0.008, 0.0, 0.03)
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """What the recorder assumes of each robot's sensors (not on the wire)."""
+
+    field_of_view: dict[str, float] = field(default_factory=dict)  # by robot; absent: default
+    default_field_of_view: float = 2 * math.pi
+    max_range: float = 2.0
+    safety_radius: float = 1.0  # m, the evader's safety area (robot_agent's default)
+
+    def of(self, robot: str) -> float:
+        return self.field_of_view.get(robot, self.default_field_of_view)
+
+
+@dataclass
+class _Robot:
+    role: str
+    color: tuple[int, int, int]
+    trail: deque = field(default_factory=lambda: deque(maxlen=COM_TRAIL))
+    last_soles: list[np.ndarray | None] = field(default_factory=lambda: [None, None])
+    last_placed: list[np.ndarray | None] = field(default_factory=lambda: [None, None])
+    placed: deque = field(default_factory=lambda: deque(maxlen=PLACED_KEPT))
+    evading: bool = False
+
+
+class RobotsView:
+    """Draws every WorldState; keeps the little history the drawings need."""
+
+    def __init__(self, rec: rr.RecordingStream, sensing: Sensing, overlay_every: int = OVERLAY_EVERY) -> None:
+        self.rec = rec
+        self.sensing = sensing
+        self.info: EpisodeInfo | None = None
+        self.shapes: tuple[LinkShapes, ...] = ()
+        self.oracle = SensingOracle(())
+        self.robots: dict[str, _Robot] = {}
+        self.styles = Styles(rec)
+        self.overlay_every = max(1, overlay_every)
+
+    def set_episode(self, info: EpisodeInfo) -> None:
+        self.info = info
+        self.shapes = nao_link_shapes(tuple(info.link_names)) if info.link_names else ()
+        obstacles = []
+        for o in info.obstacles:
+            x, y, yaw = (float(v) for v in o.pose)
+            hx, hy, hz = (float(v) for v in o.half_extents)
+            if o.kind == "cylinder":
+                obstacles.append(SceneObstacle("cylinder", x, y, yaw, radius=hx, height=max(2 * hz, 1e-3)))
+            else:
+                obstacles.append(SceneObstacle("box", x, y, yaw, half_x=hx, half_y=hy, height=max(2 * hz, 1e-3)))
+        self.oracle = SensingOracle(obstacles)
+        for entry in info.robots:
+            robot = self._robot(entry.name)
+            robot.role, robot.color = entry.role, ROLE_COLORS.get(entry.role, OTHER_COLOR)
+
+    def set_evading(self, robot: str, evading: bool) -> None:
+        self._robot(robot).evading = evading
+
+    def _robot(self, name: str) -> _Robot:
+        if name not in self.robots:
+            self.robots[name] = _Robot(role="unknown", color=OTHER_COLOR)
+        return self.robots[name]
+
+    def log(self, state: WorldState) -> None:
+        overlays = state.tick % self.overlay_every == 0
+        poses: dict[str, Pose] = {}
+        for robot_state in state.robots:
+            pose = Pose(float(robot_state.base_pose[0]), float(robot_state.base_pose[1]),
+                        yaw_of(robot_state.base_pose[3:]))
+            poses[robot_state.name] = pose
+            self._log_robot(robot_state, pose, overlays)
+        self._log_pairs(poses, {r.name: float(r.base_pose[2]) for r in state.robots}, overlays)
+
+    def _log_robot(self, s: RobotState, pose: Pose, overlays: bool) -> None:
+        rec, robot, styles = self.rec, self._robot(s.name), self.styles
+        base = f"world/robots/{s.name}"
+        color = rgba(robot.color)
+        if s.link_poses is not None and self.shapes and self.info is not None \
+                and len(s.link_poses) == len(self.info.link_names):
+            for shape in self.shapes:
+                centers, quats = shape.place(s.link_poses)
+                xyzw = wxyz_to_xyzw(quats)
+                path = f"{base}/links/{shape.kind}{'es' if shape.kind == 'box' else 's'}"
+                if shape.kind == "box":
+                    styles.once(path, rr.Boxes3D.from_fields(half_sizes=shape.sizes, colors=[color], fill_mode="solid"))
+                    rec.log(path, rr.Boxes3D.from_fields(centers=centers, quaternions=xyzw))
+                elif shape.kind == "sphere":
+                    styles.once(path, rr.Ellipsoids3D.from_fields(half_sizes=np.repeat(shape.sizes[:, :1], 3, axis=1),
+                                                                  colors=[color], fill_mode="solid"))
+                    rec.log(path, rr.Ellipsoids3D.from_fields(centers=centers, quaternions=xyzw))
+                elif shape.kind == "cylinder":
+                    styles.once(path, rr.Cylinders3D.from_fields(lengths=2 * shape.sizes[:, 1], radii=shape.sizes[:, 0],
+                                                                 colors=[color], fill_mode="solid"))
+                    rec.log(path, rr.Cylinders3D.from_fields(centers=centers, quaternions=xyzw))
+                else:  # capsule: Rerun's starts at one cap's centre and extends along +z
+                    half = shape.sizes[:, 1]
+                    axis = quat_rotate(quats, np.array([0.0, 0.0, 1.0]))
+                    styles.once(path, rr.Capsules3D.from_fields(lengths=2 * half, radii=shape.sizes[:, 0],
+                                                                colors=[color], fill_mode="solid"))
+                    rec.log(path, rr.Capsules3D.from_fields(translations=centers - axis * half[:, None],
+                                                            quaternions=xyzw))
+        else:  # no links on the wire: the torso as a box at the base pose
+            q = s.base_pose[3:][None, :]
+            center = s.base_pose[:3] + quat_rotate(q, np.array(TORSO_OFFSET))[0]
+            styles.once(f"{base}/base", rr.Boxes3D.from_fields(half_sizes=[TORSO_HALF], colors=[color],
+                                                               fill_mode="solid", labels=[s.name]))
+            rec.log(f"{base}/base", rr.Boxes3D.from_fields(centers=[center], quaternions=wxyz_to_xyzw(q)))
+        com = np.asarray(s.com, dtype=float)
+        robot.trail.append(com)
+        styles.once(f"{base}/com", rr.Points3D.from_fields(radii=[0.012], colors=[color]))
+        rec.log(f"{base}/com", rr.Points3D.from_fields(positions=[com]))
+        self._log_soles(s, robot, base)
+        if not overlays:
+            return
+        if len(robot.trail) > 1:
+            styles.once(f"{base}/com_trail", rr.LineStrips3D.from_fields(radii=[0.003], colors=[color]))
+            rec.log(f"{base}/com_trail", rr.LineStrips3D.from_fields(strips=[np.array(robot.trail)]))
+        fov = self.sensing.of(s.name)
+        styles.once(f"{base}/field_of_view", rr.LineStrips3D.from_fields(radii=[0.002], colors=[rgba(robot.color, 120)]))
+        rec.log(f"{base}/field_of_view", rr.LineStrips3D.from_fields(
+            strips=[wedge(pose.x, pose.y, pose.yaw, fov, self.sensing.max_range)]))
+        sighting = self.oracle.closest_obstacle(pose, fov, self.sensing.max_range)
+        styles.once(f"{base}/closest_obstacle", rr.Points3D.from_fields(radii=[0.025], colors=[rgba((240, 160, 20))]))
+        if sighting.found:
+            angle = pose.yaw + sighting.bearing
+            point = [pose.x + sighting.range * math.cos(angle), pose.y + sighting.range * math.sin(angle), 0.01]
+            rec.log(f"{base}/closest_obstacle", rr.Points3D.from_fields(positions=[point],
+                                                                        labels=[f"{sighting.range:.2f} m"]))
+        else:
+            rec.log(f"{base}/closest_obstacle", rr.Points3D.from_fields(positions=np.zeros((0, 3)), labels=[]))
+        if robot.role == "evader":
+            ring = (250, 140, 0) if robot.evading else (150, 150, 150)
+            styles.once(f"{base}/safety_area", rr.LineStrips3D.from_fields(radii=[0.004]))
+            rec.log(f"{base}/safety_area", rr.LineStrips3D.from_fields(
+                strips=[circle(pose.x, pose.y, self.sensing.safety_radius)], colors=[rgba(ring)]))
+
+    def _log_soles(self, s: RobotState, robot: _Robot, base: str) -> None:
+        """Placed footsteps: a sole that stands (moved < 1 mm since the last tick) away
+        from where that foot last stood is a new footstep."""
+        new = False
+        for side, sole in enumerate((s.left_sole, s.right_sole)):
+            sole = np.asarray(sole, dtype=float)
+            last = robot.last_soles[side]
+            robot.last_soles[side] = sole
+            if last is None or np.hypot(*(sole[:2] - last[:2])) >= STILL_M:
+                continue
+            placed = robot.last_placed[side]
+            sole = np.array([*sole, side])
+            if placed is None or np.hypot(*(sole[:2] - placed[:2])) > NEW_STEP_M \
+                    or abs(math.remainder(sole[2] - placed[2], 2 * math.pi)) > NEW_STEP_RAD:
+                robot.last_placed[side] = sole
+                robot.placed.append(sole)
+                new = True
+        if new:
+            placed = np.array(robot.placed)
+            centers, quats = sole_boxes(placed[:, :3], np.where(placed[:, 3] == 0, 1.0, -1.0))
+            self.styles.once(f"{base}/footsteps_placed", rr.Boxes3D.from_fields(
+                half_sizes=[SOLE_HALF], colors=[rgba(robot.color)], radii=[0.002]))
+            self.rec.log(f"{base}/footsteps_placed", rr.Boxes3D.from_fields(centers=centers, quaternions=quats))
+
+    def _log_pairs(self, poses: dict[str, Pose], heights: dict[str, float], overlays: bool) -> None:
+        for p_name, p_pose in poses.items():
+            for e_name, e_pose in poses.items():
+                if self._robot(p_name).role != "pursuer" or self._robot(e_name).role != "evader":
+                    continue
+                pair = f"{p_name}-{e_name}"
+                distance = math.hypot(p_pose.x - e_pose.x, p_pose.y - e_pose.y)
+                self.rec.log(f"plots/distance/{pair}", rr.Scalars([distance]))
+                if not overlays:
+                    continue
+                pursuer_sees = self.oracle.line_of_sight(p_pose, e_pose, self.sensing.of(p_name), False).visible
+                evader_sees = self.oracle.line_of_sight(e_pose, p_pose, self.sensing.of(e_name), True).visible
+                color = (40, 180, 60) if pursuer_sees and evader_sees else \
+                    (230, 190, 30) if pursuer_sees or evader_sees else (200, 40, 40)
+                label = ("both see" if pursuer_sees and evader_sees else f"{p_name} sees" if pursuer_sees
+                         else f"{e_name} sees" if evader_sees else "no sight")
+                self.styles.once(f"world/sight/{pair}", rr.LineStrips3D.from_fields(radii=[0.004]))
+                self.rec.log(f"world/sight/{pair}", rr.LineStrips3D.from_fields(
+                    strips=[[[p_pose.x, p_pose.y, heights.get(p_name, 0.3)], [e_pose.x, e_pose.y, heights.get(e_name, 0.3)]]],
+                    colors=[rgba(color)], labels=[f"{distance:.2f} m, {label}"]))

@@ -1,0 +1,326 @@
+"""The recorder for real: a `pursuit router` and a `pursuit record` subprocess, and this
+test publishing a realistic session (every message type, two robots, at the real rate)
+through a Zenoh client; then SIGTERM, `rerun rrd verify`, and the file read back."""
+
+import collections
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+from rerun.chunk import RrdReader
+
+from deploy.commands.replay import run as replay_run
+from deploy.cli import UsageError
+from deploy.recording import synthetic
+from deploy.recording.geometry import Planar
+from deploy.recording.recorder import SessionLog, counts_path
+from messages.keys import Keys
+from messages.telemetry import Plan
+from messages.world import EpisodeInfo, RobotState, WorldState
+
+import rerun as rr
+
+REPO = Path(__file__).resolve().parents[2]
+RERUN = Path(sys.executable).with_name("rerun")
+MSGPACK = zenoh.Encoding("application/msgpack")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "deploy.cli", *args], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def stop(process: subprocess.Popen | None, timeout: float = 15.0) -> tuple[int, str, str]:
+    if process is None:
+        return 0, "", ""
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+    try:
+        out, err = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        out, err = process.communicate()
+        pytest.fail(f"{process.args[3]} did not exit on SIGTERM within {timeout} s; stderr:\n{err[-3000:]}")
+    return process.returncode, out, err
+
+
+@pytest.fixture
+def router():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    process = start("router", "--listen", endpoint)
+    try:
+        yield endpoint
+    finally:
+        stop(process)
+
+
+def client(endpoint: str) -> zenoh.Session:
+    config = zenoh.Config.from_file(str(REPO / "deploy" / "zenoh" / "local-client.json5"))
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    for _ in range(75):  # the router may still be starting
+        try:
+            return zenoh.open(config)
+        except zenoh.ZError:
+            time.sleep(0.2)
+    return zenoh.open(config)
+
+
+def wait_for_recorder(session: zenoh.Session, keys: Keys, timeout: float = 20.0) -> None:
+    """Until the recorder's liveliness token is seen: it is declared after its subscribers."""
+    give_up = time.monotonic() + timeout
+    while time.monotonic() < give_up:
+        if list(session.liveliness().get(keys.liveliness("recorder", "recorder"), timeout=0.5)):
+            time.sleep(0.3)  # let the subscription's declaration settle at the router
+            return
+        time.sleep(0.1)
+    pytest.fail("the recorder did not come up")
+
+
+class Publisher:
+    def __init__(self, session: zenoh.Session) -> None:
+        self.session = session
+        self.publishers: dict[str, zenoh.Publisher] = {}
+        self.counts: collections.Counter = collections.Counter()
+
+    def put(self, key: str, payload: bytes) -> None:
+        if key not in self.publishers:
+            self.publishers[key] = self.session.declare_publisher(
+                key, encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK,
+                reliability=zenoh.Reliability.RELIABLE)
+        self.publishers[key].put(payload)
+        self.counts[key] += 1
+
+
+def temporal_rows(path: Path) -> dict[str, int]:
+    rows: collections.Counter = collections.Counter()
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        if not chunk.is_static:
+            rows[chunk.entity_path] += chunk.num_rows
+    return rows
+
+
+def static_entities(path: Path) -> set[str]:
+    return {c.entity_path for c in RrdReader(str(path)).stream().to_chunks() if c.is_static}
+
+
+def text_logs(path: Path, entity: str) -> list[str]:
+    texts = []
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        if chunk.entity_path == entity and not chunk.is_static:
+            batch = chunk.to_record_batch()
+            column = next(n for n in batch.schema.names if n.endswith(":text"))
+            texts += [v[0] if isinstance(v, list) else v for v in batch.column(column).to_pylist()]
+    return texts
+
+
+def verify(path: Path) -> None:
+    result = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+TICKS = 40
+
+
+def test_every_published_message_is_recorded_and_the_file_verifies(tmp_path, router):
+    keys = Keys("rectest")
+    out = tmp_path / "run.rrd"
+    session = client(router)
+    recorder = None
+    try:
+        tokens = [session.liveliness().declare_token(keys.liveliness("agent", r)) for r in ("red", "blue")]
+        recorder = start("record", "--out", str(out), "--session", "rectest", "--connect", router)
+        wait_for_recorder(session, keys)
+        world_token = session.liveliness().declare_token(keys.liveliness("world", "world"))
+        pub = Publisher(session)
+        messages = list(synthetic.messages("rectest", TICKS))[:-1]  # no end event: stopped mid-run
+        for i, (key, payload) in enumerate(messages):
+            pub.put(key, payload)
+            if i == 50:  # garbage among the real traffic
+                pub.put(keys.plan("red"), b"\xc1 not msgpack")
+                pub.put(keys.status("blue"), messages[3][1])  # a world state on a status key
+                pub.put(f"{keys.prefix}/bogus/red", b"x")  # outside the key layout
+        plan_payload = next(p for k, p in messages if k == keys.plan("red"))
+        pub.put(keys.plan("blue"), plan_payload)  # names red on blue's key
+        time.sleep(1.0)  # in flight → in the recorder's queue
+        world_token.undeclare()
+        time.sleep(0.3)
+        code, out_text, err = stop(recorder)
+        recorder = None
+    finally:
+        session.close()
+        if recorder is not None:
+            stop(recorder)
+    assert code == 0, err[-3000:]
+    summary = json.loads(out_text.strip().splitlines()[-1])
+    counts = json.loads(counts_path(out).read_text())
+    assert counts == summary
+
+    # Lossless: every key's count is what was published.
+    assert counts["received"] == dict(pub.counts)
+    assert counts["malformed"] == {keys.plan("red"): 1, keys.status("blue"): 1, f"{keys.prefix}/bogus/red": 1,
+                                   keys.plan("blue"): 1}
+    assert counts["episode"] == "synthetic" and not counts["episode_from_query"]
+    assert counts["liveliness"]["joined"] >= 4 and counts["liveliness"]["left"] >= 1  # 2 agents, world, recorder
+
+    verify(out)
+    rows = temporal_rows(out)
+    n_state = pub.counts[keys.world_state()]
+    for robot in ("red", "blue"):
+        good_plans = pub.counts[keys.plan(robot)] - 1
+        good_status = pub.counts[keys.status(robot)] - (1 if robot == "blue" else 0)
+        for entity in ("links/boxes", "links/capsules", "links/cylinders", "links/spheres", "com"):
+            assert rows[f"/world/robots/{robot}/{entity}"] == n_state, entity
+        for entity in ("footsteps", "support_foot", "zmp_planned", "com_predicted", "com_estimate", "zmp_measured"):
+            assert rows[f"/world/robots/{robot}/plan/{entity}"] == good_plans, entity
+        assert rows[f"/world/robots/{robot}/plan"] == 1  # one anchor of the odometry frame
+        for entity in (f"commands/{robot}", f"timing/{robot}", f"late/{robot}", f"heading/{robot}/error"):
+            assert rows[f"/plots/{entity}"] == good_status, entity
+        assert rows[f"/plots/feet/{robot}"] == pub.counts[keys.sensors(robot)]
+        assert rows[f"/plots/heading/{robot}/next_step_turn"] == good_plans
+        overlays = math.ceil(n_state / 5)  # redrawn every 5th tick
+        for entity in ("field_of_view", "closest_obstacle", "com_trail"):
+            assert rows[f"/world/robots/{robot}/{entity}"] in (overlays, overlays - 1), entity
+        assert rows[f"/world/robots/{robot}/footsteps_placed"] >= 1
+    assert rows["/world/robots/blue/safety_area"] == math.ceil(n_state / 5)
+    assert "/world/robots/red/safety_area" not in rows  # a pursuer has none
+    assert rows["/plots/distance/red-blue"] == n_state
+    assert rows["/world/sight/red-blue"] == math.ceil(n_state / 5)
+    assert rows["/log/events"] == pub.counts[keys.world_events()]
+    assert {"/world/floor", "/world/obstacles/0", "/world/obstacles/1", "/episode"} <= static_entities(out)
+
+    liveliness = text_logs(out, "/log/liveliness")
+    assert "agent red joined" in liveliness and "world world left" in liveliness
+    assert any("QP fallback" in line for line in text_logs(out, "/log/agents"))
+    assert any("evasion started" in line for line in text_logs(out, "/log/agents"))
+    refused = text_logs(out, "/log/recorder")
+    assert sum("refused" in line for line in refused) == 4 and "counts:" in refused[-1]
+
+
+def test_sigterm_mid_stream_leaves_a_verifying_file_and_a_late_recorder_asks_for_the_episode(tmp_path, router):
+    keys = Keys("midtest")
+    out = tmp_path / "mid.rrd"
+    session = client(router)
+    recorder = None
+    done = threading.Event()
+    try:
+        messages = list(synthetic.messages("midtest", 600))
+        info_payload = messages[0][1]
+        # The episode was published before the recorder started: it must ask the queryable.
+        session.declare_queryable(keys.episode(), lambda q: q.reply(keys.episode(), info_payload, encoding=MSGPACK))
+        recorder = start("record", "--out", str(out), "--session", "midtest", "--connect", router)
+        wait_for_recorder(session, keys)
+        pub = Publisher(session)
+
+        def stream() -> None:  # the full rate of two robots, paced at 100 Hz
+            tick_start = time.monotonic()
+            for key, payload in messages[1:]:
+                if done.is_set():
+                    return
+                pub.put(key, payload)
+                if key == keys.status("blue"):
+                    tick_start += synthetic.PERIOD
+                    time.sleep(max(0.0, tick_start - time.monotonic()))
+
+        streamer = threading.Thread(target=stream)
+        streamer.start()
+        time.sleep(1.5)
+        code, out_text, err = stop(recorder)  # mid-stream
+        recorder = None
+        done.set()
+        streamer.join()
+    finally:
+        done.set()
+        session.close()
+        if recorder is not None:
+            stop(recorder)
+    assert code == 0, err[-3000:]
+    verify(out)
+    counts = json.loads(counts_path(out).read_text())
+    assert counts["episode_from_query"] and counts["episode"] == "synthetic"
+    assert not counts["malformed"]
+    received = counts["received"]
+    state_key = keys.world_state()
+    assert 20 <= received[state_key] <= pub.counts[state_key]
+    assert all(received[key] <= pub.counts[key] for key in received)
+    rows = temporal_rows(out)
+    # What the recorder counted is what it logged.
+    assert rows["/world/robots/red/links/boxes"] == received[state_key]
+    assert rows["/plots/distance/red-blue"] == received[state_key]
+    assert rows["/world/robots/blue/plan/footsteps"] == received[keys.plan("blue")]
+    assert rows["/plots/commands/red"] == received[keys.status("red")]
+    assert {"/world/floor", "/world/obstacles/0"} <= static_entities(out)
+
+
+# --- without a network --------------------------------------------------------------------
+
+
+def _book(tmp_path: Path) -> tuple[SessionLog, rr.RecordingStream]:
+    rec = rr.RecordingStream("recorder-test")
+    rec.save(tmp_path / "unit.rrd")
+    return SessionLog(rec, Keys("unit")), rec
+
+
+def test_a_plan_is_anchored_where_the_world_has_its_support_sole(tmp_path):
+    book, rec = _book(tmp_path)
+    keys = Keys("unit")
+    messages = list(synthetic.messages("unit", 3))
+    info = EpisodeInfo.decode(messages[0][1])
+    state = WorldState.decode(next(p for k, p in messages if k == keys.world_state()))
+    plan = Plan.decode(next(p for k, p in messages if k == keys.plan("red")))
+    book.sample(keys.episode(), info.encode())
+    book.sample(keys.world_state(), state.encode())
+    book.sample(keys.plan("red"), plan.encode())
+    red: RobotState = next(r for r in state.robots if r.name == "red")
+    world_support = red.left_sole if plan.support_side == "left" else red.right_sole
+    mapped = book.plans.anchors["red"].transform.compose(Planar.of(plan.support_foot))
+    np.testing.assert_allclose([mapped.x, mapped.y, math.remainder(mapped.theta - world_support[2], 2 * math.pi)],
+                               [world_support[0], world_support[1], 0.0], atol=1e-12)
+    # A plan that names another robot than its key is refused.
+    book.sample(keys.plan("green"), plan.encode())
+    assert book.malformed == {keys.plan("green"): 1}
+    rec.flush()
+    rec.disconnect()
+
+
+def test_malformed_payloads_are_counted_never_fatal(tmp_path):
+    book, rec = _book(tmp_path)
+    keys = Keys("unit")
+    for key, payload in [(keys.plan("red"), b""), (keys.status("red"), None), (keys.world_state(), b"\x93\x01\x02"),
+                         ("pursuit/@v1/other/plan/red", b"x"), (keys.episode(), b"\xff" * 300_000)]:
+        book.sample(key, payload)
+    assert sum(book.malformed.values()) == 5 and sum(book.received.values()) == 5
+    rec.flush()
+    rec.disconnect()
+
+
+def test_replay_without_a_display_says_what_to_run(tmp_path, monkeypatch):
+    recording = tmp_path / "x.rrd"
+    recording.write_bytes(b"")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+
+    class Args:
+        file = recording
+
+    with pytest.raises(UsageError, match=r"no display.*rerun x\.rrd"):
+        replay_run(Args())
+    with pytest.raises(UsageError, match="no recording"):
+        Args.file = tmp_path / "absent.rrd"
+        replay_run(Args())
+    assert counts_path(Path("a/run.rrd")) == Path("a/run.counts.json")
