@@ -43,7 +43,69 @@ def bench_gait(ticks: int) -> dict:
     }
 
 
-BENCHMARKS = {"gait": bench_gait}
+def bench_record(ticks: int) -> dict:
+    """The recorder's cost per message at the full rate of two robots: every tick one world
+    state (with link poses) and per robot one proprioception, command, plan and status,
+    decoded and logged into a .rrd file exactly as `pursuit record` does (without Zenoh,
+    whose share is a queue put per sample)."""
+    import tempfile
+    from collections import defaultdict
+    from pathlib import Path
+
+    import rerun as rr
+
+    from deploy.recording import synthetic
+    from deploy.recording.recorder import APP_ID, SessionLog
+    from deploy.recording.scene import blueprint
+    from messages.keys import Keys
+
+    warmup = 20
+    messages = list(synthetic.messages("bench", ticks + warmup))
+    keys = Keys("bench")
+    by_kind: dict[str, list[float]] = defaultdict(list)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "bench.rrd"
+        rec = rr.RecordingStream(APP_ID)
+        rec.save(out, default_blueprint=blueprint())
+        book = SessionLog(rec, keys)
+        per_message = []
+        states = [i for i, (key, _) in enumerate(messages) if key == keys.world_state()]
+        first_timed = states[warmup]  # after the episode, the styles and the first ticks
+        start = None
+        for i, (key, payload) in enumerate(messages):
+            if i == first_timed:
+                start = time.perf_counter()
+            t0 = time.perf_counter()
+            book.sample(key, payload)
+            dt = time.perf_counter() - t0
+            if start is not None:
+                per_message.append(dt)
+                by_kind[keys.parse(key).kind.value].append(dt)
+        wall = time.perf_counter() - start
+        t0 = time.perf_counter()
+        rec.flush()
+        rec.disconnect()
+        flush_s = time.perf_counter() - t0
+        size = out.stat().st_size
+    n = len(per_message)
+    us = lambda values: {k: round(v * 1e6, 1) for k, v in percentiles(values).items()}  # noqa: E731
+    return {
+        "benchmark": "record",
+        "ticks": ticks,
+        "scenario": "2 robots (26 links each) at 100 Hz: per tick 1 world state + 2 x (sensors, command, plan, status)",
+        "messages": n,
+        "messages_per_s": round(n / wall, 1),
+        "ticks_per_s": round(n / wall / 9, 1),
+        "realtime_factor": round(n / wall / 9 * synthetic.PERIOD, 2),
+        "per_message_us": us(per_message),
+        "per_kind_us": {kind: us(values) for kind, values in sorted(by_kind.items())},
+        "final_flush_s": round(flush_s, 3),
+        "rrd_bytes_per_tick": round(size / (ticks + warmup)),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "processor": platform.machine()},
+    }
+
+
+BENCHMARKS = {"gait": bench_gait, "record": bench_record}
 
 
 def run(args: argparse.Namespace) -> int:

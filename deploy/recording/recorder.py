@@ -6,7 +6,7 @@
 The callbacks only copy the payload into the FIFO, so Zenoh never waits on us and no
 sample is dropped here (in lockstep the world waits for the agents anyway); Rerun's time
 is per thread, so one thread sets the time and logs. Every payload is counted under its
-key as it arrives; one that does not decode, is of the wrong type for its key, or names
+key as it arrives (``received``) and again once logged (``logged``); one that does not decode, is of the wrong type for its key, or names
 another robot than its key is counted as malformed, logged, and skipped. On SIGINT or
 SIGTERM the loop stops, the session is closed, what is queued is still logged, the counts
 are written (``FILE.counts.json`` next to the recording, and as a text log entry), and
@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import queue
 import signal
 import threading
@@ -57,6 +56,9 @@ REFUSALS_LOGGED_FIRST = 5
 REFUSALS_LOGGED_EVERY = 100
 EPISODE_QUERY_TIMEOUT_S = 1.0
 EPISODE_RETRY_S = 1.0
+# After a stop, what is queued is still logged for at most this long (a launcher waits
+# 5 s before SIGKILL); the rest is counted as received but not logged.
+DRAIN_S = 3.0
 _STOP = object()
 
 
@@ -231,6 +233,9 @@ class Recorder:
         self.stop = stop
         self.keys = Keys(options.session)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._arrived: dict[str, int] = {}
+        self._arrived_lock = threading.Lock()
+        self.token = None
 
     def run(self) -> dict[str, Any]:
         o = self.options
@@ -255,9 +260,20 @@ class Recorder:
         finally:
             session.close()  # no callback runs after this
         self.inbox.put(_STOP)
+        give_up = time.monotonic() + DRAIN_S
+        unlogged = 0
         while (item := self.inbox.get()) is not _STOP:  # what came before the close
-            self._handle(book, item)
+            if time.monotonic() < give_up:
+                self._handle(book, item)
+            else:
+                unlogged += 1
+        with self._arrived_lock:
+            arrived = dict(sorted(self._arrived.items()))
         summary = book.summary()
+        summary["logged"] = summary.pop("received")
+        summary = {"session": summary.pop("session"), "received": arrived, **summary, "unlogged": unlogged}
+        if unlogged:
+            log.warning("recorder: %d queued message(s) not logged: no time left after the stop", unlogged)
         counts_path(o.out).write_text(json.dumps(summary, indent=2) + "\n")
         book.logs.note("counts: " + json.dumps(summary))
         rec.flush()
@@ -265,11 +281,14 @@ class Recorder:
         return summary
 
     def _declare(self, session: zenoh.Session) -> None:
-        inbox = self.inbox
+        inbox, arrived, lock = self.inbox, self._arrived, self._arrived_lock
 
         def on_sample(sample: zenoh.Sample) -> None:
             put = sample.kind == zenoh.SampleKind.PUT
-            inbox.put(("sample", str(sample.key_expr), sample.payload.to_bytes() if put else None))
+            key = str(sample.key_expr)
+            with lock:
+                arrived[key] = arrived.get(key, 0) + 1
+            inbox.put(("sample", key, sample.payload.to_bytes() if put else None))
 
         def on_token(sample: zenoh.Sample) -> None:
             inbox.put(("token", str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))

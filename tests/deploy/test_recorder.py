@@ -172,7 +172,7 @@ def test_every_published_message_is_recorded_and_the_file_verifies(tmp_path, rou
     assert counts == summary
 
     # Lossless: every key's count is what was published.
-    assert counts["received"] == dict(pub.counts)
+    assert counts["received"] == dict(pub.counts) == counts["logged"] and counts["unlogged"] == 0
     assert counts["malformed"] == {keys.plan("red"): 1, keys.status("blue"): 1, f"{keys.prefix}/bogus/red": 1,
                                    keys.plan("blue"): 1}
     assert counts["episode"] == "synthetic" and not counts["episode_from_query"]
@@ -254,7 +254,8 @@ def test_sigterm_mid_stream_leaves_a_verifying_file_and_a_late_recorder_asks_for
     counts = json.loads(counts_path(out).read_text())
     assert counts["episode_from_query"] and counts["episode"] == "synthetic"
     assert not counts["malformed"]
-    received = counts["received"]
+    assert counts["received"] == counts["logged"] and counts["unlogged"] == 0
+    received = counts["logged"]
     state_key = keys.world_state()
     assert 20 <= received[state_key] <= pub.counts[state_key]
     assert all(received[key] <= pub.counts[key] for key in received)
