@@ -16,6 +16,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "deploy.commands.bench",
     "deploy.commands.router",
     "deploy.commands.world",
+    "deploy.commands.agent",
+    "deploy.commands.run",
     "deploy.commands.record",
     "deploy.commands.replay",
 )

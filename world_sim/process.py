@@ -217,7 +217,8 @@ class World:
         self._publishers["episode"] = s.declare_publisher(k.episode(), **sure)
         s.declare_queryable(k.episode(), self._on_episode_query)
         s.liveliness().declare_subscriber(k.every_token(), self._on_token, history=True)
-        s.liveliness().declare_token(k.liveliness("world", self.options.name))
+        # Held: a token is undeclared when its object goes, and agents leave when it does.
+        self._token = s.liveliness().declare_token(k.liveliness("world", self.options.name))
 
     def _command_handler(self, robot: str):
         key = self.keys.command(robot)

@@ -1,0 +1,93 @@
+"""`pursuit agent`: one robot's agent process (see `robot_agent.process`).
+
+    pursuit agent --name red --role pursuer --session run-1 --fidelity unicycle
+    pursuit agent --name blue --role evader --session run-1 --fidelity lip --connect tcp/10.0.0.5:7447 \\
+                  --params my-controller.toml
+
+Prints the agent's summary as one JSON line on stdout when it ends (the world went away,
+SIGINT or SIGTERM); logs go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import threading
+from pathlib import Path
+
+from deploy.cli import UsageError
+from messages.names import name_problem
+from robot_agent import process as agent_process
+from robot_agent.params import ControllerParams, ParamsError
+from robot_agent.process import AgentOptions, run_agent
+from world_sim.zenoh_session import SessionConfigError, load_config, open_session
+
+DEFAULT_CLIENT_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "local-client.json5"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "agent", help="run one robot's agent: its own sensing, velocity laws, gait",
+        description="One robot's controller as its own process: reads only its own body's sensors and "
+                    "its own sensing queries, commands its body, publishes its plan and status.")
+    parser.add_argument("--name", required=True, metavar="ROBOT", help="the robot, as the scenario names it")
+    parser.add_argument("--role", required=True, choices=("pursuer", "evader"))
+    parser.add_argument("--session", required=True, metavar="NAME", help="the session name in every key")
+    parser.add_argument("--config", type=Path, default=DEFAULT_CLIENT_CONFIG, metavar="FILE",
+                        help="zenoh JSON5 config (default: deploy/zenoh/local-client.json5)")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                        help="replace the config's connect endpoints (repeatable)")
+    parser.add_argument("--fidelity", required=True, choices=("unicycle", "lip", "mujoco"),
+                        help="what body the world simulates: the agent runs the layers that body needs")
+    parser.add_argument("--params", type=Path, default=None, metavar="FILE",
+                        help="controller parameters (TOML, tables as robot_agent.params) over the defaults")
+    parser.add_argument("--sensor-rate", type=float, default=50.0, metavar="HZ",
+                        help="exteroception (line of sight, closest obstacle) rate; 0: every tick (default 50)")
+    parser.add_argument("--control-period", type=float, default=0.01, metavar="S",
+                        help="the world's control period, to turn --sensor-rate into ticks (default 0.01)")
+    parser.add_argument("--status-every", type=int, default=1, metavar="N", help="publish status every N ticks")
+    parser.add_argument("--plan-every", type=int, default=5, metavar="N", help="lip: publish the plan every N ticks")
+    parser.add_argument("--connect-retry", type=float, default=10.0, metavar="S",
+                        help="keep trying to reach the router for S seconds")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
+    for flag, value in (("--name", args.name), ("--session", args.session)):
+        problem = name_problem(value)
+        if problem is not None:
+            raise UsageError(f"{flag}: {problem}")
+    if args.fidelity == "mujoco" and agent_process.joint_controller_factory is None:
+        raise UsageError("--fidelity mujoco: the NAO walking controller is not plugged into the agent yet "
+                         "(robot_agent.process.joint_controller_factory); use unicycle or lip")
+    try:
+        params = ControllerParams.from_toml(args.params) if args.params else ControllerParams()
+    except ParamsError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        options = AgentOptions(
+            name=args.name, role=args.role, session=args.session, fidelity=args.fidelity, params=params,
+            sensor_rate_hz=args.sensor_rate or None, control_period_s=args.control_period,
+            status_every=args.status_every, plan_every=args.plan_every)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.fidelity == "lip" and abs(params.mpc.delta - args.control_period) > 1e-9:
+        raise UsageError(f"--params: mpc.delta {params.mpc.delta} differs from the control period {args.control_period}")
+    try:
+        config = load_config(args.config, connect=tuple(args.connect))
+    except SessionConfigError as exc:
+        raise UsageError(str(exc)) from None
+
+    def opener(stop: threading.Event):
+        return open_session(config, args.connect_retry, stop)
+
+    try:
+        summary = run_agent(options, opener)
+    except SessionConfigError as exc:
+        raise UsageError(str(exc)) from None
+    print(json.dumps(summary), flush=True)
+    return 0

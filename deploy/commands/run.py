@@ -1,0 +1,73 @@
+"""`pursuit run`: a whole session on this machine (router, world, agents, recorder), each
+its own process (see `deploy.launcher`).
+
+    pursuit run --scenario open --fidelity unicycle --duration 20 --out runs/open-uni
+    pursuit run --scenario cylinder --fidelity lip --duration 60 --out runs/cyl-lip --realtime --seed 3
+
+Writes DIR/summary.json (and prints it), DIR/controller.toml (the scenario's controller
+table, as the agents read it) and DIR/logs/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from deploy.cli import UsageError
+from deploy.commands.world import find_scenario, resolve_scenario
+from deploy.launcher import RunOptions, run_session
+from messages.names import name_problem
+from world_sim.scenario import ScenarioError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "run", help="run a whole session here: router, world, agents (and recorder) as processes",
+        description="Start the router, the world and one agent per robot as separate processes on a free "
+                    "loopback port, show progress, stop them all at the end or on Ctrl-C, write DIR/summary.json.")
+    parser.add_argument("--scenario", required=True, metavar="NAME|PATH")
+    parser.add_argument("--fidelity", required=True, choices=("unicycle", "lip", "mujoco"))
+    parser.add_argument("--duration", type=float, default=None, metavar="S", help="replace the scenario's duration")
+    parser.add_argument("--out", required=True, type=Path, metavar="DIR")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", dest="clock", action="store_const", const="lockstep", help="(default)")
+    mode.add_argument("--realtime", dest="clock", action="store_const", const="realtime")
+    parser.set_defaults(clock="lockstep")
+    parser.add_argument("--seed", type=int, default=None, metavar="N")
+    parser.add_argument("--session", default=None, metavar="NAME", help="default: a fresh name")
+    parser.add_argument("--deadline-ms", type=float, default=100.0, metavar="N", help="lockstep deadline per tick")
+    parser.add_argument("--sensor-rate", type=float, default=50.0, metavar="HZ", help="agents' exteroception rate")
+    parser.add_argument("--quiet", action="store_true", help="no progress line, no summary on stdout")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
+    if args.session is not None and name_problem(args.session):
+        raise UsageError(f"--session: {name_problem(args.session)}")
+    path = find_scenario(args.scenario)
+    scenario = resolve_scenario(str(path))
+    try:
+        if args.seed is not None:
+            scenario = scenario.with_seed(args.seed)
+        if args.duration is not None:
+            scenario = scenario.with_duration(args.duration)
+    except ScenarioError as exc:
+        raise UsageError(f"--seed/--duration: {exc}") from None
+    if args.fidelity == "mujoco":
+        from robot_agent import process as agent_process
+
+        if agent_process.joint_controller_factory is None:
+            raise UsageError("--fidelity mujoco: the NAO walking controller is not plugged into the agent yet; "
+                             "use unicycle or lip")
+    options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
+                         clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
+                         sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr)
+    summary = run_session(options)
+    if not args.quiet:
+        print(json.dumps(summary, indent=2))
+    return 0 if summary.get("end") is not None else 1

@@ -1,0 +1,362 @@
+"""`pursuit run`: a whole session on this machine, every piece its own OS process.
+
+    router   python -m deploy.cli router --listen tcp/127.0.0.1:<free port>
+    world    python -m deploy.cli world  --fidelity F --connect ... (lockstep or real time)
+    agents   python -m deploy.cli agent  --name R --role ... one per robot of the scenario
+    recorder python -m deploy.cli record ... only when deploy.commands.record exists
+
+Each child runs in its own process group (its own session), so Ctrl-C in the terminal
+reaches only the launcher, which then stops the children in order: the world first (it
+announces the end and closes its session), then the agents and the recorder, the router
+last; whatever does not exit after a grace period is killed by its process group's id.
+Children's stdout and stderr go to `DIR/logs/<name>.out|.log`.
+
+The launcher is a client of the router too. It subscribes to the world state, the events
+and the agents' status (it is not an agent) to show a progress line and to compute
+`DIR/summary.json` (see `deploy.metrics`).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import zenoh
+
+from deploy.metrics import RunMetrics
+from messages.errors import WireError
+from messages.keys import Keys, Kind
+from messages.telemetry import Status
+from messages.world import EpisodeEvent, WorldState
+from world_sim.scenario import Scenario
+from world_sim.zenoh_session import load_config, open_session
+
+log = logging.getLogger("launcher")
+
+REPO = Path(__file__).resolve().parents[1]
+CLIENT_CONFIG = REPO / "deploy" / "zenoh" / "local-client.json5"
+STOP_GRACE_S = 5.0
+PROGRESS_EVERY_S = 0.5
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def toml_text(table: dict[str, Any]) -> str:
+    """A TOML file of ``{section: {key: scalar}}`` (the controller's parameter tables)."""
+    lines = []
+    for section, values in table.items():
+        if not isinstance(values, dict):
+            raise ValueError(f"controller.{section}: expected a table")
+        lines.append(f"[{section}]")
+        for key, value in values.items():
+            if isinstance(value, bool):
+                text = "true" if value else "false"
+            elif isinstance(value, (int, float)):
+                text = repr(value)  # TOML spells inf, -inf and nan as Python does
+            elif isinstance(value, str):
+                text = json.dumps(value)
+            else:
+                raise ValueError(f"controller.{section}.{key}: unsupported value {value!r}")
+            lines.append(f"{key} = {text}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    scenario: Scenario
+    scenario_path: Path
+    fidelity: str
+    out: Path
+    clock: str = "lockstep"
+    session: str | None = None
+    deadline_ms: float = 100.0
+    sensor_rate_hz: float = 50.0
+    wait_agents_s: float = 60.0
+    progress: TextIO | None = sys.stderr
+    record: bool | None = None  # None: when deploy.commands.record exists
+
+
+class Child:
+    def __init__(self, name: str, argv: list[str], logs: Path) -> None:
+        self.name = name
+        self.stdout_path = logs / f"{name}.out"
+        self.stderr_path = logs / f"{name}.log"
+        with open(self.stdout_path, "w") as out, open(self.stderr_path, "w") as err:
+            self.process = subprocess.Popen(argv, cwd=REPO, stdout=out, stderr=err, stdin=subprocess.DEVNULL,
+                                            start_new_session=True)
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    def running(self) -> bool:
+        return self.process.poll() is None
+
+    def stop(self, grace: float = STOP_GRACE_S) -> int:
+        """SIGTERM, wait, then SIGKILL of its whole process group; the exit code."""
+        if self.running():
+            with _suppress_lookup():
+                self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(grace)
+            except subprocess.TimeoutExpired:
+                log.warning("launcher: %s (pid %d) ignored SIGTERM; killing it", self.name, self.pid)
+        with _suppress_lookup():
+            os.killpg(self.pid, signal.SIGKILL)  # anything of it that is left
+        return self.process.wait()
+
+    def last_json(self) -> dict[str, Any] | None:
+        try:
+            lines = self.stdout_path.read_text().strip().splitlines()
+            return json.loads(lines[-1]) if lines else None
+        except (OSError, ValueError):
+            return None
+
+
+class _suppress_lookup:
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind, value, tb) -> bool:
+        return kind is not None and issubclass(kind, (ProcessLookupError, PermissionError))
+
+
+class Launcher:
+    def __init__(self, options: RunOptions, stop: threading.Event | None = None) -> None:
+        self.options = options
+        self.stop = stop or threading.Event()
+        scenario = options.scenario
+        self.session_name = options.session or f"run-{os.getpid()}-{int(time.time()) % 100000}"
+        self.keys = Keys(self.session_name)
+        self.roles = {r.name: r.role for r in scenario.robots}
+        self.metrics = RunMetrics(self.roles)
+        self.events: list[EpisodeEvent] = []
+        self.ended = threading.Event()
+        self.started_at: float | None = None  # wall clock of the first world state
+        self.ended_at: float | None = None
+        self.bad_payloads = 0
+        self.children: dict[str, Child] = {}
+        self._lock = threading.Lock()
+        self._next_plain_line = 0.0
+
+    # --- processes -------------------------------------------------------------------------------
+
+    def _cli(self, *args: str) -> list[str]:
+        return [sys.executable, "-m", "deploy.cli", *args]
+
+    def start(self, endpoint: str) -> None:
+        o, logs = self.options, self.options.out / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
+        params = o.out / "controller.toml"
+        params.write_text(toml_text(dict(o.scenario.controller)))
+        self.children["router"] = Child("router", self._cli("router", "--listen", endpoint), logs)
+        world = ["world", "--scenario", str(o.scenario_path), "--session", self.session_name, "--connect", endpoint,
+                 "--fidelity", o.fidelity, f"--{o.clock}", "--seed", str(o.scenario.seed),
+                 "--duration", repr(o.scenario.duration_s), "--deadline-ms", repr(o.deadline_ms),
+                 "--wait-agents", repr(o.wait_agents_s)]
+        self.children["world"] = Child("world", self._cli(*world), logs)
+        for robot in o.scenario.robots:
+            agent = ["agent", "--name", robot.name, "--role", robot.role, "--session", self.session_name,
+                     "--connect", endpoint, "--fidelity", o.fidelity, "--params", str(params),
+                     "--sensor-rate", repr(o.sensor_rate_hz), "--control-period", repr(o.scenario.control_period_s)]
+            self.children[f"agent-{robot.name}"] = Child(f"agent-{robot.name}", self._cli(*agent), logs)
+        record = o.record if o.record is not None else importlib.util.find_spec("deploy.commands.record") is not None
+        if record:
+            recorder = ["record", "--session", self.session_name, "--connect", endpoint,
+                        "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
+            self.children["recorder"] = Child("recorder", self._cli(*recorder), logs)
+
+    def stop_all(self) -> dict[str, int]:
+        codes = {}
+        world = self.children.get("world")
+        if world is not None:
+            codes["world"] = world.stop(grace=15.0)
+        for name, child in self.children.items():
+            if name not in ("world", "router"):
+                codes[name] = child.stop()
+        router = self.children.get("router")
+        if router is not None:
+            codes["router"] = router.stop()
+        return codes
+
+    # --- listening ---------------------------------------------------------------------------------
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        try:
+            state = WorldState.decode(sample.payload.to_bytes())
+        except WireError:
+            self.bad_payloads += 1
+            return
+        if self.started_at is None:
+            self.started_at = time.monotonic()
+        self.metrics.on_state(state)
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        try:
+            event = EpisodeEvent.decode(sample.payload.to_bytes())
+        except WireError:
+            self.bad_payloads += 1
+            return
+        with self._lock:
+            self.events.append(event)
+        if event.kind == "end":
+            self.ended_at = time.monotonic()
+            self.ended.set()
+
+    def _on_status(self, sample: zenoh.Sample) -> None:
+        try:
+            status = Status.decode(sample.payload.to_bytes())
+        except WireError:
+            self.bad_payloads += 1
+            return
+        self.metrics.on_status(status)
+
+    def _progress(self, final: bool = False) -> None:
+        out = self.options.progress
+        if out is None:
+            return
+        sim = self.metrics.latest_time
+        wall = (time.monotonic() - self.started_at) if self.started_at is not None else 0.0
+        rtf = sim / wall if wall > 0 else 0.0
+        distance = self.metrics.latest_distance
+        text = (f"\rsim {sim:7.2f} s / {self.options.scenario.duration_s:g} s   {rtf:5.2f}x real time   "
+                f"distance {'-' if distance is None else f'{distance:.2f} m'}   ")
+        if out.isatty():
+            out.write(text + ("\n" if final else ""))
+        elif final or time.monotonic() >= self._next_plain_line:  # a log file: a line now and then
+            out.write(text.strip() + "\n")
+            self._next_plain_line = time.monotonic() + 5.0
+        out.flush()
+
+    # --- the run -------------------------------------------------------------------------------------
+
+    def run(self) -> dict[str, Any]:
+        o = self.options
+        o.out.mkdir(parents=True, exist_ok=True)
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        wall_start = time.monotonic()
+        session = None
+        try:
+            self.start(endpoint)
+            config = load_config(CLIENT_CONFIG, connect=[endpoint])
+            session = open_session(config, retry_s=20.0, stop=self.stop)
+            k = self.keys
+            held = [session.declare_subscriber(k.world_state(), self._on_state),  # noqa: F841 (held until close)
+                    session.declare_subscriber(k.world_events(), self._on_event),
+                    session.declare_subscriber(k.every(Kind.STATUS), self._on_status),
+                    session.liveliness().declare_token(k.liveliness("launcher", "launcher"))]
+            world = self.children["world"]
+            next_progress = 0.0
+            while world.running() and not self.stop.is_set():
+                if self.ended.wait(0.05):
+                    break
+                now = time.monotonic()
+                if now >= next_progress:
+                    self._progress()
+                    next_progress = now + PROGRESS_EVERY_S
+            if self.stop.is_set() and world.running():
+                log.info("launcher: interrupted; stopping the world")
+                with _suppress_lookup():
+                    world.process.send_signal(signal.SIGTERM)
+            try:
+                world.process.wait(20.0)
+            except subprocess.TimeoutExpired:
+                log.warning("launcher: the world did not exit in time")
+            self.ended.wait(1.0)
+            self._progress(final=True)
+        finally:
+            if session is not None:
+                session.close()
+            codes = self.stop_all()
+        summary = self.summary(codes, time.monotonic() - wall_start)
+        (o.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        return summary
+
+    def summary(self, codes: dict[str, int], total_wall_s: float) -> dict[str, Any]:
+        o = self.options
+        world = self.children["world"].last_json() or {}
+        agents = {name: (self.children.get(f"agent-{name}").last_json() or {}) if f"agent-{name}" in self.children
+                  else {} for name in self.roles}
+        with self._lock:
+            events = list(self.events)
+        capture = next((e for e in events if e.kind == "capture"), None)
+        falls = {e.robot for e in events if e.kind == "fall"}
+        sim_time = world.get("sim_time_s", self.metrics.latest_time)
+        wall = (self.ended_at or time.monotonic()) - self.started_at if self.started_at is not None else None
+        robots = {}
+        for name, role in self.roles.items():
+            status = self.metrics.status_summary(name)
+            agent = agents.get(name, {})
+            commands = world.get("commands", {}).get(name, {})
+            obstacles = world.get("obstacles", {}).get(name, {})
+            robots[name] = {
+                "role": role, "fell": name in falls,
+                "obstacle_contacts": obstacles.get("contact_ticks"),
+                "min_obstacle_clearance_m": obstacles.get("min_clearance_m"),
+                "path_length_m": round(self.metrics.path_length(name), 4),
+                "tick_ms": agent.get("tick_ms") or status["tick_ms"],
+                "mpc_solve_ms": agent.get("mpc_solve_ms") or status["mpc_solve_ms"],
+                "qp_fallbacks": max(agent.get("qp_fallbacks", 0), status["qp_fallbacks"]),
+                "late_commands": commands.get("late"), "missed_commands": commands.get("missed"),
+                "round_trip_ms": commands.get("round_trip_ms"),
+                "evading_since_s": status["evading_since_s"],
+                "agent": {key: agent.get(key) for key in ("ticks", "subscriptions", "queries", "dropped",
+                                                          "skipped_sensors")},
+            }
+        min_distance = self.metrics.min_distance()
+        return {
+            "scenario": o.scenario.name, "fidelity": o.fidelity, "seed": o.scenario.seed, "clock": o.clock,
+            "session": self.session_name, "end": world.get("end"),
+            "sim_time_s": sim_time, "wall_time_s": None if wall is None else round(wall, 3),
+            "real_time_factor": None if not wall else round(sim_time / wall, 3),
+            "captured": capture is not None, "capture_time_s": None if capture is None else capture.time,
+            "min_distance_m": None if min_distance is None else round(min_distance, 4),
+            "limit_cycle": self.metrics.limit_cycle(),
+            "robots": robots,
+            "world": {"tick_cost_ms": world.get("tick_cost_ms"), "dropped": world.get("dropped"),
+                      "queries": world.get("queries")},
+            "events": [{"kind": e.kind, "time": e.time, "robot": e.robot, "detail": e.detail}
+                       for e in events if e.kind != "deadline_miss"][:50],
+            "exit_codes": codes, "launcher_wall_time_s": round(total_wall_s, 3),
+            "bad_payloads": self.bad_payloads,
+        }
+
+
+def stop_on_signals(stop: threading.Event):
+    """SIGINT/SIGTERM stop the run cleanly (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def handler(signum: int, _frame: object) -> None:
+        stop.set()
+
+    return {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
+def run_session(options: RunOptions) -> dict[str, Any]:
+    stop = threading.Event()
+    previous = stop_on_signals(stop)
+    try:
+        return Launcher(options, stop).run()
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+__all__ = ["Launcher", "RunOptions", "run_session"]

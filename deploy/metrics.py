@@ -1,0 +1,197 @@
+"""What a run did, from the world's ground truth and the agents' status: the numbers of
+`summary.json`. Only the launcher and the recorder read the world state; no agent does.
+
+Decisions:
+- Distances are torso to torso in the floor plane (the world's capture rule).
+- Path length sums the torso's planar displacement between consecutive world states.
+- The limit cycle (Section III: both robots on one circle, at the same speed, at right
+  angles) is fitted over the last third of the run to both robots' torso positions
+  together (algebraic circle fit). It is reported only when it is a circle: the fit's RMS
+  residual is below `CYCLE_MAX_RESIDUAL` of its radius, the radius below
+  `CYCLE_MAX_RADIUS_M`, and the robots sweep at least `CYCLE_MIN_SWEEP_RAD` around its
+  centre; otherwise null. `separation_m` is the mean distance between the two robots over
+  that window, `relative_heading_rad` the circular mean of the angle between their
+  directions of motion (not their torsos: the evader walks backwards).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from messages.telemetry import Status
+from messages.world import WorldState
+
+CYCLE_MAX_RESIDUAL = 0.15
+CYCLE_MAX_RADIUS_M = 20.0
+CYCLE_MIN_SWEEP_RAD = math.pi / 2
+MAX_SAMPLES = 2_000_000
+
+
+def yaw_of_quaternion(q: np.ndarray) -> float:
+    w, x, y, z = (float(v) for v in q)
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def percentiles(values: list[float]) -> dict[str, float] | None:
+    if not values:
+        return None
+    array = np.asarray(values, dtype=float)
+    return {"p50": round(float(np.percentile(array, 50)), 4), "p99": round(float(np.percentile(array, 99)), 4)}
+
+
+@dataclass
+class _Track:
+    time: list[float] = field(default_factory=list)
+    xy: list[tuple[float, float]] = field(default_factory=list)
+    yaw: list[float] = field(default_factory=list)
+
+
+@dataclass
+class _StatusLog:
+    tick_ms: list[float] = field(default_factory=list)
+    mpc_ms: list[float] = field(default_factory=list)
+    qp_fallbacks: int = 0
+    evading_since_s: float | None = None
+    count: int = 0
+
+
+class RunMetrics:
+    """Fed from subscriber threads (`on_state`, `on_status`), read at the end."""
+
+    def __init__(self, roles: dict[str, str]) -> None:
+        self.roles = dict(roles)
+        self._lock = threading.Lock()
+        self._tracks = {name: _Track() for name in roles}
+        self._status = {name: _StatusLog() for name in roles}
+        self._last_tick = -1
+        self.latest_time = 0.0
+        self.latest_distance: float | None = None
+
+    # --- feeding --------------------------------------------------------------------------------
+
+    def on_state(self, state: WorldState) -> None:
+        with self._lock:
+            if state.tick <= self._last_tick:
+                return
+            self._last_tick = state.tick
+            self.latest_time = state.time
+            positions = {}
+            for robot in state.robots:
+                track = self._tracks.get(robot.name)
+                if track is None or len(track.time) >= MAX_SAMPLES:
+                    continue
+                xy = (float(robot.base_pose[0]), float(robot.base_pose[1]))
+                track.time.append(state.time)
+                track.xy.append(xy)
+                track.yaw.append(yaw_of_quaternion(robot.base_pose[3:]))
+                positions[robot.name] = xy
+            distances = [math.dist(positions[p], positions[e]) for p, e in self.pairs()
+                         if p in positions and e in positions]
+            if distances:
+                self.latest_distance = min(distances)
+
+    def on_status(self, status: Status) -> None:
+        with self._lock:
+            log = self._status.get(status.robot)
+            if log is None:
+                return
+            log.count += 1
+            log.tick_ms.append(status.tick_ms)
+            if status.mpc_solve_ms > 0:
+                log.mpc_ms.append(status.mpc_solve_ms)
+            log.qp_fallbacks = max(log.qp_fallbacks, status.qp_fallbacks)
+            if status.evading and log.evading_since_s is None:
+                log.evading_since_s = status.time
+
+    def pairs(self) -> list[tuple[str, str]]:
+        return [(p, e) for p, rp in self.roles.items() for e, re in self.roles.items()
+                if rp == "pursuer" and re == "evader"]
+
+    # --- reading ----------------------------------------------------------------------------------
+
+    def arrays(self, robot: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        with self._lock:
+            track = self._tracks[robot]
+            return np.array(track.time), np.array(track.xy).reshape(-1, 2), np.array(track.yaw)
+
+    def min_distance(self) -> float | None:
+        best = None
+        for p, e in self.pairs():
+            tp, xp, _ = self.arrays(p)
+            te, xe, _ = self.arrays(e)
+            n = min(len(tp), len(te))
+            if n:
+                d = float(np.min(np.linalg.norm(xp[:n] - xe[:n], axis=1)))
+                best = d if best is None else min(best, d)
+        return best
+
+    def path_length(self, robot: str) -> float:
+        _, xy, _ = self.arrays(robot)
+        return float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1))) if len(xy) > 1 else 0.0
+
+    def limit_cycle(self) -> dict[str, object] | None:
+        pairs = self.pairs()
+        if not pairs:
+            return None
+        p, e = pairs[0]
+        _, xp, _ = self.arrays(p)
+        _, xe, _ = self.arrays(e)
+        n = min(len(xp), len(xe))
+        if n < 30:
+            return None
+        start = n - n // 3
+        xp, xe = xp[start:n], xe[start:n]
+        return fit_limit_cycle(xp, xe)
+
+    def status_summary(self, robot: str) -> dict[str, object]:
+        with self._lock:
+            log = self._status[robot]
+            return {"tick_ms": percentiles(log.tick_ms), "mpc_solve_ms": percentiles(log.mpc_ms),
+                    "qp_fallbacks": log.qp_fallbacks, "status_messages": log.count,
+                    "evading_since_s": log.evading_since_s}
+
+
+def fit_circle(points: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+    """(centre, radius, RMS residual) of the algebraic (Kåsa) fit, or None if degenerate."""
+    a = np.column_stack([points, np.ones(len(points))])
+    b = np.sum(points ** 2, axis=1)
+    try:
+        solution, *_ = np.linalg.lstsq(a, b, rcond=None)
+    except np.linalg.LinAlgError:
+        return None
+    centre = solution[:2] / 2
+    squared = solution[2] + float(centre @ centre)
+    if not (math.isfinite(squared) and squared > 0):
+        return None
+    radius = math.sqrt(squared)
+    residual = float(np.sqrt(np.mean((np.linalg.norm(points - centre, axis=1) - radius) ** 2)))
+    return centre, radius, residual
+
+
+def _sweep(points: np.ndarray, centre: np.ndarray) -> float:
+    angles = np.unwrap(np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0]))
+    return float(abs(angles[-1] - angles[0]))
+
+
+def fit_limit_cycle(pursuer: np.ndarray, evader: np.ndarray) -> dict[str, object] | None:
+    fit = fit_circle(np.vstack([pursuer, evader]))
+    if fit is None:
+        return None
+    centre, radius, residual = fit
+    if radius > CYCLE_MAX_RADIUS_M or residual > CYCLE_MAX_RESIDUAL * radius:
+        return None
+    if min(_sweep(pursuer, centre), _sweep(evader, centre)) < CYCLE_MIN_SWEEP_RAD:
+        return None
+    dp, de = np.diff(pursuer, axis=0), np.diff(evader, axis=0)
+    moving = (np.linalg.norm(dp, axis=1) > 1e-9) & (np.linalg.norm(de, axis=1) > 1e-9)
+    if not moving.any():
+        return None
+    difference = np.arctan2(de[moving, 1], de[moving, 0]) - np.arctan2(dp[moving, 1], dp[moving, 0])
+    relative = math.atan2(float(np.mean(np.sin(difference))), float(np.mean(np.cos(difference))))
+    return {"radius_m": round(radius, 4), "center": [round(float(c), 4) for c in centre],
+            "separation_m": round(float(np.mean(np.linalg.norm(pursuer - evader, axis=1))), 4),
+            "relative_heading_rad": round(relative, 4), "residual_m": round(residual, 4)}

@@ -1,0 +1,363 @@
+"""The agent process: one robot's brain on its own Zenoh session.
+
+Per control tick k, driven by the body (the world publishes tick k, and in lockstep waits
+for the answer):
+
+    sensors/<robot>  ──► proprioception k (the robot's odometry, in its own frame)
+    every n-th tick: los/<robot>, obstacle/<robot> queries ──► line of sight, closest obstacle
+                     ──► VelocityLaw (1)-(2) ──► (v, ω), held until the next measurement
+    unicycle: command/<robot> ◄── BodyVelocityCommand(v, ω)
+    lip:      GaitGenerator (3)-(9) on the reported LIP state ──► LipCommand(ZMP velocity,
+              landing footstep, heading); plan/<robot> ◄── Plan every `plan_every` ticks
+    status/<robot> ◄── Status (role, evading, v, ω, heading error, timing, solver stats)
+
+What the agent may see. It subscribes to its own `sensors/<robot>` and to the world's
+liveliness tokens (to notice the world going away), and it asks its own sensing
+queryables; nothing else. Every subscription goes through `Agent.subscribe`, which records
+it: `Agent.subscriptions` (also logged and printed in the agent's summary) is what a test
+checks against the world state's key. The world's ground truth never reaches an agent.
+
+Order matters: the liveliness token `alive/agent/<robot>` is declared after every
+subscriber, because the world starts tick 0 when it sees it.
+
+Nothing from the wire is trusted: bad payloads and bad replies are counted and logged
+(`WireDrops`), never raised. SIGINT/SIGTERM end the loop; the session is closed by whoever
+opened it (`run_agent` does, in every case).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterator
+
+import numpy as np
+import zenoh
+
+from messages.body import Proprioception
+from messages.codec import Message
+from messages.errors import WireError
+from messages.keys import Keys
+from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
+from messages.telemetry import Plan, Status
+from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
+from robot_agent.bodies import Body, SimulatedBody, WireDrops
+from robot_agent.footsteps import ObstacleSighting
+from robot_agent.gait import GaitGenerator
+from robot_agent.lip import LipState
+from robot_agent.params import ControllerParams
+from robot_agent.timeline import Footstep
+from robot_agent.velocity import LineOfSight, VelocityCommand, VelocityLaw, wrap_angle
+
+log = logging.getLogger("agent")
+
+MSGPACK = zenoh.Encoding("application/msgpack")
+FIDELITIES = ("unicycle", "lip", "mujoco")
+SENSORS_TYPES: dict[str, type[Message]] = {"unicycle": TemplateSensors, "lip": TemplateSensors, "mujoco": Proprioception}
+READ_TIMEOUT_S = 0.2
+FLUSH_GRACE_S = 0.1
+TIMING_SAMPLES = 100_000
+
+
+class NoWalkingController(RuntimeError):
+    """The `mujoco` fidelity needs a joint-level walking controller that is not plugged in."""
+
+
+# The plug for the `mujoco` fidelity: a factory (params, role, first Proprioception) ->
+# object with `tick(proprioception, velocity_command, obstacle) -> (JointCommand, gait
+# output or None)`. The walking controller (robot_agent.walking) registers itself here.
+JointControllerFactory = Callable[[ControllerParams, str, Proprioception], object]
+joint_controller_factory: JointControllerFactory | None = None
+
+
+@dataclass(frozen=True)
+class AgentOptions:
+    name: str
+    role: str
+    session: str
+    fidelity: str
+    params: ControllerParams = field(default_factory=ControllerParams)
+    sensor_rate_hz: float | None = 50.0  # exteroception; None: every tick
+    control_period_s: float = 0.01
+    query_timeout_s: float = 0.5
+    status_every: int = 1
+    plan_every: int = 5
+    exit_when_world_leaves: bool = True
+
+    def __post_init__(self) -> None:
+        if self.role not in ("pursuer", "evader"):
+            raise ValueError(f"role must be pursuer or evader, got {self.role!r}")
+        if self.fidelity not in FIDELITIES:
+            raise ValueError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {self.fidelity!r}")
+        if self.sensor_rate_hz is not None and not self.sensor_rate_hz > 0:
+            raise ValueError("sensor_rate_hz must be positive")
+        if self.status_every < 1 or self.plan_every < 1:
+            raise ValueError("status_every and plan_every must be at least 1")
+
+    @property
+    def sensor_every(self) -> int:
+        if self.sensor_rate_hz is None:
+            return 1
+        return max(1, round(1.0 / (self.sensor_rate_hz * self.control_period_s)))
+
+
+def _percentiles(samples: list[float]) -> dict[str, float] | None:
+    if not samples:
+        return None
+    ordered = np.sort(np.asarray(samples))
+    return {"p50": round(float(np.percentile(ordered, 50)), 4), "p99": round(float(np.percentile(ordered, 99)), 4)}
+
+
+class Agent:
+    """One robot's agent on an open session."""
+
+    def __init__(self, options: AgentOptions, session: zenoh.Session, stop: threading.Event) -> None:
+        self.options = options
+        self.session = session
+        self.stop = stop
+        self.keys = Keys(options.session)
+        self.name = options.name
+        self.drops = WireDrops(options.name)
+        self.subscriptions: list[str] = []
+        self.law = VelocityLaw(options.role, options.params.velocity)  # type: ignore[arg-type]
+        self.gait: GaitGenerator | None = None
+        self.joint_controller: object | None = None
+        self.command = VelocityCommand(0.0, 0.0, 0.0, False)
+        self.obstacle: ObstacleSighting | None = None
+        self.ticks = 0
+        self.last_tick = -1
+        self.queries = {"los": 0, "obstacle": 0, "failed": 0}
+        self.tick_ms: list[float] = []
+        self.mpc_ms: list[float] = []
+        self.qp_fallbacks = 0
+        self.world_seen = threading.Event()
+        self.world_gone = threading.Event()
+        self.body: Body | None = None
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._last_mpc_ms = 0.0
+        self._token = None
+        self._declared: list[object] = []  # held: a dropped declaration may end early
+
+    # --- wiring --------------------------------------------------------------------------------
+
+    def subscribe(self, key: str, callback: Callable[[zenoh.Sample], None]) -> object:
+        """The only way this agent subscribes to anything: recorded in `subscriptions`."""
+        self.subscriptions.append(key)
+        subscriber = self.session.declare_subscriber(key, callback)
+        self._declared.append(subscriber)
+        return subscriber
+
+    def declare(self, body: Body | None = None) -> None:
+        s, k, name = self.session, self.keys, self.name
+        self.body = body or SimulatedBody(s, k, name, SENSORS_TYPES[self.options.fidelity], self.subscribe, self.drops)
+        telemetry = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP)
+        self._publishers["status"] = s.declare_publisher(k.status(name), **telemetry)
+        self._publishers["plan"] = s.declare_publisher(k.plan(name), **telemetry)
+        world_tokens = f"{k.prefix}/alive/world/*"
+        self.subscriptions.append(world_tokens)
+        self._declared.append(s.liveliness().declare_subscriber(world_tokens, self._on_world_token, history=True))
+        # Last: the world starts the episode when it sees this token.
+        self._token = s.liveliness().declare_token(k.liveliness("agent", name))
+        log.info("agent %s: %s %s, subscriptions %s", name, self.options.role, self.options.fidelity, self.subscriptions)
+
+    def _on_world_token(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.world_seen.set()
+        elif self.world_seen.is_set():
+            self.world_gone.set()
+
+    # --- the loop ----------------------------------------------------------------------------
+
+    def run(self) -> dict[str, object]:
+        if self.body is None:
+            self.declare()
+        assert self.body is not None
+        while not self.stop.is_set():
+            if self.options.exit_when_world_leaves and self.world_gone.is_set():
+                log.info("agent %s: the world went away after tick %d", self.name, self.last_tick)
+                break
+            sensed = self.body.read(READ_TIMEOUT_S)
+            if sensed is None:
+                continue
+            try:
+                self.tick(sensed)
+            except NoWalkingController:
+                raise
+            except Exception:  # a controller bug must not leave the session open and the world waiting
+                log.exception("agent %s: tick %d failed", self.name, sensed.tick)
+                raise
+        time.sleep(FLUSH_GRACE_S)
+        return self.summary()
+
+    def tick(self, sensed: Message) -> None:
+        started = time.perf_counter()
+        tick = sensed.tick
+        if tick % self.options.sensor_every == 0 or self.ticks == 0:
+            self.command = self.law.update(self.sense_opponent(tick))
+            self.obstacle = self.sense_obstacle(tick)
+        fidelity = self.options.fidelity
+        if fidelity == "unicycle":
+            command = BodyVelocityCommand(robot=self.name, tick=tick, v=self.command.v, omega=self.command.omega)
+        elif fidelity == "lip":
+            command = self._lip_command(sensed)  # type: ignore[arg-type]
+        else:
+            command = self._joint_command(sensed)  # type: ignore[arg-type]
+        self.body.send(command)  # type: ignore[union-attr]
+        elapsed_ms = (time.perf_counter() - started) * 1e3
+        self.ticks += 1
+        self.last_tick = tick
+        if len(self.tick_ms) < TIMING_SAMPLES:
+            self.tick_ms.append(elapsed_ms)
+        if tick % self.options.status_every == 0:
+            self._publish_status(sensed, elapsed_ms)
+
+    # --- exteroception -----------------------------------------------------------------------
+
+    def _ask(self, key: str, request: Message, reply_type: type[Message]) -> Message | None:
+        """The one valid reply to a query on our own key, or None (counted)."""
+        answer = None
+        try:
+            replies = self.session.get(key, payload=request.encode(), timeout=self.options.query_timeout_s)
+            for reply in replies:
+                if reply.ok is None:
+                    self.drops.drop("reply", key, f"error: {reply.err.payload.to_string()[:200]}")
+                    continue
+                try:
+                    decoded = reply_type.decode(reply.ok.payload.to_bytes())
+                except WireError as exc:
+                    self.drops.drop("reply", key, str(exc))
+                    continue
+                if decoded.robot != self.name:
+                    self.drops.drop("reply", key, f"answers {decoded.robot!r}")
+                    continue
+                answer = decoded
+        except zenoh.ZError as exc:
+            self.drops.drop("reply", key, f"query failed: {exc}")
+        if answer is None:
+            self.queries["failed"] += 1
+        return answer
+
+    def sense_opponent(self, tick: int) -> LineOfSight | None:
+        self.queries["los"] += 1
+        reply = self._ask(self.keys.los_query(self.name), LineOfSightRequest(robot=self.name, tick=tick), LineOfSightReply)
+        if reply is None or not reply.visible:
+            return None
+        return LineOfSight(reply.bearing, reply.range)
+
+    def sense_obstacle(self, tick: int) -> ObstacleSighting | None:
+        self.queries["obstacle"] += 1
+        reply = self._ask(self.keys.obstacle_query(self.name), ObstacleRequest(robot=self.name, tick=tick), ObstacleReply)
+        if reply is None or not reply.found:
+            return None
+        return ObstacleSighting(reply.range, reply.bearing)
+
+    # --- the fidelities ------------------------------------------------------------------------
+
+    def _lip_command(self, sensed: TemplateSensors) -> LipCommand:
+        if self.gait is None:  # stand where the body says the feet are
+            left, right = sensed.left_foot, sensed.right_foot
+            self.gait = GaitGenerator(self.options.params, self.options.role,  # type: ignore[arg-type]
+                                      Footstep(float(left[0]), float(left[1]), float(left[2]), "left"),
+                                      Footstep(float(right[0]), float(right[1]), float(right[2]), "right"))
+        state = LipState(np.array(sensed.com), np.array(sensed.com_velocity), np.array(sensed.zmp))
+        out = self.gait.tick(state, self.command, self.obstacle)
+        self._last_mpc_ms = out.mpc_ms
+        if len(self.mpc_ms) < TIMING_SAMPLES:
+            self.mpc_ms.append(out.mpc_ms)
+        self.qp_fallbacks = self.gait.stats.fallbacks
+        landing = out.touchdown
+        if sensed.tick % self.options.plan_every == 0:
+            self._publish_plan(sensed, out)
+        return LipCommand(
+            robot=self.name, tick=sensed.tick, zmp_velocity=np.asarray(out.solution.zmp_velocity[0], dtype=float),
+            heading=wrap_angle(self.gait.heading()),
+            landing=None if landing is None else np.array([landing.x, landing.y, landing.theta]),
+            landing_side=None if landing is None else landing.side)
+
+    def _joint_command(self, sensed: Proprioception) -> Message:
+        """`mujoco`: the walking controller's joint targets (plugged in by its module)."""
+        if self.joint_controller is None:
+            if joint_controller_factory is None:
+                raise NoWalkingController("the mujoco fidelity needs the NAO walking controller, which is not "
+                                          "plugged in yet (robot_agent.process.joint_controller_factory)")
+            self.joint_controller = joint_controller_factory(self.options.params, self.options.role, sensed)
+        command, _ = self.joint_controller.tick(sensed, self.command, self.obstacle)  # type: ignore[attr-defined]
+        return command
+
+    # --- telemetry -----------------------------------------------------------------------------
+
+    def _publish_plan(self, sensed: TemplateSensors, out) -> None:
+        solution = out.solution
+        plan = Plan(robot=self.name, tick=sensed.tick, time=sensed.time, frame=f"{self.name}-odom",
+                    footsteps=np.asarray(solution.footsteps, dtype=float),
+                    support_foot=np.array([out.support.x, out.support.y, out.support.theta]),
+                    support_side=out.support.side, com_prediction=np.asarray(solution.com, dtype=float),
+                    zmp_prediction=np.asarray(solution.zmp, dtype=float),
+                    com_estimate=np.array([*sensed.com, self.options.params.mpc.com_height]))
+        self._publishers["plan"].put(plan.encode())
+
+    def _publish_status(self, sensed: Message, tick_ms: float) -> None:
+        c = self.command
+        if self.options.fidelity == "unicycle":
+            state = "driving" if c.v or c.omega else "idle"
+        elif self.gait is not None:
+            state = self.gait.timeline.state
+        else:
+            state = "starting"
+        status = Status(robot=self.name, tick=sensed.tick, time=sensed.time, role=self.options.role,
+                        evading=c.evading, commanded_speed=c.v, commanded_turn_rate=c.omega,
+                        heading_error=wrap_angle(c.heading_error), tick_ms=tick_ms, mpc_solve_ms=self._last_mpc_ms,
+                        qp_fallbacks=self.qp_fallbacks, late_ticks=0, missed_ticks=self.body.skipped,  # type: ignore[union-attr]
+                        fell=False, state=state)
+        self._publishers["status"].put(status.encode())
+
+    def summary(self) -> dict[str, object]:
+        return {
+            "robot": self.name, "role": self.options.role, "fidelity": self.options.fidelity,
+            "ticks": self.ticks, "last_tick": self.last_tick, "subscriptions": list(self.subscriptions),
+            "queries": dict(self.queries), "dropped": self.drops.counts(),
+            "skipped_sensors": self.body.skipped if self.body is not None else 0,
+            "tick_ms": _percentiles(self.tick_ms), "mpc_solve_ms": _percentiles(self.mpc_ms),
+            "qp_fallbacks": self.qp_fallbacks, "evading": self.law.evading,
+        }
+
+
+@contextlib.contextmanager
+def stop_on_signals(stop: threading.Event) -> Iterator[None]:
+    """SIGINT/SIGTERM set ``stop`` (main thread only; elsewhere this does nothing)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, _frame: object) -> None:
+        log.info("agent: %s, stopping", signal.Signals(signum).name)
+        stop.set()
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def run_agent(options: AgentOptions, open_session: Callable[[threading.Event], zenoh.Session],
+              stop: threading.Event | None = None) -> dict[str, object]:
+    """Open a session (``open_session(stop)``, the caller's config), run until the world
+    leaves or a signal, close the session; the agent's summary."""
+    stop = stop or threading.Event()
+    with stop_on_signals(stop):
+        session = open_session(stop)
+        try:
+            agent = Agent(options, session, stop)
+            agent.declare()
+            return agent.run()
+        finally:
+            session.close()
+
+
+__all__ = ["Agent", "AgentOptions", "NoWalkingController", "run_agent"]
