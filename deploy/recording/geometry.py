@@ -130,6 +130,32 @@ class LinkShapes:
         return links[:, :3] + quat_rotate(links[:, 3:], self.positions), q
 
 
+@dataclass(frozen=True)
+class AllShapes:
+    """Every group of `LinkShapes` at once: one placement per robot and tick, then slices."""
+
+    groups: tuple[tuple[LinkShapes, slice], ...]
+    together: LinkShapes | None
+
+    @staticmethod
+    def of(shapes: tuple[LinkShapes, ...]) -> AllShapes:
+        if not shapes:
+            return AllShapes((), None)
+        groups, start = [], 0
+        for shape in shapes:
+            groups.append((shape, slice(start, start + len(shape.link_rows))))
+            start += len(shape.link_rows)
+        together = LinkShapes("all", np.concatenate([s.link_rows for s in shapes]),
+                              np.concatenate([s.positions for s in shapes]),
+                              np.concatenate([s.quaternions for s in shapes]), np.zeros((start, 1)))
+        return AllShapes(tuple(groups), together)
+
+    def place(self, link_poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World centres, wxyz and xyzw orientations of every geom, in group order."""
+        centers, quats = self.together.place(link_poses)
+        return centers, quats, wxyz_to_xyzw(quats)
+
+
 @lru_cache(maxsize=8)
 def nao_link_shapes(link_names: tuple[str, ...]) -> tuple[LinkShapes, ...]:
     """The NAO's geoms for links named like ``link_names`` (geoms of other bodies are left

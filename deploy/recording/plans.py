@@ -95,7 +95,7 @@ class PlansView:
                     ("com_predicted", rr.LineStrips3D.from_fields(radii=[0.003], colors=[rgba(COM_PREDICTED)])),
                     ("com_estimate", rr.Points3D.from_fields(radii=[0.01], colors=[rgba(COM_PREDICTED)])),
                     ("zmp_measured", rr.Points3D.from_fields(radii=[0.008], colors=[rgba(ZMP_MEASURED)]))):
-                styles.once(f"{base}/{name}", archetype)
+                styles.once(f"{base}/{name}", lambda: archetype)
         swing = "right" if plan.support_side == "left" else "left"
         centers, quats = sole_boxes(plan.footsteps, alternating(swing, len(plan.footsteps)), z=0.002)
         rec.log(f"{base}/footsteps", rr.Boxes3D.from_fields(centers=centers, quaternions=quats))

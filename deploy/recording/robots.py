@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import rerun as rr
 
-from deploy.recording.geometry import SOLE_HALF, LinkShapes, circle, nao_link_shapes, quat_rotate, sole_boxes, \
+from deploy.recording.geometry import SOLE_HALF, AllShapes, circle, nao_link_shapes, quat_rotate, sole_boxes, \
     wedge, wxyz_to_xyzw, yaw_of
 from deploy.recording.style import Styles, rgba
 from messages.world import EpisodeInfo, RobotState, WorldState
@@ -68,7 +68,7 @@ class RobotsView:
         self.rec = rec
         self.sensing = sensing
         self.info: EpisodeInfo | None = None
-        self.shapes: tuple[LinkShapes, ...] = ()
+        self.shapes = AllShapes.of(())
         self.oracle = SensingOracle(())
         self.robots: dict[str, _Robot] = {}
         self.styles = Styles(rec)
@@ -76,7 +76,7 @@ class RobotsView:
 
     def set_episode(self, info: EpisodeInfo) -> None:
         self.info = info
-        self.shapes = nao_link_shapes(tuple(info.link_names)) if info.link_names else ()
+        self.shapes = AllShapes.of(nao_link_shapes(tuple(info.link_names)) if info.link_names else ())
         obstacles = []
         for o in info.obstacles:
             x, y, yaw = (float(v) for v in o.pose)
@@ -112,52 +112,52 @@ class RobotsView:
         rec, robot, styles = self.rec, self._robot(s.name), self.styles
         base = f"world/robots/{s.name}"
         color = rgba(robot.color)
-        if s.link_poses is not None and self.shapes and self.info is not None \
+        if s.link_poses is not None and self.shapes.groups and self.info is not None \
                 and len(s.link_poses) == len(self.info.link_names):
-            for shape in self.shapes:
-                centers, quats = shape.place(s.link_poses)
-                xyzw = wxyz_to_xyzw(quats)
+            all_centers, all_quats, all_xyzw = self.shapes.place(s.link_poses)
+            for shape, rows in self.shapes.groups:
+                centers, quats, xyzw = all_centers[rows], all_quats[rows], all_xyzw[rows]
                 path = f"{base}/links/{shape.kind}{'es' if shape.kind == 'box' else 's'}"
                 if shape.kind == "box":
-                    styles.once(path, rr.Boxes3D.from_fields(half_sizes=shape.sizes, colors=[color], fill_mode="solid"))
+                    styles.once(path, lambda: rr.Boxes3D.from_fields(half_sizes=shape.sizes, colors=[color], fill_mode="solid"))
                     rec.log(path, rr.Boxes3D.from_fields(centers=centers, quaternions=xyzw))
                 elif shape.kind == "sphere":
-                    styles.once(path, rr.Ellipsoids3D.from_fields(half_sizes=np.repeat(shape.sizes[:, :1], 3, axis=1),
+                    styles.once(path, lambda: rr.Ellipsoids3D.from_fields(half_sizes=np.repeat(shape.sizes[:, :1], 3, axis=1),
                                                                   colors=[color], fill_mode="solid"))
                     rec.log(path, rr.Ellipsoids3D.from_fields(centers=centers, quaternions=xyzw))
                 elif shape.kind == "cylinder":
-                    styles.once(path, rr.Cylinders3D.from_fields(lengths=2 * shape.sizes[:, 1], radii=shape.sizes[:, 0],
+                    styles.once(path, lambda: rr.Cylinders3D.from_fields(lengths=2 * shape.sizes[:, 1], radii=shape.sizes[:, 0],
                                                                  colors=[color], fill_mode="solid"))
                     rec.log(path, rr.Cylinders3D.from_fields(centers=centers, quaternions=xyzw))
                 else:  # capsule: Rerun's starts at one cap's centre and extends along +z
                     half = shape.sizes[:, 1]
                     axis = quat_rotate(quats, np.array([0.0, 0.0, 1.0]))
-                    styles.once(path, rr.Capsules3D.from_fields(lengths=2 * half, radii=shape.sizes[:, 0],
+                    styles.once(path, lambda: rr.Capsules3D.from_fields(lengths=2 * half, radii=shape.sizes[:, 0],
                                                                 colors=[color], fill_mode="solid"))
                     rec.log(path, rr.Capsules3D.from_fields(translations=centers - axis * half[:, None],
                                                             quaternions=xyzw))
         else:  # no links on the wire: the torso as a box at the base pose
             q = s.base_pose[3:][None, :]
             center = s.base_pose[:3] + quat_rotate(q, np.array(TORSO_OFFSET))[0]
-            styles.once(f"{base}/base", rr.Boxes3D.from_fields(half_sizes=[TORSO_HALF], colors=[color],
+            styles.once(f"{base}/base", lambda: rr.Boxes3D.from_fields(half_sizes=[TORSO_HALF], colors=[color],
                                                                fill_mode="solid", labels=[s.name]))
             rec.log(f"{base}/base", rr.Boxes3D.from_fields(centers=[center], quaternions=wxyz_to_xyzw(q)))
         com = np.asarray(s.com, dtype=float)
         robot.trail.append(com)
-        styles.once(f"{base}/com", rr.Points3D.from_fields(radii=[0.012], colors=[color]))
+        styles.once(f"{base}/com", lambda: rr.Points3D.from_fields(radii=[0.012], colors=[color]))
         rec.log(f"{base}/com", rr.Points3D.from_fields(positions=[com]))
         self._log_soles(s, robot, base)
         if not overlays:
             return
         if len(robot.trail) > 1:
-            styles.once(f"{base}/com_trail", rr.LineStrips3D.from_fields(radii=[0.003], colors=[color]))
+            styles.once(f"{base}/com_trail", lambda: rr.LineStrips3D.from_fields(radii=[0.003], colors=[color]))
             rec.log(f"{base}/com_trail", rr.LineStrips3D.from_fields(strips=[np.array(robot.trail)]))
         fov = self.sensing.of(s.name)
-        styles.once(f"{base}/field_of_view", rr.LineStrips3D.from_fields(radii=[0.002], colors=[rgba(robot.color, 120)]))
+        styles.once(f"{base}/field_of_view", lambda: rr.LineStrips3D.from_fields(radii=[0.002], colors=[rgba(robot.color, 120)]))
         rec.log(f"{base}/field_of_view", rr.LineStrips3D.from_fields(
             strips=[wedge(pose.x, pose.y, pose.yaw, fov, self.sensing.max_range)]))
         sighting = self.oracle.closest_obstacle(pose, fov, self.sensing.max_range)
-        styles.once(f"{base}/closest_obstacle", rr.Points3D.from_fields(radii=[0.025], colors=[rgba((240, 160, 20))]))
+        styles.once(f"{base}/closest_obstacle", lambda: rr.Points3D.from_fields(radii=[0.025], colors=[rgba((240, 160, 20))]))
         if sighting.found:
             angle = pose.yaw + sighting.bearing
             point = [pose.x + sighting.range * math.cos(angle), pose.y + sighting.range * math.sin(angle), 0.01]
@@ -167,7 +167,7 @@ class RobotsView:
             rec.log(f"{base}/closest_obstacle", rr.Points3D.from_fields(positions=np.zeros((0, 3)), labels=[]))
         if robot.role == "evader":
             ring = (250, 140, 0) if robot.evading else (150, 150, 150)
-            styles.once(f"{base}/safety_area", rr.LineStrips3D.from_fields(radii=[0.004]))
+            styles.once(f"{base}/safety_area", lambda: rr.LineStrips3D.from_fields(radii=[0.004]))
             rec.log(f"{base}/safety_area", rr.LineStrips3D.from_fields(
                 strips=[circle(pose.x, pose.y, self.sensing.safety_radius)], colors=[rgba(ring)]))
 
@@ -191,7 +191,7 @@ class RobotsView:
         if new:
             placed = np.array(robot.placed)
             centers, quats = sole_boxes(placed[:, :3], np.where(placed[:, 3] == 0, 1.0, -1.0))
-            self.styles.once(f"{base}/footsteps_placed", rr.Boxes3D.from_fields(
+            self.styles.once(f"{base}/footsteps_placed", lambda: rr.Boxes3D.from_fields(
                 half_sizes=[SOLE_HALF], colors=[rgba(robot.color)], radii=[0.002]))
             self.rec.log(f"{base}/footsteps_placed", rr.Boxes3D.from_fields(centers=centers, quaternions=quats))
 
@@ -211,7 +211,7 @@ class RobotsView:
                     (230, 190, 30) if pursuer_sees or evader_sees else (200, 40, 40)
                 label = ("both see" if pursuer_sees and evader_sees else f"{p_name} sees" if pursuer_sees
                          else f"{e_name} sees" if evader_sees else "no sight")
-                self.styles.once(f"world/sight/{pair}", rr.LineStrips3D.from_fields(radii=[0.004]))
+                self.styles.once(f"world/sight/{pair}", lambda: rr.LineStrips3D.from_fields(radii=[0.004]))
                 self.rec.log(f"world/sight/{pair}", rr.LineStrips3D.from_fields(
                     strips=[[[p_pose.x, p_pose.y, heights.get(p_name, 0.3)], [e_pose.x, e_pose.y, heights.get(e_name, 0.3)]]],
                     colors=[rgba(color)], labels=[f"{distance:.2f} m, {label}"]))

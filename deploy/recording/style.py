@@ -3,6 +3,8 @@ moves (Rerun combines the two per component). This halves the cost of a log call
 
 from __future__ import annotations
 
+from typing import Callable
+
 import rerun as rr
 
 
@@ -17,7 +19,8 @@ class Styles:
         self.rec = rec
         self.done: set[str] = set()
 
-    def once(self, path: str, archetype: object) -> None:
+    def once(self, path: str, make: Callable[[], object]) -> None:
+        """Log ``make()`` at ``path``, static, the first time only (built only then)."""
         if path not in self.done:
             self.done.add(path)
-            self.rec.log(path, archetype, static=True)
+            self.rec.log(path, make(), static=True)
