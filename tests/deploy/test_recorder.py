@@ -26,7 +26,7 @@ from deploy.recording.geometry import Planar
 from deploy.recording.recorder import SessionLog, counts_path
 from messages.keys import Keys
 from messages.telemetry import Plan
-from messages.world import EpisodeInfo, RobotState, WorldState
+from messages.world import EpisodeEvent, EpisodeInfo, RobotState, WorldState
 
 import rerun as rr
 
@@ -266,6 +266,98 @@ def test_sigterm_mid_stream_leaves_a_verifying_file_and_a_late_recorder_asks_for
     assert rows["/world/robots/blue/plan/footsteps"] == received[keys.plan("blue")]
     assert rows["/plots/commands/red"] == received[keys.status("red")]
     assert {"/world/floor", "/world/obstacles/0"} <= static_entities(out)
+
+
+WORLD_SCENARIO = """
+name = "record-test"
+duration_s = 0.6
+seed = 3
+capture_radius_m = 0.3
+
+[[obstacles]]
+kind = "cylinder"
+x = 0.4
+y = -0.6
+radius = 0.25
+
+[[robots]]
+name = "red"
+role = "pursuer"
+x = -0.5
+y = 0.0
+
+[[robots]]
+name = "blue"
+role = "evader"
+x = 0.8
+y = 0.2
+yaw = 3.0
+"""
+
+
+def test_a_real_world_episode_is_recorded_without_loss(tmp_path, router):
+    """The world process itself, with this test answering its commands as two standing
+    agents: every world state it published is in the file."""
+    from messages import nao
+    from messages.body import JointCommand, Proprioception
+    from messages.robot import JOINT_NAMES, N_JOINTS
+
+    stand = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+    scenario = tmp_path / "record-test.toml"
+    scenario.write_text(WORLD_SCENARIO)
+    keys = Keys("worldrec")
+    out = tmp_path / "world.rrd"
+    session = client(router)
+    recorder = world = None
+    ended = threading.Event()
+    try:
+        publishers = {r: session.declare_publisher(keys.command(r), encoding=MSGPACK) for r in ("red", "blue")}
+
+        def answer(robot):
+            def on_sensors(sample):
+                tick = Proprioception.decode(sample.payload.to_bytes()).tick
+                publishers[robot].put(JointCommand(robot=robot, tick=tick, joint_position=stand,
+                                                   joint_velocity=np.zeros(N_JOINTS),
+                                                   stiffness=np.ones(N_JOINTS)).encode())
+            return on_sensors
+
+        for robot in ("red", "blue"):
+            session.declare_subscriber(keys.sensors(robot), answer(robot))
+        session.declare_subscriber(keys.world_events(), lambda s: EpisodeEvent.decode(s.payload.to_bytes()).kind == "end"
+                                   and ended.set())
+        recorder = start("record", "--out", str(out), "--session", "worldrec", "--connect", router,
+                         "--scenario", str(scenario))
+        wait_for_recorder(session, keys)
+        tokens = [session.liveliness().declare_token(keys.liveliness("agent", r)) for r in ("red", "blue")]
+        world = start("world", "--scenario", str(scenario), "--session", "worldrec", "--connect", router,
+                      "--wait-agents", "15")
+        world_code, world_out, world_err = stop(world, timeout=40.0) if ended.wait(40.0) else (None, "", "")
+        world = None
+        assert world_code == 0, world_err[-3000:]
+        time.sleep(0.5)
+        code, _, err = stop(recorder)
+        recorder = None
+        assert len(tokens) == 2
+    finally:
+        session.close()
+        stop(world)
+        stop(recorder)
+    assert code == 0, err[-3000:]
+    verify(out)
+    summary = json.loads(world_out.strip().splitlines()[-1])
+    counts = json.loads(counts_path(out).read_text())
+    states = summary["last_tick"] + 1  # ticks 0..last, every one published
+    assert counts["received"][keys.world_state()] == states and not counts["malformed"]
+    assert counts["received"][keys.sensors("red")] == summary["last_tick"]
+    assert counts["received"][keys.episode()] == 1 and counts["received"][keys.world_events()] >= 2
+    rows = temporal_rows(out)
+    for robot in ("red", "blue"):
+        for shape in ("boxes", "capsules", "cylinders", "spheres"):
+            assert rows[f"/world/robots/{robot}/links/{shape}"] == states
+    assert rows["/plots/distance/red-blue"] == states
+    assert rows["/log/events"] == counts["received"][keys.world_events()]
+    events = text_logs(out, "/log/events")
+    assert events[0].startswith("start") and events[-1].startswith("end")
 
 
 # --- without a network --------------------------------------------------------------------
