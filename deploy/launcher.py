@@ -333,7 +333,8 @@ class Launcher:
                       "queries": world.get("queries")},
             "events": [{"kind": e.kind, "time": e.time, "robot": e.robot, "detail": e.detail}
                        for e in events if e.kind != "deadline_miss"][:50],
-            "exit_codes": codes, "launcher_wall_time_s": round(total_wall_s, 3),
+            "exit_codes": codes, "pids": {name: child.pid for name, child in self.children.items()},
+            "launcher_wall_time_s": round(total_wall_s, 3),
             "bad_payloads": self.bad_payloads,
         }
 

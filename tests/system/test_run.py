@@ -1,0 +1,92 @@
+"""Whole sessions with real processes over real Zenoh on loopback: `pursuit run` with the
+unicycle and lip fidelities, and what an agent may see."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from messages.keys import Keys
+
+REPO = Path(__file__).resolve().parents[2]
+
+SUMMARY_FIELDS = ("scenario", "fidelity", "seed", "sim_time_s", "wall_time_s", "real_time_factor", "captured",
+                  "capture_time_s", "min_distance_m", "limit_cycle", "robots")
+ROBOT_FIELDS = ("role", "fell", "obstacle_contacts", "min_obstacle_clearance_m", "path_length_m", "tick_ms",
+                "mpc_solve_ms", "qp_fallbacks", "late_commands")
+
+
+def pursuit_run(out: Path, *args: str, timeout: float = 120.0) -> dict:
+    process = subprocess.Popen([sys.executable, "-m", "deploy.cli", "run", "--out", str(out), "--quiet", *args],
+                               cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    try:
+        _, err = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        _, err = process.communicate()
+        pytest.fail(f"pursuit run did not finish in {timeout} s:\n{err[-3000:]}")
+    assert process.returncode == 0, err[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    for name, pid in summary["pids"].items():  # no orphan: every child's process group is gone
+        with pytest.raises(ProcessLookupError):
+            os.killpg(pid, 0)
+    return summary
+
+
+def own_keys_only(summary: dict) -> None:
+    """Each agent subscribed to its own sensors and the world's liveliness, nothing else:
+    not the ground truth, not another robot's keys."""
+    keys = Keys(summary["session"])
+    forbidden = [keys.world_state(), keys.world_events(), keys.everything()]
+    for robot, entry in summary["robots"].items():
+        subscriptions = entry["agent"]["subscriptions"]
+        assert subscriptions == [keys.sensors(robot), f"{keys.prefix}/alive/world/*"]
+        for key in subscriptions:
+            for other in forbidden[:2] + [keys.sensors(r) for r in summary["robots"] if r != robot]:
+                assert not zenoh.KeyExpr(key).intersects(zenoh.KeyExpr(other)), (robot, key, other)
+
+
+def test_unicycle_lockstep_run_of_the_open_scenario(tmp_path):
+    summary = pursuit_run(tmp_path, "--scenario", "open", "--fidelity", "unicycle", "--duration", "20", "--seed", "3")
+    for name in SUMMARY_FIELDS:
+        assert name in summary
+    assert (summary["scenario"], summary["fidelity"], summary["seed"], summary["end"]) == ("open", "unicycle", 3,
+                                                                                         "duration")
+    assert summary["sim_time_s"] == pytest.approx(20.0) and summary["real_time_factor"] > 0.5
+    red, blue = summary["robots"]["red"], summary["robots"]["blue"]
+    for robot in (red, blue):
+        for name in ROBOT_FIELDS:
+            assert name in robot
+        assert not robot["fell"] and robot["obstacle_contacts"] == 0 and robot["agent"]["dropped"] == {}
+        assert robot["agent"]["ticks"] >= 1990 and robot["late_commands"] + robot["missed_commands"] <= 5
+    # The pursuer drove at v̄ = 0.1 m/s all along and came closer than the start (1.2 m);
+    # the evader ran once it came within its safety radius (1 m: after about 2 s).
+    assert red["path_length_m"] == pytest.approx(2.0, abs=0.02)
+    assert summary["min_distance_m"] < 1.0
+    assert blue["evading_since_s"] == pytest.approx(2.0, abs=0.3)
+    assert blue["path_length_m"] == pytest.approx(0.1 * (20 - blue["evading_since_s"]), abs=0.05)
+    assert not summary["captured"] and summary["capture_time_s"] is None
+    assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
+    own_keys_only(summary)
+    print(f"\nunicycle: {summary['real_time_factor']}x real time, round trip {red['round_trip_ms']}, "
+          f"agent tick {red['tick_ms']}")
+
+
+def test_lip_lockstep_run_walks_without_falling(tmp_path):
+    summary = pursuit_run(tmp_path, "--scenario", "cylinder", "--fidelity", "lip", "--duration", "4")
+    assert summary["end"] == "duration" and summary["fidelity"] == "lip"
+    for robot in summary["robots"].values():
+        assert not robot["fell"] and robot["mpc_solve_ms"]["p50"] > 0
+        assert robot["min_obstacle_clearance_m"] > 0
+    assert summary["robots"]["red"]["path_length_m"] > 0.2  # walking, not standing
+    own_keys_only(summary)
+    print(f"\nlip: {summary['real_time_factor']}x real time, red tick {summary['robots']['red']['tick_ms']}, "
+          f"mpc {summary['robots']['red']['mpc_solve_ms']}")
