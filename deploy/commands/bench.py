@@ -92,7 +92,7 @@ def bench_record(ticks: int) -> dict:
     return {
         "benchmark": "record",
         "ticks": ticks,
-        "scenario": "2 robots (26 links each) at 100 Hz: per tick 1 world state + 2 x (sensors, command, plan, status)",
+        "scenario": "2 robots (25 links, 27 geoms each) at 100 Hz: per tick 1 world state + 2 x (sensors, command, plan, status)",
         "messages": n,
         "messages_per_s": round(n / wall, 1),
         "ticks_per_s": round(n / wall / 9, 1),
