@@ -40,6 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="replace the config's connect endpoints, e.g. tcp/127.0.0.1:7447 (repeatable)")
     parser.add_argument("--scenario", default=None, metavar="NAME|PATH",
                         help="the run's scenario, for the fields of view and obstacle range the drawings show")
+    parser.add_argument("--connect-retry", type=float, default=10.0, metavar="S",
+                        help="keep trying to reach the router for S seconds (default 10)")
     parser.add_argument("--name", default="recorder", metavar="NAME", help="this recorder's liveliness name")
     parser.set_defaults(run=run)
 
@@ -61,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
         if problem is not None:
             raise UsageError(f"{option}: {problem}")
     options = RecorderOptions(out=args.out, session=args.session, config=args.config,
-                              connect=tuple(args.connect), name=args.name, sensing=sensing_of(args.scenario))
+                              connect=tuple(args.connect), name=args.name, sensing=sensing_of(args.scenario),
+                              connect_retry_s=args.connect_retry)
     try:
         summary = run_recorder(options)
     except SessionConfigError as exc:

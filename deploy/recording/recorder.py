@@ -240,13 +240,13 @@ class Recorder:
     def run(self) -> dict[str, Any]:
         o = self.options
         o.out.parent.mkdir(parents=True, exist_ok=True)
-        rec = rr.RecordingStream(APP_ID, recording_id=f"{o.session}-{int(time.time())}")
-        rec.save(o.out, default_blueprint=blueprint())
-        rec.send_recording_name(f"pursuit session {o.session}")
-        book = SessionLog(rec, self.keys, o.sensing)
         config = load_config(o.config, connect=o.connect)
-        session = open_session(config, o.connect_retry_s, self.stop)
+        session = open_session(config, o.connect_retry_s, self.stop)  # before the file: no empty one on failure
         try:
+            rec = rr.RecordingStream(APP_ID, recording_id=f"{o.session}-{int(time.time())}")
+            rec.save(o.out, default_blueprint=blueprint())
+            rec.send_recording_name(f"pursuit session {o.session}")
+            book = SessionLog(rec, self.keys, o.sensing)
             self._declare(session)
             threading.Thread(target=self._fetch_episode, args=(session, book), daemon=True,
                              name="episode-query").start()

@@ -7,6 +7,10 @@ free), recomputed here from the ground truth with the same code (`world_sim.orac
 query replies travel only between an agent and the world, so no subscriber sees them.
 The field of view and obstacle range are not on the wire; they come from the scenario
 when the recorder is given one, else from the scenario defaults (full turn, 2 m).
+
+Links, CoM and distances are drawn every tick; the overlays that change slowly (CoM
+trail, field of view, closest obstacle, safety area, line of sight) every
+`OVERLAY_EVERY`-th tick, which keeps a world state near 1 ms to log.
 """
 
 from __future__ import annotations
@@ -86,6 +90,7 @@ class RobotsView:
             else:
                 obstacles.append(SceneObstacle("box", x, y, yaw, half_x=hx, half_y=hy, height=max(2 * hz, 1e-3)))
         self.oracle = SensingOracle(obstacles)
+        self.styles.done.clear()  # the roles may have changed the colours
         for entry in info.robots:
             robot = self._robot(entry.name)
             robot.role, robot.color = entry.role, ROLE_COLORS.get(entry.role, OTHER_COLOR)

@@ -10,7 +10,7 @@ import rerun.blueprint as rrb
 
 from messages.world import EpisodeInfo
 
-FLOOR_MARGIN = 1.5  # m around everything the episode places
+FLOOR_MARGIN = 3.0  # m around everything the episode places
 OBSTACLE_COLOR = (140, 110, 90)
 FLOOR_COLOR = (225, 225, 218)
 

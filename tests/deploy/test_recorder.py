@@ -179,6 +179,7 @@ def test_every_published_message_is_recorded_and_the_file_verifies(tmp_path, rou
     assert counts["liveliness"]["joined"] >= 4 and counts["liveliness"]["left"] >= 1  # 2 agents, world, recorder
 
     verify(out)
+    assert RrdReader(str(out)).blueprints()  # the layout the viewer opens on
     rows = temporal_rows(out)
     n_state = pub.counts[keys.world_state()]
     for robot in ("red", "blue"):
@@ -417,3 +418,15 @@ def test_replay_without_a_display_says_what_to_run(tmp_path, monkeypatch):
         Args.file = tmp_path / "absent.rrd"
         replay_run(Args())
     assert counts_path(Path("a/run.rrd")) == Path("a/run.counts.json")
+
+
+def test_record_without_a_router_fails_clearly_and_writes_no_file(tmp_path):
+    out = tmp_path / "none.rrd"
+    # As the `pursuit` entry point runs it (under `python -m deploy.cli` the module is
+    # __main__, whose UsageError is not the commands' one).
+    entry = "import sys; from deploy.cli import main; sys.exit(main())"
+    result = subprocess.run([sys.executable, "-c", entry, "record", "--out", str(out), "--session", "x",
+                             "--connect", f"tcp/127.0.0.1:{free_port()}", "--connect-retry", "0.5"], cwd=REPO,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "cannot open a zenoh session" in result.stderr
+    assert not out.exists()
