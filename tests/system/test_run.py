@@ -90,3 +90,28 @@ def test_lip_lockstep_run_walks_without_falling(tmp_path):
     own_keys_only(summary)
     print(f"\nlip: {summary['real_time_factor']}x real time, red tick {summary['robots']['red']['tick_ms']}, "
           f"mpc {summary['robots']['red']['mpc_solve_ms']}")
+
+
+def test_ctrl_c_stops_every_process_and_still_writes_the_summary(tmp_path):
+    process = subprocess.Popen([sys.executable, "-m", "deploy.cli", "run", "--out", str(tmp_path), "--scenario", "open",
+                                "--fidelity", "unicycle", "--duration", "600"],
+                               cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    try:
+        # Wait for the progress line to show simulated time moving.
+        for line in process.stderr:
+            if line.startswith("sim") and not line.startswith("sim    0.00"):
+                break
+        process.send_signal(signal.SIGINT)  # what Ctrl-C sends to the launcher only
+        out, err = process.communicate(timeout=40.0)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
+        pytest.fail("pursuit run did not stop after SIGINT")
+    assert process.returncode == 0, err[-3000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["end"] == "interrupted" and 0 < summary["sim_time_s"] < 600
+    assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
+    for pid in summary["pids"].values():
+        with pytest.raises(ProcessLookupError):
+            os.killpg(pid, 0)
