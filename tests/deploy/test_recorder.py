@@ -430,3 +430,24 @@ def test_record_without_a_router_fails_clearly_and_writes_no_file(tmp_path):
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and "cannot open a zenoh session" in result.stderr
     assert not out.exists()
+
+
+def test_without_link_poses_the_torso_is_drawn_and_early_plans_wait_for_the_world(tmp_path):
+    book, rec = _book(tmp_path)
+    keys = Keys("unit")
+    messages = list(synthetic.messages("unit", 2))
+    book.sample(keys.episode(), messages[0][1])
+    plan = next(p for k, p in messages if k == keys.plan("red"))
+    book.sample(keys.plan("red"), plan)  # before any world state: counted, not drawn
+    state = WorldState.decode(next(p for k, p in messages if k == keys.world_state()))
+    bare = WorldState(tick=state.tick, time=state.time, robots=tuple(
+        RobotState(name=r.name, base_pose=r.base_pose, com=r.com, left_sole=r.left_sole, right_sole=r.right_sole,
+                   link_poses=None) for r in state.robots))
+    book.sample(keys.world_state(), bare.encode())
+    book.sample(keys.plan("red"), plan)
+    rec.flush()
+    rec.disconnect()
+    assert book.summary()["plans_not_anchored"] == {"red": 1} and not book.malformed
+    rows = temporal_rows(tmp_path / "unit.rrd")
+    assert rows["/world/robots/red/base"] == 1 and "/world/robots/red/links/boxes" not in rows
+    assert rows["/world/robots/red/plan/footsteps"] == 1
