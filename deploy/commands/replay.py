@@ -42,6 +42,6 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(
             f"no display here (neither DISPLAY nor WAYLAND_DISPLAY is set), so the viewer cannot open. "
             f"Copy {path} to a machine with a display and run `rerun {path.name}` there "
-            f"(pip install rerun-sdk==0.41.*), or check the file here with `rerun rrd verify {path}` "
-            f"and `rerun rrd stats {path}`.")
+            f"(pip install rerun-sdk==0.41.*), or serve it to a browser with `{' '.join(command[:-1])} --web-viewer "
+            f"{path}`, or check it here with `rerun rrd verify {path}` and `rerun rrd stats {path}`.")
     return subprocess.call(command)
