@@ -9,6 +9,8 @@ import argparse
 import importlib
 import sys
 
+from deploy.errors import UsageError
+
 # Modules (under deploy/) that contribute subcommands, in the order `--help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
     "deploy.commands.demo",
@@ -21,10 +23,6 @@ COMMAND_MODULES: tuple[str, ...] = (
     "deploy.commands.record",
     "deploy.commands.replay",
 )
-
-
-class UsageError(Exception):
-    """A user-facing error: printed without a traceback, exit status 2."""
 
 
 def build_parser() -> argparse.ArgumentParser:

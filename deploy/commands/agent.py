@@ -17,7 +17,7 @@ import sys
 import threading
 from pathlib import Path
 
-from deploy.cli import UsageError
+from deploy.errors import UsageError
 from messages.names import name_problem
 from robot_agent import process as agent_process
 from robot_agent.params import ControllerParams, ParamsError

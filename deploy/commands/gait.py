@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from deploy.cli import UsageError
+from deploy.errors import UsageError
 from deploy.lip_walker import Cylinder, LipWalker, summarize
 from robot_agent.params import ControllerParams, ParamsError
 

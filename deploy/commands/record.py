@@ -18,7 +18,7 @@ import logging
 import sys
 from pathlib import Path
 
-from deploy.cli import UsageError
+from deploy.errors import UsageError
 from deploy.commands.world import DEFAULT_CLIENT_CONFIG, DEPLOY_DIR, resolve_scenario
 from deploy.recording.recorder import RecorderOptions, run_recorder
 from deploy.recording.robots import Sensing

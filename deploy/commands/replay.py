@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from deploy.cli import UsageError
+from deploy.errors import UsageError
 
 
 def viewer_command(path: Path) -> list[str]:

@@ -20,7 +20,7 @@ import sys
 import threading
 from pathlib import Path
 
-from deploy.cli import UsageError
+from deploy.errors import UsageError
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
 
 DEFAULT_ROUTER_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "router.json5"

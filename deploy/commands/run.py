@@ -16,7 +16,7 @@ import logging
 import sys
 from pathlib import Path
 
-from deploy.cli import UsageError
+from deploy.errors import UsageError
 from deploy.commands.world import find_scenario, resolve_scenario
 from deploy.launcher import RunOptions, run_session
 from messages.names import name_problem

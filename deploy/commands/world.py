@@ -15,7 +15,7 @@ import logging
 import sys
 from pathlib import Path
 
-from deploy.cli import UsageError
+from deploy.errors import UsageError
 from messages.names import name_problem
 from world_sim.process import WorldOptions, run_world
 from world_sim.scenario import Scenario, ScenarioError, load_scenario

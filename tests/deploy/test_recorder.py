@@ -20,7 +20,7 @@ import zenoh
 from rerun.chunk import RrdReader
 
 from deploy.commands.replay import run as replay_run
-from deploy.cli import UsageError
+from deploy.errors import UsageError
 from deploy.recording import synthetic
 from deploy.recording.geometry import Planar
 from deploy.recording.recorder import SessionLog, counts_path

@@ -23,7 +23,7 @@ from messages.robot import JOINT_NAMES, N_JOINTS
 from messages.schema import (
     EpisodeEvent, EpisodeInfo, LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest, WorldState,
 )
-from deploy.cli import UsageError
+from deploy.errors import UsageError
 from deploy.commands.world import find_scenario
 from world_sim.oracle import Pose, SensingOracle
 from world_sim.process import episode_info, judge
