@@ -197,8 +197,8 @@ class Agent:
         started = time.perf_counter()
         tick = sensed.tick
         if tick % self.options.sensor_every == 0 or self.ticks == 0:
-            self.command = self.law.update(self.sense_opponent(tick))
-            self.obstacle = self.sense_obstacle(tick)
+            sight, self.obstacle = self.sense(tick)
+            self.command = self.law.update(sight)
         fidelity = self.options.fidelity
         if fidelity == "unicycle":
             command = BodyVelocityCommand(robot=self.name, tick=tick, v=self.command.v, omega=self.command.omega)
@@ -217,43 +217,52 @@ class Agent:
 
     # --- exteroception -----------------------------------------------------------------------
 
-    def _ask(self, key: str, request: Message, reply_type: type[Message]) -> Message | None:
-        """The one valid reply to a query on our own key, or None (counted)."""
-        answer = None
-        try:
-            replies = self.session.get(key, payload=request.encode(), timeout=self.options.query_timeout_s)
-            for reply in replies:
-                if reply.ok is None:
-                    self.drops.drop("reply", key, f"error: {reply.err.payload.to_string()[:200]}")
-                    continue
-                try:
-                    decoded = reply_type.decode(reply.ok.payload.to_bytes())
-                except WireError as exc:
-                    self.drops.drop("reply", key, str(exc))
-                    continue
-                if decoded.robot != self.name:
-                    self.drops.drop("reply", key, f"answers {decoded.robot!r}")
-                    continue
-                answer = decoded
-        except zenoh.ZError as exc:
-            self.drops.drop("reply", key, f"query failed: {exc}")
-        if answer is None:
-            self.queries["failed"] += 1
-        return answer
+    def _ask(self, questions: list[tuple[str, Message, type[Message]]]) -> list[Message | None]:
+        """Per question (key, request, reply type): the one valid reply on our own key, or
+        None (counted). All queries leave before any answer is awaited, so their round
+        trips overlap."""
+        pending = []
+        for key, request, reply_type in questions:
+            try:
+                pending.append(self.session.get(key, payload=request.encode(), timeout=self.options.query_timeout_s))
+            except zenoh.ZError as exc:
+                self.drops.drop("reply", key, f"query failed: {exc}")
+                pending.append(None)
+        answers: list[Message | None] = []
+        for (key, _, reply_type), replies in zip(questions, pending):
+            answer = None
+            try:
+                for reply in replies or ():
+                    if reply.ok is None:
+                        self.drops.drop("reply", key, f"error: {reply.err.payload.to_string()[:200]}")
+                        continue
+                    try:
+                        decoded = reply_type.decode(reply.ok.payload.to_bytes())
+                    except WireError as exc:
+                        self.drops.drop("reply", key, str(exc))
+                        continue
+                    if decoded.robot != self.name:
+                        self.drops.drop("reply", key, f"answers {decoded.robot!r}")
+                        continue
+                    answer = decoded
+            except zenoh.ZError as exc:
+                self.drops.drop("reply", key, f"query failed: {exc}")
+            if answer is None:
+                self.queries["failed"] += 1
+            answers.append(answer)
+        return answers
 
-    def sense_opponent(self, tick: int) -> LineOfSight | None:
+    def sense(self, tick: int) -> tuple[LineOfSight | None, ObstacleSighting | None]:
+        """Exteroception (A2, A3): the line of sight to the opponent and the closest obstacle."""
         self.queries["los"] += 1
-        reply = self._ask(self.keys.los_query(self.name), LineOfSightRequest(robot=self.name, tick=tick), LineOfSightReply)
-        if reply is None or not reply.visible:
-            return None
-        return LineOfSight(reply.bearing, reply.range)
-
-    def sense_obstacle(self, tick: int) -> ObstacleSighting | None:
         self.queries["obstacle"] += 1
-        reply = self._ask(self.keys.obstacle_query(self.name), ObstacleRequest(robot=self.name, tick=tick), ObstacleReply)
-        if reply is None or not reply.found:
-            return None
-        return ObstacleSighting(reply.range, reply.bearing)
+        los, obstacle = self._ask([
+            (self.keys.los_query(self.name), LineOfSightRequest(robot=self.name, tick=tick), LineOfSightReply),
+            (self.keys.obstacle_query(self.name), ObstacleRequest(robot=self.name, tick=tick), ObstacleReply),
+        ])
+        sight = LineOfSight(los.bearing, los.range) if los is not None and los.visible else None
+        seen = ObstacleSighting(obstacle.range, obstacle.bearing) if obstacle is not None and obstacle.found else None
+        return sight, seen
 
     # --- the fidelities ------------------------------------------------------------------------
 
