@@ -1,0 +1,94 @@
+"""Servo compliance compensation: joint targets raised by the sag the load will cause.
+
+A position servo holding a load τ settles at q = q* − τ/kp. On a NAO-sized robot the
+single-support load (≈ 2.5 N·m at the stance knee, ≈ 1-2 N·m at hip and ankle roll) makes
+errors of 10-20 mrad at kp 150, which put the swing foot several millimetres lower than
+commanded, where it scuffs and lands early. The load is known from the model and the plan:
+the joint torques that hold the commanded configuration while its CoM accelerates as the
+LIP says, c̈ = η²(c − z), against the ground reaction m(c̈, g) through the planned ZMP z.
+Sending q* = q + τ/kp makes the servos settle where the kinematic controller wanted them.
+
+Which foot carries how much is measured, not planned (the notes saw feed-forward from the
+planned contact state destabilise a walk whenever the real contacts differed): the load
+share comes from the FSRs. Each foot carries its share at a centre of pressure shifted from
+its sole origin by the same offset, the one that puts the combined centre at the ZMP.
+Measured centres of pressure are not used: feeding them back made the walk oscillate.
+
+Statics in the CoM's accelerating frame: every link weighs m(g − c̈). The links' own
+accelerations relative to the CoM (the swinging leg) are ignored.
+
+Servo stiffness is robot data: read from the MJCF's position servos (`pos_<Joint>` kp),
+the file the agent's kinematics already loads; on a real NAO an identified value.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ElementTree
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from messages import nao
+from messages.robot import FOOT_NAMES, JOINT_NAMES
+from robot_agent.robot_model import BASE_DOF, RobotModel
+
+_LOCAL = pin.ReferenceFrame.LOCAL
+GRAVITY = 9.81
+
+
+def servo_stiffness(path: str | Path = nao.MODEL_PATH) -> np.ndarray:
+    """kp (N·m/rad) of every wire joint's position servo in the MJCF."""
+    root = ElementTree.parse(Path(path)).getroot()
+    gains = {servo.attrib["joint"]: float(servo.attrib["kp"]) for servo in root.iter("position")}
+    missing = [name for name in JOINT_NAMES if name not in gains]
+    if missing:
+        raise ValueError(f"{path}: no position servo for {missing}")
+    return np.array([gains[name] for name in JOINT_NAMES])
+
+
+class ComplianceCompensation:
+    def __init__(self, robot: RobotModel, stiffness: np.ndarray | None = None) -> None:
+        self.robot = robot
+        self.stiffness = servo_stiffness() if stiffness is None else np.asarray(stiffness, dtype=float)
+        self._model = pin.Model(robot.model)  # our own copy: its gravity changes per call
+        self._data = self._model.createData()
+        self.mass = float(sum(inertia.mass for inertia in robot.model.inertias))
+        self._joint_v = robot.v_index - BASE_DOF  # wire joint -> index among pinocchio's joint velocities
+        self._coupled_v = robot.coupled_v_index - BASE_DOF
+        self._lhyp = JOINT_NAMES.index("LHipYawPitch")
+
+    def torques(self, q: np.ndarray, zmp: np.ndarray, com_acceleration: np.ndarray, left_share: float) -> np.ndarray:
+        """Wire-order joint torques (N·m) holding configuration q (pinocchio's, odometry
+        frame, floor at z = 0) with the CoM accelerating horizontally at `com_acceleration`
+        (2,) and the ground reaction through `zmp` (2,), `left_share` of it on the left sole."""
+        model, data = self._model, self._data
+        acceleration = np.array([com_acceleration[0], com_acceleration[1], 0.0])
+        model.gravity.linear = np.array([0.0, 0.0, -GRAVITY]) - acceleration
+        gravity = pin.computeGeneralizedGravity(model, data, q)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        force = self.mass * (acceleration + np.array([0.0, 0.0, GRAVITY]))
+        shares = {"left": min(max(left_share, 0.0), 1.0)}
+        shares["right"] = 1.0 - shares["left"]
+        soles = {foot: data.oMf[self.robot.sole_frame(foot)] for foot in FOOT_NAMES}
+        centre = sum(shares[f] * soles[f].translation[:2] for f in FOOT_NAMES)
+        offset = np.asarray(zmp, dtype=float)[:2] - centre
+        total = gravity[BASE_DOF:].copy()
+        for foot in FOOT_NAMES:
+            if shares[foot] <= 0.0:
+                continue
+            sole = soles[foot]
+            point = np.array([*(sole.translation[:2] + offset), 0.0])
+            f = shares[foot] * force
+            moment = np.cross(point - sole.translation, f)
+            wrench = np.concatenate([sole.rotation.T @ f, sole.rotation.T @ moment])
+            jacobian = pin.getFrameJacobian(model, data, self.robot.sole_frame(foot), _LOCAL)
+            total -= jacobian[:, BASE_DOF:].T @ wrench
+        wire = total[self._joint_v].copy()
+        wire[self._lhyp] += total[self._coupled_v]  # one motor drives both hip yaw-pitch joints
+        return wire
+
+    def offsets(self, q: np.ndarray, zmp: np.ndarray, com_acceleration: np.ndarray, left_share: float) -> np.ndarray:
+        """What to add to the joint targets so that the servos settle at q under that load."""
+        return self.torques(q, zmp, com_acceleration, left_share) / self.stiffness

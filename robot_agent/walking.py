@@ -1,0 +1,346 @@
+"""The walking controller: one robot's whole pipeline from proprioception to joint targets,
+one 10 ms tick at a time (Fig. 2 from the velocity command down). Pure: no simulator, no
+network; the same object runs in the in-process MuJoCo harness, in the agent process and
+on a NAO.
+
+    reading ─► estimator ─► (DCM correction of the MPC state) ─► gait generator
+            ─► swing sample, CoM sample ─► kinematic controller
+            ─► + servo sag compensation + gyro damping ─► joint targets
+
+Frames. The gait generator plans in the *gait frame*: the footsteps it placed are, by
+definition, where the feet are. The estimator keeps its own odometry frame, anchored at the
+support sole as it measured it at each landing. The two share the support foot, so every
+estimate is carried into the gait frame through it: relative to the support sole (as the
+estimator sees it) is relative to the support footstep (as the gait placed it). The
+kinematic controller works in the gait frame, its support sole laid on the support footstep.
+
+Closing the loop: "proprioceptive feedback is used for both MPC and kinematic control".
+
+MPC. Its state is its own prediction for this tick (sample 1 of its last plan), corrected
+towards the measurement through the divergent component of motion (DCM, ξ = c + ċ/η) only,
+and only by what lies beyond a deadband:
+
+    e   = ξ_measured − ξ_predicted
+    b  += (δ / τ_bias) (e − b)                slow bias: what the robot always does differently
+    Δ   = the part of e − b outside the deadband ellipse, clipped
+    ξ  += gain · Δ   (c and ċ each take half; the ZMP stays the plan's)
+
+and the corrected state is what the MPC plans from and predicts from next (an observer with
+a dead zone). Why not the measured state, and why the dead zone: the body is position
+controlled. Its CoM follows the commanded one, lagging by a servo tick and sagging by the
+load; the kinematic model misses the real mass distribution; and the estimator's CoM
+velocity (a LIP filter driven by the FSR ZMP) swings ±10 mm in ξ at step frequency because a
+walking NAO's ZMP is not the LIP's (the swing leg alone moves it 2-5 cm). Re-initialising
+the MPC from the measurement hands these errors to the plan, the plan moves the commanded
+CoM by them, the servos trail the new command by the same again, and the plan integrates
+them into a drift (the probe in the notes fell within 0.35 s; here a per-tick gain of 0.1
+without dead zone fell within 3 s). A stiff position-controlled body also rejects small
+pushes by itself, its servos pulling it back onto the plan; moving the plan with the push
+takes that restoring force away (here it turned survived pushes into falls). So the dead
+zone is the ankle's own capacity: the ZMP may leave the MPC's ±1 cm box by about 6 cm along
+the sole and 3.5 cm across it before the foot tips, and only a DCM error beyond that needs
+the plan (new footsteps through the stability constraint (7)). The bias filter keeps
+persistent offsets (model errors) out. With these defaults no acceptance test of the walk
+ever leaves the dead zone, so they run open loop in the MPC; `gain = 0` is the open loop.
+
+Kinematic control. Two proprioceptive loops that do make the walk more robust:
+- servo sag compensation (`robot_agent.compliance`): the targets are raised by τ/kp for the
+  torques the planned load needs, the load shared between the feet as the FSRs measure it;
+- gyro damping: the ankle roll and pitch targets of the feet on the floor move with the
+  torso's roll and pitch rates, so the servos resist the whole body rotating about a sole
+  edge (after a push a stiff body rocks heel to toe and edge to edge for seconds without it).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from messages.robot import JOINT_NAMES
+from robot_agent.compliance import ComplianceCompensation
+from robot_agent.estimator import EstimatedState, EstimatorSettings, ProprioceptiveEstimator, ProprioceptiveReading
+from robot_agent.footsteps import ObstacleSighting
+from robot_agent.gait import GaitGenerator, GaitOutput
+from robot_agent.kinematics import FlatPose, JointTargets, KinematicController, KinematicSettings, KinematicTargets
+from robot_agent.kinematics.configuration import Configuration
+from robot_agent.lip import LipState
+from robot_agent.params import ControllerParams
+from robot_agent.robot_model import RobotModel, load_robot_model
+from robot_agent.timeline import Footstep
+from robot_agent.velocity import Role, VelocityCommand
+
+
+@dataclass(frozen=True)
+class DcmCorrection:
+    """The closed loop of the MPC state (see the module's docstring)."""
+
+    gain: float = 0.05  # per tick: fraction of the DCM error handed to the MPC state; 0 = open loop
+    bias_time_constant: float = 2.0  # s, of the slow bias removed from the DCM error
+    max_correction: float = 0.05  # m, bound on one tick's DCM error after bias removal
+    deadband: tuple[float, float] = (0.06, 0.035)  # m, semi-axes along and across the heading
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.gain <= 1.0:
+            raise ValueError(f"DcmCorrection.gain must be in [0, 1], got {self.gain!r}")
+        if not self.bias_time_constant > 0.0:
+            raise ValueError(f"DcmCorrection.bias_time_constant must be > 0, got {self.bias_time_constant!r}")
+        if not self.max_correction > 0.0:
+            raise ValueError(f"DcmCorrection.max_correction must be > 0, got {self.max_correction!r}")
+        if len(self.deadband) != 2 or not all(d > 0.0 for d in self.deadband):
+            raise ValueError(f"DcmCorrection.deadband must be two lengths > 0, got {self.deadband!r}")
+
+
+@dataclass(frozen=True)
+class WalkingSettings:
+    correction: DcmCorrection = field(default_factory=DcmCorrection)
+    kinematics: KinematicSettings = field(default_factory=KinematicSettings)
+    estimator: EstimatorSettings = field(default_factory=lambda: EstimatorSettings(detect_support=False))
+    # From the measured CoM to the MPC's (height h, midway between the feet) over this time.
+    height_ramp: float = 0.5  # s
+    # Servo sag compensation (see `robot_agent.compliance`): scale (0: off) and the time
+    # constant of the low-pass on the measured foot forces that share the load.
+    compliance: float = 1.0
+    compliance_time_constant: float = 0.02  # s
+    # The gait's swing sample is for the end of the tick; the kinematic controller reads its
+    # references as of the start of the tick and commands the end-of-tick configuration one
+    # tick ahead of them. swing_lead (ticks, 0..1) is how far ahead of the timeline the
+    # commanded swing foot runs: 1 leaves the gait's sample as it is.
+    swing_lead: float = 0.0
+    # Extra lift of the swing foot over the single support, reached in its first tenth and
+    # dropped at touchdown: what the loaded support sole sinks into the floor plus what the
+    # swing leg's servos trail, so that the foot does not graze the floor in the last ticks
+    # (where the gait's profile is below a millimetre) and lands at the end of the swing.
+    swing_clearance: float = 0.0015  # m
+    # Where the gait's footsteps are on the sole: this far ahead of the sole frame (the point
+    # below the ankle). The MPC keeps its ZMP in a ±1 cm box about the footstep; the sole
+    # reaches 10 cm ahead of the ankle and 5 cm behind it, so a footstep at the ankle leaves
+    # the box 4 cm from the heel, and the ZMP excursions the LIP does not model (the swing
+    # leg's reaction, 2-5 cm here) put the CoP on the heel when walking backwards.
+    sole_offset: float = 0.025  # m: the sole's centre
+    # Ankle roll and pitch targets of the feet on the floor += gain · torso roll / pitch rate.
+    gyro_feedback: tuple[float, float] = (0.05, 0.03)  # s
+
+
+@dataclass(frozen=True, eq=False)
+class WalkingOutput:
+    """One tick of the controller: the joint targets, and what the agent publishes. Positions
+    are in the gait frame unless named otherwise."""
+
+    joints: JointTargets
+    gait: GaitOutput  # the plan: MPC solution, footsteps, support, swing, touchdown
+    estimate: EstimatedState  # the estimator's state, in its own odometry frame
+    com: np.ndarray  # (3,) estimated CoM, gait frame
+    com_velocity: np.ndarray  # (3,)
+    zmp: np.ndarray | None  # (3,) measured ZMP (FSRs), gait frame; None without load
+    mpc_state: LipState  # what the MPC planned from this tick
+    dcm_error: np.ndarray  # (2,) measured minus predicted DCM, before bias removal
+    dcm_bias: np.ndarray  # (2,)
+    dcm_shift: np.ndarray  # (2,) what the correction added to the MPC state's DCM this tick
+    estimator_ms: float
+    gait_ms: float  # footstep QP + MPC + swing
+    kinematics_ms: float
+    tick_ms: float  # the whole controller tick
+
+
+def _flat(pose: FlatPose) -> pin.SE3:
+    return pose.se3()
+
+
+class WalkingController:
+    def __init__(self, params: ControllerParams | None = None, role: Role = "pursuer",
+                 settings: WalkingSettings | None = None, robot: RobotModel | None = None) -> None:
+        self.params = params if params is not None else ControllerParams()
+        self.role = role
+        self.settings = settings if settings is not None else WalkingSettings()
+        if abs(self.settings.kinematics.dt - self.params.mpc.delta) > 1e-12:
+            raise ValueError("WalkingSettings.kinematics.dt must equal the MPC's delta")
+        self.robot = robot if robot is not None else load_robot_model()
+        self.estimator = ProprioceptiveEstimator(self.robot, self.settings.estimator)
+        self.kinematics = KinematicController(self.robot, self.settings.kinematics)
+        self.compliance = ComplianceCompensation(self.robot)
+        self._foot_force: np.ndarray | None = None
+        self.gait: GaitGenerator | None = None
+        self._prediction: LipState | None = None
+        self._bias = np.zeros(2)
+        self._start_offset = np.zeros(3)
+        self.ticks = 0
+
+    # -- start ---------------------------------------------------------------------------
+
+    def reset(self, reading: ProprioceptiveReading) -> JointTargets:
+        """Start standing where the robot stands: the gait frame has its origin midway between
+        the soles, x along their mean heading. Returns the first joint targets."""
+        joints = reading.joint_position
+        standing = Configuration.standing(self.robot, joints, "left", FlatPose(0.0, 0.0, 0.0))
+        steps = {foot: self._step_of(FlatPose.projected(standing.sole_pose(foot))) for foot in ("left", "right")}
+        yaw = 0.5 * (steps["left"].yaw + steps["right"].yaw)
+        mid = 0.5 * (np.array([steps["left"].x, steps["left"].y]) + np.array([steps["right"].x, steps["right"].y]))
+        c, s = math.cos(yaw), math.sin(yaw)
+
+        def placed(p: FlatPose) -> FlatPose:
+            d = np.array([p.x, p.y]) - mid
+            return FlatPose(c * d[0] + s * d[1], -s * d[0] + c * d[1], p.yaw - yaw)
+
+        left, right = placed(steps["left"]), placed(steps["right"])
+        self.gait = GaitGenerator(self.params, self.role,
+                                  Footstep(left.x, left.y, left.yaw, "left"), Footstep(right.x, right.y, right.yaw, "right"))
+        support = self.gait.timeline.support
+        pose = self._sole_of(left if support.side == "left" else right)
+        state = self.estimator.reset(reading, support.side, pose)
+        # The MPC starts at rest with its CoM midway between the feet, where the ZMP has the
+        # most room; the kinematic CoM reference moves there from the measured CoM over
+        # `settings.height_ramp` (the measured CoM of a NAO standing is ~1 cm ahead of its
+        # ankles, at the edge of the ZMP box).
+        self._prediction = LipState.at_rest(np.zeros(2))
+        self._start_offset = state.com - np.array([0.0, 0.0, self.params.mpc.com_height])
+        self._bias = np.zeros(2)
+        self.ticks = 0
+        self._foot_force = reading.foot_force.copy()
+        return self.kinematics.reset(joints, support.side, pose)
+
+    # -- one tick ------------------------------------------------------------------------
+
+    def step(self, reading: ProprioceptiveReading, command: VelocityCommand,
+             obstacle: ObstacleSighting | None = None) -> WalkingOutput:
+        if self.gait is None or self._prediction is None:
+            raise RuntimeError("WalkingController.reset must be called before step")
+        start = time.perf_counter()
+        gait, mp = self.gait, self.params.mpc
+        support = gait.timeline.support
+        estimate = self.estimator.update(reading, support=support.side)
+        to_gait = _flat(self._sole_of(support)) * _flat(estimate.support_pose).inverse()
+        com = to_gait.act(estimate.com)
+        com_velocity = to_gait.rotation @ estimate.com_velocity
+        zmp = None if estimate.zmp is None else to_gait.act(estimate.zmp)
+        estimated = time.perf_counter()
+
+        state, error, shift = self._corrected_state(com[:2], com_velocity[:2])
+        out = gait.tick(state, command, obstacle)
+        planned = time.perf_counter()
+
+        solution, window, swing = out.solution, out.window, out.swing
+        offset = self._start_offset * (1.0 - self._ramp())
+        targets = KinematicTargets(
+            support=window.support.side,
+            support_pose=self._sole_of(window.support),
+            com_position=np.array([*solution.com[0], self.params.mpc.com_height]) + offset,
+            com_velocity=np.array([*solution.com_velocity[0], 0.0]),
+            swing_position=self._swing_position(window, swing),
+            swing_velocity=self._sole_velocity(swing),
+            swing_yaw=swing.yaw,
+            swing_yaw_rate=swing.yaw_rate,
+            torso_yaw=gait.heading(),
+            torso_yaw_rate=0.5 * swing.yaw_rate if window.single_support else 0.0,
+            double_support=not window.single_support,
+        )
+        joints = self._damped(self._compensated(self.kinematics.step(targets), reading, solution), reading, window)
+        done = time.perf_counter()
+
+        # The MPC's prediction for the next tick: sample 1 of the plan it just made.
+        self._prediction = LipState(solution.com[0].copy(), solution.com_velocity[0].copy(), solution.zmp[0].copy())
+        self.ticks += 1
+        return WalkingOutput(
+            joints=joints, gait=out, estimate=estimate, com=com, com_velocity=com_velocity, zmp=zmp,
+            mpc_state=state, dcm_error=error, dcm_bias=self._bias.copy(), dcm_shift=shift,
+            estimator_ms=(estimated - start) * 1e3, gait_ms=(planned - estimated) * 1e3,
+            kinematics_ms=(done - planned) * 1e3, tick_ms=(done - start) * 1e3,
+        )
+
+    def _damped(self, joints: JointTargets, reading: ProprioceptiveReading, window) -> JointTargets:
+        """Gyro damping at the ankles of the feet on the floor: the targets move with the
+        torso's roll and pitch rates so that the servos resist the whole body rotating
+        about a sole edge."""
+        gains = self.settings.gyro_feedback
+        if reading.gyroscope is None or not any(gains):
+            return joints
+        gyro = np.asarray(reading.gyroscope, dtype=float)
+        position = joints.position.copy()
+        feet = [window.support.side] if window.single_support else ["left", "right"]
+        for foot in feet:
+            prefix = "L" if foot == "left" else "R"
+            position[JOINT_NAMES.index(prefix + "AnkleRoll")] += gains[0] * gyro[0]
+            position[JOINT_NAMES.index(prefix + "AnklePitch")] += gains[1] * gyro[1]
+        low, high = self.settings.kinematics.limits.position_range(self.robot)
+        return JointTargets(np.clip(position, low, high), joints.velocity)
+
+    def _compensated(self, joints: JointTargets, reading: ProprioceptiveReading, solution) -> JointTargets:
+        """The kinematic controller's angles raised by the sag the planned load causes, the
+        load shared between the feet as the FSRs measure it."""
+        scale = self.settings.compliance
+        if scale <= 0.0:
+            return joints
+        blend = self.params.mpc.delta / (self.settings.compliance_time_constant + self.params.mpc.delta)
+        self._foot_force += blend * (reading.foot_force - self._foot_force)
+        left, total = float(self._foot_force[:4].sum()), float(self._foot_force.sum())
+        share = left / total if total > 1e-6 else 0.5
+        eta2 = self.params.mpc.eta ** 2
+        acceleration = eta2 * (solution.com[0] - solution.zmp[0])
+        offsets = scale * self.compliance.offsets(self.kinematics.q, solution.zmp[0], acceleration, share)
+        low, high = self.settings.kinematics.limits.position_range(self.robot)
+        return JointTargets(np.clip(joints.position + offsets, low, high), joints.velocity)
+
+    def _corrected_state(self, com: np.ndarray, com_velocity: np.ndarray) -> tuple[LipState, np.ndarray, np.ndarray]:
+        """The MPC's prediction for now, its DCM moved a little towards the measured one."""
+        correction, mp = self.settings.correction, self.params.mpc
+        eta = mp.eta
+        predicted = self._prediction
+        error = (com + com_velocity / eta) - predicted.divergent_component(eta)
+        if self.ticks == 0:
+            self._bias = error.copy()
+        self._bias += mp.delta / correction.bias_time_constant * (error - self._bias)
+        residual = error - self._bias
+        beyond = self._beyond_deadband(residual)
+        delta = np.clip(beyond, -correction.max_correction, correction.max_correction)
+        shift = correction.gain * delta  # of ξ; the stable component c − ċ/η stays
+        state = LipState(predicted.com + 0.5 * shift, predicted.com_velocity + 0.5 * eta * shift, predicted.zmp.copy())
+        return state, error, shift
+
+    # The gait's footstep is the point `sole_offset` ahead of the sole frame (below the ankle).
+
+    def _sole_of(self, step) -> FlatPose:
+        yaw = step.theta if isinstance(step, Footstep) else step.yaw
+        o = self.settings.sole_offset
+        return FlatPose(step.x - o * math.cos(yaw), step.y - o * math.sin(yaw), yaw)
+
+    def _step_of(self, sole: FlatPose) -> FlatPose:
+        o = self.settings.sole_offset
+        return FlatPose(sole.x + o * math.cos(sole.yaw), sole.y + o * math.sin(sole.yaw), sole.yaw)
+
+    def _sole_velocity(self, swing) -> np.ndarray:
+        o = self.settings.sole_offset
+        return swing.velocity + o * swing.yaw_rate * np.array([math.sin(swing.yaw), -math.cos(swing.yaw), 0.0])
+
+    def _swing_position(self, window, swing) -> np.ndarray:
+        """The swing sole's reference at the start of this tick (see `swing_lead`), lifted
+        by the clearance while the foot is in the air."""
+        mp = self.params.mpc
+        o = self.settings.sole_offset
+        sole = swing.position - o * np.array([math.cos(swing.yaw), math.sin(swing.yaw), 0.0])
+        position = sole - (1.0 - self.settings.swing_lead) * mp.delta * self._sole_velocity(swing)
+        if window.single_support:
+            end = window.swing_progress + mp.delta / mp.single_support  # progress at the end of the tick
+            if end < 1.0 - 1e-9:
+                position = position + np.array([0.0, 0.0, self.settings.swing_clearance * min(1.0, end / 0.1)])
+        return position
+
+    def _beyond_deadband(self, residual: np.ndarray) -> np.ndarray:
+        """The part of a DCM error outside the deadband ellipse (semi-axes along and across
+        the robot's heading)."""
+        heading = self.gait.heading()
+        c, s = math.cos(heading), math.sin(heading)
+        local = np.array([c * residual[0] + s * residual[1], -s * residual[0] + c * residual[1]])
+        band = np.array(self.settings.correction.deadband, dtype=float) * np.ones(2)
+        size = float(np.linalg.norm(local / band))
+        if size <= 1.0:
+            return np.zeros(2)
+        return residual * (1.0 - 1.0 / size)
+
+    def _ramp(self) -> float:
+        """0 → 1 smoothly over the first `height_ramp` seconds after reset."""
+        ramp = self.settings.height_ramp
+        s = 1.0 if ramp <= 0.0 else min(self.ticks * self.params.mpc.delta / ramp, 1.0)
+        return s * s * (3.0 - 2.0 * s)
