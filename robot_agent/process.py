@@ -145,11 +145,21 @@ class Agent:
     # --- wiring --------------------------------------------------------------------------------
 
     def subscribe(self, key: str, callback: Callable[[zenoh.Sample], None]) -> object:
-        """The only way this agent subscribes to anything: recorded in `subscriptions`."""
+        """The only way this agent subscribes to anything: recorded in `subscriptions`. Only
+        keys inside `allowed_subscriptions` (its own sensors, the world's presence) pass:
+        anything reaching the ground truth, the events or another robot's keys is refused
+        with a ValueError before it is declared."""
+        wanted = zenoh.KeyExpr(key)
+        if not any(zenoh.KeyExpr(allowed).includes(wanted) for allowed in self.allowed_subscriptions()):
+            raise ValueError(f"agent {self.name} may not subscribe to {key!r}: only to "
+                             f"{', '.join(self.allowed_subscriptions())}")
         self.subscriptions.append(key)
         subscriber = self.session.declare_subscriber(key, callback)
         self._declared.append(subscriber)
         return subscriber
+
+    def allowed_subscriptions(self) -> tuple[str, ...]:
+        return (self.keys.sensors(self.name), f"{self.keys.prefix}/alive/world/*")
 
     def declare(self, body: Body | None = None) -> None:
         s, k, name = self.session, self.keys, self.name
@@ -157,7 +167,7 @@ class Agent:
         telemetry = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP)
         self._publishers["status"] = s.declare_publisher(k.status(name), **telemetry)
         self._publishers["plan"] = s.declare_publisher(k.plan(name), **telemetry)
-        world_tokens = f"{k.prefix}/alive/world/*"
+        world_tokens = self.allowed_subscriptions()[1]  # the world's presence: a liveliness subscriber
         self.subscriptions.append(world_tokens)
         self._declared.append(s.liveliness().declare_subscriber(world_tokens, self._on_world_token, history=True))
         # Last: the world starts the episode when it sees this token.
@@ -185,9 +195,7 @@ class Agent:
                 continue
             try:
                 self.tick(sensed)
-            except NoWalkingController:
-                raise
-            except Exception:  # a controller bug must not leave the session open and the world waiting
+            except Exception:  # a controller bug: say where, then run_agent closes the session
                 log.exception("agent %s: tick %d failed", self.name, sensed.tick)
                 raise
         time.sleep(FLUSH_GRACE_S)
