@@ -67,9 +67,13 @@ class NoWalkingController(RuntimeError):
     """The `mujoco` fidelity needs a joint-level walking controller that is not plugged in."""
 
 
-# The plug for the `mujoco` fidelity: a factory (params, role, first Proprioception) ->
-# object with `tick(proprioception, velocity_command, obstacle) -> (JointCommand, gait
-# output or None)`. The walking controller (robot_agent.walking) registers itself here.
+# The plug for the `mujoco` fidelity, the one place to connect the NAO walking controller
+# (robot_agent.walking) to the agent: a factory (params, role, first Proprioception) ->
+# an object with `tick(proprioception, velocity_command, obstacle_sighting | None) ->
+# (JointCommand, GaitOutput | None)`, i.e. a thin adapter from the wire's Proprioception
+# to the controller's reading and from its joint targets to a JointCommand. Set it here
+# (the agent runs in its own process, so it must be set at import). While it is None,
+# `pursuit agent` and `pursuit run` refuse `--fidelity mujoco` with a clear message.
 JointControllerFactory = Callable[[ControllerParams, str, Proprioception], object]
 joint_controller_factory: JointControllerFactory | None = None
 
@@ -282,9 +286,7 @@ class Agent:
                                       Footstep(float(right[0]), float(right[1]), float(right[2]), "right"))
         state = LipState(np.array(sensed.com), np.array(sensed.com_velocity), np.array(sensed.zmp))
         out = self.gait.tick(state, self.command, self.obstacle)
-        self._last_mpc_ms = out.mpc_ms
-        if len(self.mpc_ms) < TIMING_SAMPLES:
-            self.mpc_ms.append(out.mpc_ms)
+        self._note_gait(out)
         self.qp_fallbacks = self.gait.stats.fallbacks
         landing = out.touchdown
         if sensed.tick % self.options.plan_every == 0:
@@ -302,8 +304,15 @@ class Agent:
                 raise NoWalkingController("the mujoco fidelity needs the NAO walking controller, which is not "
                                           "plugged in yet (robot_agent.process.joint_controller_factory)")
             self.joint_controller = joint_controller_factory(self.options.params, self.options.role, sensed)
-        command, _ = self.joint_controller.tick(sensed, self.command, self.obstacle)  # type: ignore[attr-defined]
+        command, out = self.joint_controller.tick(sensed, self.command, self.obstacle)  # type: ignore[attr-defined]
+        if out is not None:  # a GaitOutput: the same telemetry as the lip fidelity's
+            self._note_gait(out)
         return command
+
+    def _note_gait(self, out) -> None:
+        self._last_mpc_ms = out.mpc_ms
+        if len(self.mpc_ms) < TIMING_SAMPLES:
+            self.mpc_ms.append(out.mpc_ms)
 
     # --- telemetry -----------------------------------------------------------------------------
 
