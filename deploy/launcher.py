@@ -154,6 +154,7 @@ class Launcher:
         self.children: dict[str, Child] = {}
         self._lock = threading.Lock()
         self._next_plain_line = 0.0
+        self.failure: str | None = None  # why the run was cut short, if a child failed
 
     # --- processes -------------------------------------------------------------------------------
 
@@ -181,6 +182,18 @@ class Launcher:
             recorder = ["record", "--session", self.session_name, "--connect", endpoint,
                         "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
             self.children["recorder"] = Child("recorder", self._cli(*recorder), logs)
+
+    def _failed_child(self) -> str | None:
+        """A child other than the world that exited with an error while the run goes on."""
+        for name, child in self.children.items():
+            if name != "world" and not child.running() and child.process.returncode != 0:
+                try:
+                    tail = child.stderr_path.read_text().strip().splitlines()[-3:]
+                except OSError:
+                    tail = []
+                log.error("launcher: %s exited with %s: %s", name, child.process.returncode, " | ".join(tail))
+                return f"{name} exited with {child.process.returncode}"
+        return None
 
     def stop_all(self) -> dict[str, int]:
         codes = {}
@@ -266,6 +279,11 @@ class Launcher:
             while world.running() and not self.stop.is_set():
                 if self.ended.wait(0.05):
                     break
+                failed = self._failed_child()
+                if failed is not None:
+                    self.failure = failed
+                    self.stop.set()
+                    break
                 now = time.monotonic()
                 if now >= next_progress:
                     self._progress()
@@ -333,7 +351,7 @@ class Launcher:
                       "queries": world.get("queries")},
             "events": [{"kind": e.kind, "time": e.time, "robot": e.robot, "detail": e.detail}
                        for e in events if e.kind != "deadline_miss"][:50],
-            "exit_codes": codes, "pids": {name: child.pid for name, child in self.children.items()},
+            "failure": self.failure, "exit_codes": codes, "pids": {name: child.pid for name, child in self.children.items()},
             "launcher_wall_time_s": round(total_wall_s, 3),
             "bad_payloads": self.bad_payloads,
         }

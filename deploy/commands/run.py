@@ -70,4 +70,4 @@ def run(args: argparse.Namespace) -> int:
     summary = run_session(options)
     if not args.quiet:
         print(json.dumps(summary, indent=2))
-    return 0 if summary.get("end") is not None else 1
+    return 0 if summary.get("end") is not None and summary.get("failure") is None else 1

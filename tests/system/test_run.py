@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -112,6 +113,23 @@ def test_ctrl_c_stops_every_process_and_still_writes_the_summary(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["end"] == "interrupted" and 0 < summary["sim_time_s"] < 600
     assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
+    for pid in summary["pids"].values():
+        with pytest.raises(ProcessLookupError):
+            os.killpg(pid, 0)
+
+
+def test_a_failing_agent_ends_the_run_at_once(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text((REPO / "deploy" / "scenarios" / "open.toml").read_text().replace(
+        "velocity = { v_bar = 0.1, k = 0.2 }", "velocity = { v_bar = 0.1, k = -1.0 }"))  # agents refuse it
+    started = time.monotonic()
+    process = subprocess.run([sys.executable, "-m", "deploy.cli", "run", "--out", str(tmp_path / "out"), "--quiet",
+                              "--scenario", str(bad), "--fidelity", "unicycle", "--duration", "30"],
+                             cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert process.returncode == 1
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["failure"].startswith("agent-") and "velocity.k" in process.stderr
+    assert time.monotonic() - started < 30  # not the world's 60 s wait for agents
     for pid in summary["pids"].values():
         with pytest.raises(ProcessLookupError):
             os.killpg(pid, 0)
