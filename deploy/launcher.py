@@ -108,8 +108,14 @@ class Child:
     def running(self) -> bool:
         return self.process.poll() is None
 
-    def stop(self, grace: float = STOP_GRACE_S) -> int:
-        """SIGTERM, wait, then SIGKILL of its whole process group; the exit code."""
+    def stop(self, grace: float = STOP_GRACE_S, own_accord_s: float = 0.0) -> int:
+        """Up to ``own_accord_s`` for it to exit by itself, then SIGTERM, wait, then SIGKILL
+        of its whole process group; the exit code."""
+        if own_accord_s > 0 and self.running():
+            try:
+                self.process.wait(own_accord_s)
+            except subprocess.TimeoutExpired:
+                pass
         if self.running():
             with _suppress_lookup():
                 self.process.send_signal(signal.SIGTERM)
@@ -202,7 +208,8 @@ class Launcher:
             codes["world"] = world.stop(grace=15.0)
         for name, child in self.children.items():
             if name not in ("world", "router"):
-                codes[name] = child.stop()
+                # Agents leave by themselves once the world has gone: give them a moment.
+                codes[name] = child.stop(own_accord_s=2.0 if name.startswith("agent-") else 0.0)
         router = self.children.get("router")
         if router is not None:
             codes["router"] = router.stop()

@@ -21,7 +21,7 @@ from deploy.errors import UsageError
 from messages.names import name_problem
 from robot_agent import process as agent_process
 from robot_agent.params import ControllerParams, ParamsError
-from robot_agent.process import AgentOptions, run_agent
+from robot_agent.process import AgentOptions, run_agent, stop_on_signals
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
 
 DEFAULT_CLIENT_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "local-client.json5"
@@ -85,9 +85,13 @@ def run(args: argparse.Namespace) -> int:
     def opener(stop: threading.Event):
         return open_session(config, args.connect_retry, stop)
 
-    try:
-        summary = run_agent(options, opener)
-    except SessionConfigError as exc:
-        raise UsageError(str(exc)) from None
-    print(json.dumps(summary), flush=True)
+    stop = threading.Event()
+    # Held until the summary is out: a SIGTERM right after the episode must not kill the
+    # process mid-print (run_agent installs its own handlers inside these).
+    with stop_on_signals(stop):
+        try:
+            summary = run_agent(options, opener, stop)
+        except SessionConfigError as exc:
+            raise UsageError(str(exc)) from None
+        print(json.dumps(summary), flush=True)
     return 0
