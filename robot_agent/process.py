@@ -44,7 +44,7 @@ from messages.errors import WireError
 from messages.keys import Keys
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from messages.telemetry import Plan, Status
-from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
+from messages.template import MAX_SPEED, MAX_TURN_RATE, MAX_ZMP_SPEED, BodyVelocityCommand, LipCommand, TemplateSensors
 from robot_agent.bodies import Body, SimulatedBody, WireDrops
 from robot_agent.footsteps import ObstacleSighting
 from robot_agent.gait import GaitGenerator
@@ -107,6 +107,10 @@ class AgentOptions:
         if self.sensor_rate_hz is None:
             return 1
         return max(1, round(1.0 / (self.sensor_rate_hz * self.control_period_s)))
+
+
+def _clip(value: float, bound: float) -> float:
+    return max(-bound, min(bound, value))
 
 
 def _percentiles(samples: list[float]) -> dict[str, float] | None:
@@ -213,7 +217,9 @@ class Agent:
             self.command = self.law.update(sight)
         fidelity = self.options.fidelity
         if fidelity == "unicycle":
-            command = BodyVelocityCommand(robot=self.name, tick=tick, v=self.command.v, omega=self.command.omega)
+            # Within the wire's sanity bounds whatever the parameters say (the schema would refuse it).
+            command = BodyVelocityCommand(robot=self.name, tick=tick, v=_clip(self.command.v, MAX_SPEED),
+                                          omega=_clip(self.command.omega, MAX_TURN_RATE))
         elif fidelity == "lip":
             command = self._lip_command(sensed)  # type: ignore[arg-type]
         else:
@@ -292,7 +298,8 @@ class Agent:
         if sensed.tick % self.options.plan_every == 0:
             self._publish_plan(sensed, out)
         return LipCommand(
-            robot=self.name, tick=sensed.tick, zmp_velocity=np.asarray(out.solution.zmp_velocity[0], dtype=float),
+            robot=self.name, tick=sensed.tick,
+            zmp_velocity=np.clip(np.asarray(out.solution.zmp_velocity[0], dtype=float), -MAX_ZMP_SPEED, MAX_ZMP_SPEED),
             heading=wrap_angle(self.gait.heading()),
             landing=None if landing is None else np.array([landing.x, landing.y, landing.theta]),
             landing_side=None if landing is None else landing.side)
