@@ -42,15 +42,20 @@ from messages.errors import WireError
 from messages.keys import Keys, Kind
 from messages.schema import decode
 from messages.telemetry import Plan, Status
+from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
 from messages.world import EpisodeEvent, EpisodeInfo, WorldState
 from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("recorder")
 
 APP_ID = "humanoid-pursuit"
-EXPECTED: dict[Kind, type] = {
-    Kind.SENSORS: Proprioception, Kind.COMMAND: JointCommand, Kind.PLAN: Plan, Kind.STATUS: Status,
-    Kind.WORLD_STATE: WorldState, Kind.WORLD_EVENTS: EpisodeEvent, Kind.EPISODE: EpisodeInfo,
+# What each kind of key may carry. Bodies speak the message types of their fidelity: joint
+# level for MuJoCo (and a real NAO), velocity or LIP level for the template fidelities.
+EXPECTED: dict[Kind, tuple[type, ...]] = {
+    Kind.SENSORS: (Proprioception, TemplateSensors),
+    Kind.COMMAND: (JointCommand, BodyVelocityCommand, LipCommand),
+    Kind.PLAN: (Plan,), Kind.STATUS: (Status,),
+    Kind.WORLD_STATE: (WorldState,), Kind.WORLD_EVENTS: (EpisodeEvent,), Kind.EPISODE: (EpisodeInfo,),
 }
 REFUSALS_LOGGED_FIRST = 5
 REFUSALS_LOGGED_EVERY = 100
@@ -106,8 +111,8 @@ class SessionLog:
         except WireError as exc:
             self._refuse(key, str(exc))
             return
-        expected = EXPECTED.get(kind)
-        if expected is None or type(message) is not expected:
+        expected = EXPECTED.get(kind, ())
+        if type(message) not in expected:
             self._refuse(key, f"a {type(message).__name__} on a {kind} key")
             return
         if robot is not None and getattr(message, "robot", robot) != robot:
@@ -168,8 +173,8 @@ class SessionLog:
             self.logs.status(m)
         elif kind is Kind.WORLD_EVENTS:
             self.logs.event(m)
-        elif kind is Kind.SENSORS:
-            self.series.log_sensors(m)
+        elif kind is Kind.SENSORS and isinstance(m, Proprioception):
+            self.series.log_sensors(m)  # template bodies have no foot forces to plot
         # Commands are counted (and their ticks advance the timelines); nothing to draw.
 
     def _episode(self, info: EpisodeInfo) -> None:

@@ -55,6 +55,13 @@ def own_keys_only(summary: dict) -> None:
                 assert not zenoh.KeyExpr(key).intersects(zenoh.KeyExpr(other)), (robot, key, other)
 
 
+def recorded_without_refusals(out: Path) -> None:
+    """The recorder understood every message of the run, whatever the fidelity's types."""
+    counts = json.loads(next(out.glob("*.counts.json")).read_text())
+    assert counts["malformed"] == {}
+    assert any("/sensors/" in key for key in counts["received"])
+
+
 def test_unicycle_lockstep_run_of_the_open_scenario(tmp_path):
     summary = pursuit_run(tmp_path, "--scenario", "open", "--fidelity", "unicycle", "--duration", "20", "--seed", "3")
     for name in SUMMARY_FIELDS:
@@ -70,13 +77,16 @@ def test_unicycle_lockstep_run_of_the_open_scenario(tmp_path):
         assert robot["agent"]["ticks"] >= 1990 and robot["late_commands"] + robot["missed_commands"] <= 20  # a loaded machine misses a few 100 ms deadlines
     # The pursuer drove at v̄ = 0.1 m/s all along and came closer than the start (1.2 m);
     # the evader ran once it came within its safety radius (1 m: after about 2 s).
-    assert red["path_length_m"] == pytest.approx(2.0, abs=0.02)
+    # Ticks whose command missed its deadline before the first one arrived leave the robot
+    # standing: on a loaded machine that is a few of the 2000.
+    assert red["path_length_m"] == pytest.approx(2.0, abs=0.05)
     assert summary["min_distance_m"] < 1.0
     assert blue["evading_since_s"] == pytest.approx(2.0, abs=0.3)
     assert blue["path_length_m"] == pytest.approx(0.1 * (20 - blue["evading_since_s"]), abs=0.05)
     assert not summary["captured"] and summary["capture_time_s"] is None
     assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
     own_keys_only(summary)
+    recorded_without_refusals(tmp_path)
     print(f"\nunicycle: {summary['real_time_factor']}x real time, round trip {red['round_trip_ms']}, "
           f"agent tick {red['tick_ms']}")
 
