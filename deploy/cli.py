@@ -15,6 +15,7 @@ from deploy.errors import UsageError
 COMMAND_MODULES: tuple[str, ...] = (
     "deploy.commands.demo",
     "deploy.commands.gait",
+    "deploy.commands.walk",
     "deploy.commands.bench",
     "deploy.commands.router",
     "deploy.commands.world",

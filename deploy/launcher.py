@@ -177,17 +177,18 @@ class Launcher:
                  "--fidelity", o.fidelity, f"--{o.clock}", "--seed", str(o.scenario.seed),
                  "--duration", repr(o.scenario.duration_s), "--deadline-ms", repr(o.deadline_ms),
                  "--wait-agents", repr(o.wait_agents_s)]
+        record = o.record if o.record is not None else importlib.util.find_spec("deploy.commands.record") is not None
+        if record:
+            world.append("--wait-recorder")  # lossless: the first tick waits for the recorder too
+            recorder = ["record", "--session", self.session_name, "--connect", endpoint,
+                        "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
+            self.children["recorder"] = Child("recorder", self._cli(*recorder), logs)
         self.children["world"] = Child("world", self._cli(*world), logs)
         for robot in o.scenario.robots:
             agent = ["agent", "--name", robot.name, "--role", robot.role, "--session", self.session_name,
                      "--connect", endpoint, "--fidelity", o.fidelity, "--params", str(params),
                      "--sensor-rate", repr(o.sensor_rate_hz), "--control-period", repr(o.scenario.control_period_s)]
             self.children[f"agent-{robot.name}"] = Child(f"agent-{robot.name}", self._cli(*agent), logs)
-        record = o.record if o.record is not None else importlib.util.find_spec("deploy.commands.record") is not None
-        if record:
-            recorder = ["record", "--session", self.session_name, "--connect", endpoint,
-                        "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
-            self.children["recorder"] = Child("recorder", self._cli(*recorder), logs)
 
     def _failed_child(self) -> str | None:
         """A child other than the world that exited with an error while the run goes on."""

@@ -101,6 +101,7 @@ class WalkLog:
     plan_error: list[float] = field(default_factory=list)  # gait frame: |CoM estimate mapped − true|, m
     tick_ms: list[float] = field(default_factory=list)
     kinematics_ms: list[float] = field(default_factory=list)
+    compensation_ms: list[float] = field(default_factory=list)
     gait_ms: list[float] = field(default_factory=list)
     estimator_ms: list[float] = field(default_factory=list)
     physics_ms: list[float] = field(default_factory=list)
@@ -272,13 +273,20 @@ class MujocoWalker:
             log.cop_margin.append(-math.inf if cop is None else _margin(cop, corners))
             log.scuff.append(pressures[swing].normal_force > TOUCH_FORCE)
         if cop is not None and out.zmp is not None:
-            log.fsr_zmp_error.append(float(np.linalg.norm(self.gait_to_world(out.zmp[:2]) - cop)))
+            # Both relative to the support sole, as the estimate and as the truth has it.
+            sole = out.estimate.sole(support)
+            estimated = (sole.rotation.T @ (out.estimate.zmp - sole.translation))[:2]
+            true_sole = self._true_sole(support)
+            c, s = math.cos(true_sole[2]), math.sin(true_sole[2])
+            d = cop - true_sole[:2]
+            log.fsr_zmp_error.append(float(np.linalg.norm(estimated - np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]]))))
         com = self._true_com()
         log.com.append(com)
         log.plan_error.append(float(np.linalg.norm(self.gait_to_world(out.com[:2]) - com[:2])))
         log.odometry_error.append(float(np.linalg.norm(self.gait_to_world(out.estimate.com[:2]) - com[:2])))
         log.tick_ms.append(out.tick_ms)
         log.kinematics_ms.append(out.kinematics_ms)
+        log.compensation_ms.append(out.compensation_ms)
         log.gait_ms.append(out.gait_ms)
         log.estimator_ms.append(out.estimator_ms)
         log.fallback.append(out.gait.solution.fallback)
@@ -286,8 +294,14 @@ class MujocoWalker:
         self._track_slip(window)
         if out.gait.touchdown is not None:
             log.touchdowns += 1
-            landed = out.gait.touchdown
-            log.landing_errors.append(float(np.linalg.norm(self._true_sole(landed.side)[:2] - self.gait_to_world(landed.xy))))
+            # Where the foot landed relative to the support foot, against the plan's step.
+            landed, base = out.gait.touchdown, out.gait.support
+            offset = self.controller.settings.sole_offset
+            planned = _relative(landed.x, landed.y, base.x, base.y, base.theta)
+            tl, tb = self._true_sole(landed.side), self._true_sole(base.side)
+            true = _relative(tl[0] + offset * math.cos(tl[2]), tl[1] + offset * math.sin(tl[2]),
+                             tb[0] + offset * math.cos(tb[2]), tb[1] + offset * math.sin(tb[2]), tb[2])
+            log.landing_errors.append(float(np.linalg.norm(true - planned)))
         if self._feet_touch():
             log.feet_touched_ticks += 1
         if self.oracle is not None:
@@ -300,6 +314,12 @@ class MujocoWalker:
         reason = world.fall_reason(self.name)
         if reason is not None and log.fell is None:
             log.fell, log.fell_at = reason, self.tick * self.scenario.control_period_s
+
+    def _final_pose(self) -> dict[str, float]:
+        """The torso's ground projection and heading now (world), and how far it turned."""
+        pose = self.world.robot_pose(self.name)
+        start = self.scenario.robots[0]
+        return {"x": pose.x, "y": pose.y, "yaw": pose.yaw, "turned_rad": _wrap(pose.yaw - start.yaw)}
 
     def _track_slip(self, window) -> None:
         """A foot's contact period: from the touchdown that made it support to its lift-off.
@@ -329,16 +349,19 @@ class MujocoWalker:
                 return True
         return False
 
+    @staticmethod
+    def command_at(segments: tuple[Segment, ...], now: float) -> VelocityCommand:
+        """The command of the last segment begun by `now` (standing before the first)."""
+        current = Segment(0.0, 0.0, 0.0)
+        for seg in sorted(segments, key=lambda s: s.start):
+            if seg.start <= now + 1e-9:
+                current = seg
+        return VelocityCommand(current.v, current.omega, 0.0, False)
+
     def run(self, segments: tuple[Segment, ...], duration: float, stop_on_fall: bool = True) -> WalkLog:
         dt = self.scenario.control_period_s
-        ordered = sorted(segments, key=lambda s: s.start)
         for k in range(round(duration / dt)):
-            now = k * dt
-            current = ordered[0]
-            for seg in ordered:
-                if seg.start <= now + 1e-9:
-                    current = seg
-            self.step(VelocityCommand(current.v, current.omega, 0.0, False))
+            self.step(self.command_at(segments, k * dt))
             if stop_on_fall and self.log.fell is not None:
                 break
         return self.log
@@ -382,10 +405,12 @@ class MujocoWalker:
             "single_support_ticks": single_ticks,
             "fsr_zmp_error_p50_m": _p(log.fsr_zmp_error, 50),
             "max_tilt_rad": log.max_tilt,
+            "final_pose": self._final_pose(),
             "qp_fallbacks": int(np.count_nonzero(log.fallback)),
             "mpc_corrected_ticks": int(np.count_nonzero(log.corrected)),
             "tick_ms": percentiles(log.tick_ms),
             "kinematics_ms": percentiles(log.kinematics_ms),
+            "compensation_ms": percentiles(log.compensation_ms),
             "gait_ms": percentiles(log.gait_ms),
             "estimator_ms": percentiles(log.estimator_ms),
             "physics_ms": percentiles(log.physics_ms),
@@ -397,6 +422,16 @@ class MujocoWalker:
             summary["min_clearance_m"] = float(min(log.clearance, default=math.inf))
             summary["obstacle_sightings"] = log.sightings
         return summary
+
+
+def _wrap(angle: float) -> float:
+    return math.remainder(angle, 2.0 * math.pi)
+
+
+def _relative(x: float, y: float, bx: float, by: float, yaw: float) -> np.ndarray:
+    """(x, y) in the frame at (bx, by) turned by yaw."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([c * (x - bx) + s * (y - by), -s * (x - bx) + c * (y - by)])
 
 
 def _margin(point: np.ndarray, corners: np.ndarray) -> float:

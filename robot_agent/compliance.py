@@ -57,35 +57,40 @@ class ComplianceCompensation:
         self._joint_v = robot.v_index - BASE_DOF  # wire joint -> index among pinocchio's joint velocities
         self._coupled_v = robot.coupled_v_index - BASE_DOF
         self._lhyp = JOINT_NAMES.index("LHipYawPitch")
+        self._sole_frames = tuple(robot.sole_frame(foot) for foot in FOOT_NAMES)
 
     def torques(self, q: np.ndarray, zmp: np.ndarray, com_acceleration: np.ndarray, left_share: float) -> np.ndarray:
         """Wire-order joint torques (N·m) holding configuration q (pinocchio's, odometry
         frame, floor at z = 0) with the CoM accelerating horizontally at `com_acceleration`
         (2,) and the ground reaction through `zmp` (2,), `left_share` of it on the left sole."""
         model, data = self._model, self._data
-        acceleration = np.array([com_acceleration[0], com_acceleration[1], 0.0])
-        model.gravity.linear = np.array([0.0, 0.0, -GRAVITY]) - acceleration
+        ax, ay = float(com_acceleration[0]), float(com_acceleration[1])
+        model.gravity.linear = np.array([-ax, -ay, -GRAVITY])
         gravity = pin.computeGeneralizedGravity(model, data, q)
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        force = self.mass * (acceleration + np.array([0.0, 0.0, GRAVITY]))
-        shares = {"left": min(max(left_share, 0.0), 1.0)}
-        shares["right"] = 1.0 - shares["left"]
-        soles = {foot: data.oMf[self.robot.sole_frame(foot)] for foot in FOOT_NAMES}
-        centre = sum(shares[f] * soles[f].translation[:2] for f in FOOT_NAMES)
-        offset = np.asarray(zmp, dtype=float)[:2] - centre
+        force = self.mass * np.array([ax, ay, GRAVITY])
+        left = min(max(float(left_share), 0.0), 1.0)
+        shares = (left, 1.0 - left)
+        soles = [data.oMf[frame] for frame in self._sole_frames]
+        p_left, p_right = soles[0].translation, soles[1].translation
+        offset_x = float(zmp[0]) - (left * p_left[0] + shares[1] * p_right[0])
+        offset_y = float(zmp[1]) - (left * p_left[1] + shares[1] * p_right[1])
         total = gravity[BASE_DOF:].copy()
-        for foot in FOOT_NAMES:
-            if shares[foot] <= 0.0:
+        for frame, sole, share in zip(self._sole_frames, soles, shares):
+            if share <= 0.0:
                 continue
-            sole = soles[foot]
-            point = np.array([*(sole.translation[:2] + offset), 0.0])
-            f = shares[foot] * force
-            moment = np.cross(point - sole.translation, f)
-            wrench = np.concatenate([sole.rotation.T @ f, sole.rotation.T @ moment])
-            jacobian = pin.getFrameJacobian(model, data, self.robot.sole_frame(foot), _LOCAL)
-            total -= jacobian[:, BASE_DOF:].T @ wrench
-        wire = total[self._joint_v].copy()
+            f = share * force
+            # Moment about the sole origin of f applied at (origin + offset) on the floor.
+            r = np.array([offset_x, offset_y, -sole.translation[2]])
+            moment = np.array([r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]])
+            rotation_t = sole.rotation.T
+            wrench = np.empty(6)
+            wrench[:3] = rotation_t @ f
+            wrench[3:] = rotation_t @ moment
+            jacobian = pin.getFrameJacobian(model, data, frame, _LOCAL)
+            total -= wrench @ jacobian[:, BASE_DOF:]
+        wire = total[self._joint_v]
         wire[self._lhyp] += total[self._coupled_v]  # one motor drives both hip yaw-pitch joints
         return wire
 

@@ -142,7 +142,8 @@ class WalkingOutput:
     dcm_shift: np.ndarray  # (2,) what the correction added to the MPC state's DCM this tick
     estimator_ms: float
     gait_ms: float  # footstep QP + MPC + swing
-    kinematics_ms: float
+    kinematics_ms: float  # the kinematic controller's step
+    compensation_ms: float  # servo sag compensation and gyro damping
     tick_ms: float  # the whole controller tick
 
 
@@ -167,6 +168,7 @@ class WalkingController:
         self._prediction: LipState | None = None
         self._bias = np.zeros(2)
         self._start_offset = np.zeros(3)
+        self._last_walk: VelocityCommand | None = None
         self.ticks = 0
 
     # -- start ---------------------------------------------------------------------------
@@ -198,6 +200,7 @@ class WalkingController:
         self._prediction = LipState.at_rest(np.zeros(2))
         self._start_offset = state.com - np.array([0.0, 0.0, self.params.mpc.com_height])
         self._bias = np.zeros(2)
+        self._last_walk = None
         self.ticks = 0
         self._foot_force = reading.foot_force.copy()
         return self.kinematics.reset(joints, support.side, pose)
@@ -219,6 +222,7 @@ class WalkingController:
         estimated = time.perf_counter()
 
         state, error, shift = self._corrected_state(com[:2], com_velocity[:2])
+        command = self._gated(command)
         out = gait.tick(state, command, obstacle)
         planned = time.perf_counter()
 
@@ -237,7 +241,9 @@ class WalkingController:
             torso_yaw_rate=0.5 * swing.yaw_rate if window.single_support else 0.0,
             double_support=not window.single_support,
         )
-        joints = self._damped(self._compensated(self.kinematics.step(targets), reading, solution), reading, window)
+        commanded = self.kinematics.step(targets)
+        kinematic = time.perf_counter()
+        joints = self._damped(self._compensated(commanded, reading, solution), reading, window)
         done = time.perf_counter()
 
         # The MPC's prediction for the next tick: sample 1 of the plan it just made.
@@ -247,8 +253,25 @@ class WalkingController:
             joints=joints, gait=out, estimate=estimate, com=com, com_velocity=com_velocity, zmp=zmp,
             mpc_state=state, dcm_error=error, dcm_bias=self._bias.copy(), dcm_shift=shift,
             estimator_ms=(estimated - start) * 1e3, gait_ms=(planned - estimated) * 1e3,
-            kinematics_ms=(done - planned) * 1e3, tick_ms=(done - start) * 1e3,
+            kinematics_ms=(kinematic - planned) * 1e3, compensation_ms=(done - kinematic) * 1e3,
+            tick_ms=(done - start) * 1e3,
         )
+
+    def _gated(self, command: VelocityCommand) -> VelocityCommand:
+        """A stop asked for while a foot swings waits for it to land. The timeline makes the
+        footstep in flight the final one (beside the other foot), so a stop mid-swing would
+        turn the swing round and replan the whole support at once: measured here, the
+        support foot then rolls onto its edges. Deferred to the touchdown, the stop makes
+        the next footstep final, before it lifts."""
+        walking = abs(command.v) > 1e-9 or abs(command.omega) > 1e-9
+        timeline = self.gait.timeline
+        if walking or timeline.state != "walking" or self._last_walk is None:
+            if walking:
+                self._last_walk = command
+            return command
+        if timeline.window(self.params.mpc.n_footsteps).single_support:
+            return self._last_walk
+        return command
 
     def _damped(self, joints: JointTargets, reading: ProprioceptiveReading, window) -> JointTargets:
         """Gyro damping at the ankles of the feet on the floor: the targets move with the

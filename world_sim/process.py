@@ -72,6 +72,7 @@ class WorldOptions:
     clock: str = "lockstep"  # or "realtime"
     deadline_s: float = 0.1  # lockstep: how long a tick waits for the commands
     wait_agents_s: float = 30.0  # before tick 0; 0 starts at once
+    wait_recorder: bool = False  # also wait (as long) for a recorder, so it misses no tick
     connect_retry_s: float = 10.0
     state_every: int = 1  # publish the world state every n-th tick
     name: str = WORLD_NAME
@@ -191,6 +192,7 @@ class World:
         self.info = episode_info(self.scenario, self.clock.mode, self.physics.link_names, self.physics.fidelity)
         self.drops = DropLog()
         self.presence = _Presence(frozenset(robots))
+        self.recorder_up = threading.Event()  # a recorder announced itself (see wait_recorder)
         self.queries = {"los": 0, "obstacle": 0, "episode": 0, "refused": 0}
         self._queries_lock = threading.Lock()
         self.tick_costs: deque = deque(maxlen=100_000)
@@ -201,8 +203,10 @@ class World:
 
     def declare(self) -> None:
         s, k = self.session, self.keys
-        fast = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP,
-                    priority=zenoh.Priority.REAL_TIME, express=True)
+        # Lockstep is lossless (every tick's sensors reach the agents and the recorder, a
+        # full queue waits); real time keeps only what is current (a full queue drops).
+        congestion = zenoh.CongestionControl.BLOCK if self.clock.mode == "lockstep" else zenoh.CongestionControl.DROP
+        fast = dict(encoding=MSGPACK, congestion_control=congestion, priority=zenoh.Priority.REAL_TIME, express=True)
         # Rare and meaningful: wait for room rather than lose them.
         sure = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK,
                     reliability=zenoh.Reliability.RELIABLE)
@@ -211,8 +215,7 @@ class World:
             s.declare_subscriber(k.command(robot), self._command_handler(robot))
             s.declare_queryable(k.los_query(robot), self._query_handler(robot, "los"))
             s.declare_queryable(k.obstacle_query(robot), self._query_handler(robot, "obstacle"))
-        self._publishers["state"] = s.declare_publisher(k.world_state(), encoding=MSGPACK,
-                                                        congestion_control=zenoh.CongestionControl.DROP)
+        self._publishers["state"] = s.declare_publisher(k.world_state(), encoding=MSGPACK, congestion_control=congestion)
         self._publishers["events"] = s.declare_publisher(k.world_events(), **sure)
         self._publishers["episode"] = s.declare_publisher(k.episode(), **sure)
         s.declare_queryable(k.episode(), self._on_episode_query)
@@ -280,6 +283,8 @@ class World:
             return
         if participant == "agent" and name in self.presence.robots:
             self.presence.seen(name, sample.kind == zenoh.SampleKind.PUT)
+        elif participant == "recorder" and sample.kind == zenoh.SampleKind.PUT:
+            self.recorder_up.set()
 
     # --- the episode -----------------------------------------------------------------------
 
@@ -288,11 +293,16 @@ class World:
         if wait <= 0:
             return
         give_up = time.monotonic() + wait
-        while not self.presence.all_up.is_set() and not self.stop.is_set():
+        while not self.stop.is_set() and not (
+            self.presence.all_up.is_set() and (self.recorder_up.is_set() or not self.options.wait_recorder)
+        ):
             if time.monotonic() >= give_up:
                 with self.presence.lock:
                     absent = sorted(self.presence.robots - self.presence.up)
-                log.warning("world: no agent for %s after %.1f s; starting anyway", ", ".join(absent), wait)
+                if absent:
+                    log.warning("world: no agent for %s after %.1f s; starting anyway", ", ".join(absent), wait)
+                if self.options.wait_recorder and not self.recorder_up.is_set():
+                    log.warning("world: no recorder after %.1f s; starting anyway", wait)
                 return
             self.presence.all_up.wait(0.05)
         # Drain: arrivals before the start are not news.

@@ -105,7 +105,41 @@ def bench_record(ticks: int) -> dict:
     }
 
 
-BENCHMARKS = {"gait": bench_gait, "record": bench_record}
+def bench_walk(ticks: int) -> dict:
+    """One NAO in MuJoCo walking a turn (v = 0.1 m/s, ω = 0.15 rad/s) with the walking
+    controller in-process (`deploy.mujoco_walker`): per tick the kinematic controller's step,
+    the whole controller tick (estimator + footstep QP + MPC + kinematic control + servo
+    compensation), and the physics' real-time factor (10 ms of MuJoCo at 2 ms steps)."""
+    from deploy.mujoco_walker import MujocoWalker, Segment, percentiles as walk_percentiles
+
+    warmup = 100  # the first second: standing, then the first steps
+    walker = MujocoWalker()
+    start = time.perf_counter()
+    walker.run((Segment(0.0, 0.0, 0.0), Segment(0.5, 0.1, 0.15)), (ticks + warmup) * walker.scenario.control_period_s)
+    wall = time.perf_counter() - start
+    log = walker.log
+    physics_s = sum(log.physics_ms[warmup:]) / 1e3
+    sim_s = len(log.physics_ms[warmup:]) * walker.scenario.control_period_s
+    return {
+        "benchmark": "walk",
+        "ticks": ticks,
+        "scenario": "MuJoCo, one NAO, v=0.1 m/s, omega=0.15 rad/s, controller in-process",
+        "fell": log.fell is not None,
+        "kinematic_control_ms": walk_percentiles(log.kinematics_ms[warmup:]),
+        "compensation_ms": walk_percentiles(log.compensation_ms[warmup:]),
+        "estimator_ms": walk_percentiles(log.estimator_ms[warmup:]),
+        "gait_ms": walk_percentiles(log.gait_ms[warmup:]),
+        "controller_tick_ms": walk_percentiles(log.tick_ms[warmup:]),
+        "physics_tick_ms": walk_percentiles(log.physics_ms[warmup:]),
+        "physics_real_time_factor": sim_s / physics_s if physics_s > 0 else None,
+        "loop_real_time_factor": walker.sim_s / walker.wall_s if walker.wall_s > 0 else None,
+        "qp_fallbacks": int(sum(1 for f in log.fallback[warmup:] if f)),
+        "wall_s": wall,
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "processor": platform.machine()},
+    }
+
+
+BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk}
 
 
 def run(args: argparse.Namespace) -> int:

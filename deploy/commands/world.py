@@ -72,6 +72,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="lockstep: how long a tick waits for the commands (default 100)")
     parser.add_argument("--seed", type=int, default=None, metavar="N", help="replace the scenario's seed")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="replace the scenario's duration")
+    parser.add_argument("--wait-recorder", action="store_true",
+                        help="before tick 0 also wait (up to --wait-agents) for a recorder, so it misses nothing")
     parser.add_argument("--wait-agents", type=float, default=30.0, metavar="S",
                         help="wait up to S seconds for every robot's agent before tick 0 (0: start at once)")
     parser.add_argument("--fidelity", choices=("mujoco", "unicycle", "lip"), default="mujoco",
@@ -102,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     options = WorldOptions(
         scenario=scenario, session=args.session, config=args.config, connect=tuple(args.connect),
         listen=tuple(args.listen), clock=args.clock, deadline_s=args.deadline_ms / 1e3,
-        wait_agents_s=args.wait_agents, state_every=args.state_every, fidelity=args.fidelity)
+        wait_agents_s=args.wait_agents, wait_recorder=args.wait_recorder, state_every=args.state_every, fidelity=args.fidelity)
     try:
         summary = run_world(options)
     except SessionConfigError as exc:

@@ -36,8 +36,9 @@ class SimulatedBody:
         self._latest: Message | None = None
         self._skipped = 0
         self._newest_tick = -1
+        # A command is small and the world may be waiting for it (lockstep): never drop it.
         self._publisher = session.declare_publisher(
-            keys.command(robot), encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP,
+            keys.command(robot), encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK,
             priority=zenoh.Priority.REAL_TIME, express=True)
         subscribe(self._key, self._on_sensors)
 

@@ -55,11 +55,17 @@ def own_keys_only(summary: dict) -> None:
                 assert not zenoh.KeyExpr(key).intersects(zenoh.KeyExpr(other)), (robot, key, other)
 
 
-def recorded_without_refusals(out: Path) -> None:
-    """The recorder understood every message of the run, whatever the fidelity's types."""
+def recorded_losslessly(out: Path, summary: dict, ticks: int) -> None:
+    """Lockstep: the recorder, waited for before tick 0, received every tick's sensors and
+    world state and every command and status the agents published, and understood them."""
     counts = json.loads(next(out.glob("*.counts.json")).read_text())
     assert counts["malformed"] == {}
-    assert any("/sensors/" in key for key in counts["received"])
+    received, keys = counts["received"], Keys(summary["session"])
+    for robot, entry in summary["robots"].items():
+        assert received[keys.sensors(robot)] == ticks
+        # An agent that falls behind answers only the newest tick; what it sent all arrived.
+        assert received[keys.command(robot)] == received[keys.status(robot)] == entry["agent"]["ticks"]
+    assert received[keys.world_state()] == ticks + 1
 
 
 def test_unicycle_lockstep_run_of_the_open_scenario(tmp_path):
@@ -86,7 +92,7 @@ def test_unicycle_lockstep_run_of_the_open_scenario(tmp_path):
     assert not summary["captured"] and summary["capture_time_s"] is None
     assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
     own_keys_only(summary)
-    recorded_without_refusals(tmp_path)
+    recorded_losslessly(tmp_path, summary, 2000)
     print(f"\nunicycle: {summary['real_time_factor']}x real time, round trip {red['round_trip_ms']}, "
           f"agent tick {red['tick_ms']}")
 
