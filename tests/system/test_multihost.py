@@ -30,6 +30,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[2]
 if str(REPO) not in sys.path:  # when run as a script (the observer)
     sys.path.insert(0, str(REPO))
@@ -39,11 +41,15 @@ ROUTER_CONFIG = ZENOH / "multi-host-router.json5"
 CLIENT_CONFIG = ZENOH / "multi-host-client.json5"
 ROUTER_PORT = 7447  # the multi-host router config's port
 SUBNET = "10.200.0"
-DURATION_S = 8.0
+DURATIONS_S = {"unicycle": 8.0, "lip": 3.0}
 SEED = 4
 # Deterministic agents in lockstep: the same commands tick by tick, so the same floats.
 # A tolerance only guards against printing/rounding; any real divergence is far larger.
 POSE_TOLERANCE = 1e-9
+# A missed lockstep deadline makes the world hold the last command: a different run. On
+# two shared cores an agent's tick (first OSQP set-ups, a busy neighbour) can exceed the
+# default 100 ms, so the test gives every tick 5 s; it measures sameness, not speed.
+DEADLINE_MS = 5000.0
 
 
 # --- the observer (runs as `python tests/system/test_multihost.py observe ...`) ------------------
@@ -173,7 +179,7 @@ def scenario_file(tmp: Path) -> Path:
     return path
 
 
-def session_run(out: Path, scenario: Path, fidelity: str, *, router_ns: str | None, world_ns: str | None,
+def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, router_ns: str | None, world_ns: str | None,
                 agent_ns: dict[str, str | None], router_listen: str | None, connect: str,
                 processes: list[subprocess.Popen], timeout_s: float = 60.0) -> dict:
     """Router, observer, world and agents as separate processes (each in its namespace when
@@ -193,7 +199,8 @@ def session_run(out: Path, scenario: Path, fidelity: str, *, router_ns: str | No
     client = ["--config", str(CLIENT_CONFIG), "--connect", connect]
     world = spawn(processes, world_ns, cli("world", "--scenario", str(scenario), "--session", session, *client,
                                            "--fidelity", fidelity, "--lockstep", "--seed", str(SEED),
-                                           "--duration", repr(DURATION_S), "--wait-agents", "30"), out / "world")
+                                           "--duration", repr(duration_s), "--wait-agents", "30",
+                                           "--deadline-ms", repr(DEADLINE_MS)), out / "world")
     agents = {}
     for robot in spec.robots:
         agents[robot.name] = spawn(processes, agent_ns[robot.name], cli(
@@ -223,15 +230,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path):
-    import pytest
+@pytest.mark.parametrize("fidelity", ["unicycle", "lip"])
+def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path, fidelity):
 
     if os.geteuid() != 0:
         pytest.skip("network namespaces need root (ip netns add)")
     if subprocess.run(["which", "ip"], capture_output=True).returncode != 0:
         pytest.skip("no `ip` command (iproute2)")
     scenario = scenario_file(tmp_path)
-    fidelity = "unicycle"
+    duration_s = DURATIONS_S[fidelity]
     hosts = Hosts(f"pm{os.getpid() % 100000}")
     processes: list[subprocess.Popen] = []
     try:
@@ -244,11 +251,11 @@ def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path):
                               capture_output=True, text=True)
         if ping.returncode != 0 and "exec of" not in ping.stderr:  # no ping binary: the run will tell
             pytest.fail(f"no route from {world_ns} to {SUBNET}.1: {ping.stdout} {ping.stderr}")
-        remote = session_run(tmp_path / "netns", scenario, fidelity, router_ns=hosts.router, world_ns=world_ns,
+        remote = session_run(tmp_path / "netns", scenario, fidelity, duration_s, router_ns=hosts.router, world_ns=world_ns,
                              agent_ns={"red": red_ns, "blue": blue_ns}, router_listen=None,
                              connect=f"tcp/{SUBNET}.1:{ROUTER_PORT}", processes=processes)
         port = free_port()
-        local = session_run(tmp_path / "loopback", scenario, fidelity, router_ns=None, world_ns=None,
+        local = session_run(tmp_path / "loopback", scenario, fidelity, duration_s, router_ns=None, world_ns=None,
                             agent_ns={"red": None, "blue": None}, router_listen=f"tcp/127.0.0.1:{port}",
                             connect=f"tcp/127.0.0.1:{port}", processes=processes)
     finally:
@@ -260,7 +267,7 @@ def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path):
     listed = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert hosts.prefix not in listed, listed
 
-    n_ticks = round(DURATION_S / 0.01)
+    n_ticks = round(duration_s / 0.01)
     for run in (remote, local):
         world = run["world"]
         assert world["end"] == "duration" and world["last_tick"] == n_ticks, world
@@ -281,8 +288,8 @@ def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path):
     final = a[str(n_ticks)]
     # The robots moved: the comparison is not of two standing starts.
     start = a[common[0]]
-    assert max(abs(final[r][0] - start[r][0]) + abs(final[r][1] - start[r][1]) for r in final) > 0.3
-    print(f"\nmulti-host: {len(common)} ticks compared, largest pose difference {worst:g}; final {final}; "
+    assert max(abs(final[r][0] - start[r][0]) + abs(final[r][1] - start[r][1]) for r in final) > 0.1
+    print(f"\nmulti-host {fidelity}: {len(common)} ticks compared, largest pose difference {worst:g}; final {final}; "
           f"round trip netns {remote['world']['commands']['red'].get('round_trip_ms')} "
           f"loopback {local['world']['commands']['red'].get('round_trip_ms')}")
 
