@@ -38,6 +38,9 @@ class Plan(Message):
     zmp_prediction: np.ndarray = wire(Array(None, 2, max_rows=MAX_PREVIEW_SAMPLES))  # (N, 2) m, MPC preview
     com_estimate: np.ndarray = wire(Array(3))  # m, [x, y, z]
     measured_zmp: np.ndarray | None = wire(Optional(Array(2)))  # m, from the foot forces when they exist
+    # The obstacle constraint (9) of this tick, when an obstacle is sensed: footsteps must
+    # satisfy normal · (f − point) ≥ 0; [normal x, normal y, point x, point y].
+    forbidden_half_plane: np.ndarray | None = wire(Optional(Array(4)))
 
 
 @message

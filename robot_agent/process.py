@@ -330,7 +330,9 @@ class Agent:
                     support_foot=np.array([out.support.x, out.support.y, out.support.theta]),
                     support_side=out.support.side, com_prediction=np.asarray(solution.com, dtype=float),
                     zmp_prediction=np.asarray(solution.zmp, dtype=float),
-                    com_estimate=np.array([*sensed.com, self.options.params.mpc.com_height]))
+                    com_estimate=np.array([*sensed.com, self.options.params.mpc.com_height]),
+                    forbidden_half_plane=None if out.obstacle is None
+                    else np.concatenate([out.obstacle.normal, out.obstacle.point]))
         self._publishers["plan"].put(plan.encode())
 
     def _publish_status(self, sensed: Message, tick_ms: float) -> None:

@@ -35,6 +35,15 @@ SUPPORT = (30, 120, 30)
 ZMP_PLANNED = (200, 60, 200)
 ZMP_MEASURED = (255, 0, 160)
 COM_PREDICTED = (0, 170, 200)
+FORBIDDEN = (240, 200, 0)
+HALF_PLANE_EDGE_M = 0.6  # length of the drawn boundary of (9)
+
+
+def half_plane_edge(half_plane: np.ndarray) -> np.ndarray:
+    """The boundary line of constraint (9) through B, drawn on the floor: [n, B] → 2 points."""
+    normal, point = half_plane[:2], half_plane[2:]
+    along = np.array([-normal[1], normal[0]]) * HALF_PLANE_EDGE_M / 2
+    return np.array([[*(point - along), ZMP_Z], [*(point + along), ZMP_Z]])
 
 
 @dataclass
@@ -111,6 +120,11 @@ class PlansView:
         rec.log(f"{base}/com_estimate", rr.Points3D.from_fields(positions=[plan.com_estimate]))
         if plan.measured_zmp is not None:
             rec.log(f"{base}/zmp_measured", rr.Points3D.from_fields(positions=[[*plan.measured_zmp, ZMP_Z]]))
+        if plan.forbidden_half_plane is not None:
+            rec.log(f"{base}/forbidden_half_plane", rr.LineStrips3D(
+                [half_plane_edge(plan.forbidden_half_plane)], colors=[rgba(FORBIDDEN)], radii=[0.004]))
+        else:
+            rec.log(f"{base}/forbidden_half_plane", rr.Clear(recursive=False))
         if len(plan.footsteps):
             turn = math.remainder(float(plan.footsteps[0, 2] - plan.support_foot[2]), 2 * math.pi)
             rec.log(f"plots/heading/{plan.robot}/next_step_turn", rr.Scalars([turn]))
