@@ -1,0 +1,206 @@
+"""`pursuit bench system`: the distributed runtime end to end, real processes over Zenoh on
+loopback (router, world, one agent per robot and the recorder, as `pursuit run` starts them).
+
+- World→agent→world tick latency: the world's own lockstep measurement (per robot, from
+  opening a tick, i.e. just before publishing the proprioception, to that robot's on-time
+  command: it includes the agent's whole tick, with its sensing queries on every
+  `sensor_every`-th tick), pooled over the robots of the two-robot unicycle run. Beside
+  it the bare transport: the same two messages echoed client → router → client →
+  router → client with no controller in between (`transport_echo_ms`).
+- Real-time factor of lockstep runs with the recorder: two robots (unicycle and lip), and
+  four and eight robots (lip) on generated scenarios: roles alternate pursuer / evader,
+  positions evenly on a circle, each facing the centre.
+
+The `mujoco` fidelity (walking NAOs) is not plugged into the agents yet, so these runs use
+the `lip` fidelity (the agent runs the whole gait core; the world integrates the LIP and
+places the feet) and `unicycle`; every result says which in its `fidelity` field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+OPEN_SCENARIO = REPO / "deploy" / "scenarios" / "open.toml"
+DEFAULT_DURATION_S = 10.0
+ECHO_SAMPLES = 2000
+
+
+def circle_scenario(n: int, duration_s: float, seed: int = 1) -> str:
+    """A scenario file's text (the schema of deploy/scenarios/open.toml) with ``n`` robots
+    evenly on a circle facing its centre, roles alternating pursuer, evader; no obstacles.
+    The radius keeps neighbours 1.9 m apart (more than the 1 m safety radius)."""
+    if n < 2 or n % 2:
+        raise ValueError("n must be even and at least 2")
+    radius = max(1.2, 1.9 / (2 * math.sin(math.pi / n)))
+    lines = [f'name = "circle{n}"', f'description = "{n} robots on a circle of {radius:.2f} m, roles alternating"',
+             f"duration_s = {duration_s!r}", f"seed = {seed}", "capture_radius_m = 0.35", "control_period_s = 0.01", ""]
+    for i in range(n):
+        angle = 2 * math.pi * i / n
+        role = "pursuer" if i % 2 == 0 else "evader"
+        yaw = math.atan2(math.sin(angle + math.pi), math.cos(angle + math.pi))
+        lines += ["[[robots]]", f'name = "{role[0]}{i}"', f'role = "{role}"', f"x = {radius * math.cos(angle)!r}",
+                  f"y = {radius * math.sin(angle)!r}", f"yaw = {yaw!r}", ""]
+    lines += ["[sensing]", "field_of_view_rad = 6.283185307179586", "max_range_m = 1.5", "",
+              "[controller]", "velocity = { v_bar = 0.1, k = 0.2 }", ""]
+    return "\n".join(lines)
+
+
+def _pooled_round_trip(world_commands: dict[str, Any]) -> dict[str, float] | None:
+    """p50/p99 over the robots' world-side round trips (each robot's median and p99; the
+    pooled figures are their mean for p50 and their max for p99)."""
+    entries = [c.get("round_trip_ms") for c in world_commands.values() if c.get("round_trip_ms")]
+    if not entries:
+        return None
+    return {"p50": round(float(np.mean([e["median"] for e in entries])), 3),
+            "p99": round(float(max(e["p99"] for e in entries)), 3)}
+
+
+def system_run(scenario_path: Path, fidelity: str, out: Path, duration_s: float) -> dict[str, Any]:
+    """One lockstep `pursuit run` with the recorder; the figures of its summary."""
+    from deploy.launcher import RunOptions, Launcher
+    from world_sim.scenario import load_scenario
+
+    scenario = load_scenario(scenario_path).with_duration(duration_s)
+    options = RunOptions(scenario=scenario, scenario_path=scenario_path.resolve(), fidelity=fidelity, out=out,
+                         clock="lockstep", progress=None, record=True)
+    load_before = os.getloadavg()[0]
+    started = time.monotonic()
+    summary = Launcher(options).run()
+    robots = summary["robots"]
+    commands = {name: {"round_trip_ms": robot.get("round_trip_ms")} for name, robot in robots.items()}
+    ticks = [robot["tick_ms"] for robot in robots.values() if robot.get("tick_ms")]
+    return {
+        "scenario": scenario.name, "robots": len(robots), "fidelity": fidelity, "clock": "lockstep", "recorder": True,
+        "end": summary.get("end"), "failure": summary.get("failure"),
+        "sim_time_s": summary.get("sim_time_s"), "wall_time_s": summary.get("wall_time_s"),
+        "real_time_factor": summary.get("real_time_factor"),
+        "tick_latency_ms": _pooled_round_trip(commands),
+        "agent_tick_ms": {"p50": round(float(np.mean([t["p50"] for t in ticks])), 3),
+                          "p99": round(float(max(t["p99"] for t in ticks)), 3)} if ticks else None,
+        "world_tick_cost_ms": (summary.get("world") or {}).get("tick_cost_ms"),
+        "late_commands": sum(robot.get("late_commands") or 0 for robot in robots.values()),
+        "missed_commands": sum(robot.get("missed_commands") or 0 for robot in robots.values()),
+        "recording_bytes": (out / "session.rrd").stat().st_size if (out / "session.rrd").exists() else None,
+        "launcher_wall_s": round(time.monotonic() - started, 2),
+        "load_average_before": round(load_before, 2),
+    }
+
+
+def transport_echo(samples: int = ECHO_SAMPLES) -> dict[str, Any]:
+    """A tick's two messages through a `pursuit router` process, nothing else: this process
+    publishes a TemplateSensors on sensors/red, an echo session (a thread here) answers with
+    a BodyVelocityCommand on command/red; both are clients of the router, as in a run.
+    Round trip per message, after 100 unmeasured ones."""
+    import zenoh
+
+    from deploy.launcher import free_port
+    from messages.keys import Keys
+    from messages.template import BodyVelocityCommand, TemplateSensors
+    from world_sim.zenoh_session import load_config, open_session
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = subprocess.Popen([sys.executable, "-m", "deploy.cli", "router", "--listen", endpoint], cwd=REPO,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    config = REPO / "deploy" / "zenoh" / "local-client.json5"
+    keys = Keys("bench-echo")
+    fast = dict(encoding=zenoh.Encoding("application/msgpack"), congestion_control=zenoh.CongestionControl.DROP,
+                priority=zenoh.Priority.REAL_TIME, express=True)
+    world = agent = None
+    try:
+        world = open_session(load_config(config, connect=[endpoint]), retry_s=20.0)
+        agent = open_session(load_config(config, connect=[endpoint]), retry_s=20.0)
+        to_world = agent.declare_publisher(keys.command("red"), **fast)
+
+        def on_sensors(sample: zenoh.Sample) -> None:
+            sensed = TemplateSensors.decode(sample.payload.to_bytes())
+            to_world.put(BodyVelocityCommand(robot="red", tick=sensed.tick, v=0.1, omega=0.0).encode())
+
+        answered = threading.Event()
+        last = [-1]
+
+        def on_command(sample: zenoh.Sample) -> None:
+            last[0] = BodyVelocityCommand.decode(sample.payload.to_bytes()).tick
+            answered.set()
+
+        held = [agent.declare_subscriber(keys.sensors("red"), on_sensors),  # noqa: F841
+                world.declare_subscriber(keys.command("red"), on_command)]
+        to_agent = world.declare_publisher(keys.sensors("red"), **fast)
+        time.sleep(0.5)  # the declarations reach the router
+        round_trips, lost = [], 0
+        for tick in range(samples + 100):
+            answered.clear()
+            message = TemplateSensors(robot="red", tick=tick, time=tick * 0.01, fidelity="unicycle",
+                                      pose=np.zeros(3), v=0.0, omega=0.0).encode()
+            t0 = time.perf_counter()
+            to_agent.put(message)
+            if not answered.wait(0.5) or last[0] != tick:
+                lost += 1
+                continue
+            if tick >= 100:
+                round_trips.append((time.perf_counter() - t0) * 1e3)
+        ordered = np.asarray(round_trips)
+        return {"samples": len(round_trips), "lost": lost,
+                "p50": round(float(np.percentile(ordered, 50)), 3), "p99": round(float(np.percentile(ordered, 99)), 3),
+                "path": "client -> router -> client -> router -> client, both clients in this process"}
+    finally:
+        for session in (world, agent):
+            if session is not None:
+                session.close()
+        router.terminate()
+        try:
+            router.wait(5)
+        except subprocess.TimeoutExpired:
+            os.killpg(router.pid, 9)
+            router.wait()
+
+
+def bench_system(ticks: int) -> dict[str, Any]:
+    """``ticks`` is the simulated length of each run in control ticks, capped at 1000 (10 s),
+    so the whole benchmark stays around two minutes on two cores."""
+    duration_s = min(ticks, round(DEFAULT_DURATION_S / 0.01)) * 0.01
+    started = time.monotonic()
+    load_start = os.getloadavg()
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="bench-system-") as tmp:
+        tmp_path = Path(tmp)
+        echo = transport_echo()
+        plan = [("unicycle", 2, OPEN_SCENARIO), ("lip", 2, OPEN_SCENARIO)]
+        for n in (4, 8):
+            path = tmp_path / f"circle{n}.toml"
+            path.write_text(circle_scenario(n, duration_s))
+            plan.append(("lip", n, path))
+        for fidelity, n, path in plan:
+            runs.append(system_run(path, fidelity, tmp_path / f"{fidelity}-{n}", duration_s))
+    two = next(r for r in runs if r["fidelity"] == "unicycle" and r["robots"] == 2)
+    return {
+        "benchmark": "system",
+        "fidelity": "lip and unicycle (mujoco walking agents are not plugged in yet)",
+        "clock": "lockstep", "duration_s": duration_s, "recorder": True, "topology": "star: every process a client "
+        "of one router on loopback",
+        "tick_latency_ms": {**(two["tick_latency_ms"] or {}), "from": "world's lockstep round trip, unicycle, 2 robots",
+                            "fidelity": "unicycle"},
+        "transport_echo_ms": echo,
+        "real_time_factor": {f"{r['fidelity']}_{r['robots']}_robots": r["real_time_factor"] for r in runs},
+        "runs": runs,
+        "targets": {"tick_latency_p50_ms": 0.3, "two_robot_real_time_factor": 3.0},
+        "wall_s": round(time.monotonic() - started, 1),
+        "load_average": {"start": [round(v, 2) for v in load_start], "end": [round(v, 2) for v in os.getloadavg()]},
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "processor": platform.machine()},
+    }
+
+
+if __name__ == "__main__":
+    print(json.dumps(bench_system(int(sys.argv[1]) if len(sys.argv) > 1 else 1000), indent=2))
