@@ -139,7 +139,16 @@ def bench_walk(ticks: int) -> dict:
     }
 
 
-BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk}
+def bench_system(ticks: int) -> dict:
+    """The distributed runtime end to end (`deploy.bench_system`): world→agent→world tick
+    latency, and the real-time factor of lockstep runs with the recorder for 2, 4 and 8
+    robots; each run ``ticks`` control ticks long, at most 1000 (10 s)."""
+    from deploy.bench_system import bench_system as run_system
+
+    return run_system(ticks)
+
+
+BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system}
 
 
 def run(args: argparse.Namespace) -> int:
