@@ -1,24 +1,32 @@
-"""`pursuit demo`: the main job. For now a LIP walk of the gait core past an obstacle;
-the distributed pursuit-evasion run replaces it once the runtime exists."""
+"""`pursuit demo`: the main job — a pursuit-evasion session around the paper's cylinder,
+every robot its own process over Zenoh, recorded for Rerun.
+
+Until the NAO walking controller is plugged into the agents, the robots walk at the
+`lip` fidelity (the full gait core per agent, the world integrating each LIP and placing
+its feet); the session's files land in `runs/demo/`."""
 
 from __future__ import annotations
 
 import argparse
-import json
+from pathlib import Path
 
-from deploy.lip_walker import Cylinder, LipWalker, summarize
-from robot_agent.params import ControllerParams
+from deploy.commands import run as run_command
+
+DEMO_OUT = Path("runs") / "demo"
 
 
 def run(args: argparse.Namespace) -> int:
-    walker = LipWalker(ControllerParams(), "pursuer", (Cylinder(1.2, 0.1, 0.2),))
-    print("demo: gait core on the LIP model, 20 s at v = 0.1 m/s towards a cylinder (r = 0.2 m at x = 1.2 m)")
-    walker.walk(0.1, 0.0, 20.0)
-    summary = summarize(walker, 0.1, 0.0)
-    print(json.dumps(summary, indent=2))
-    return 0 if summary["com_bounded"] and summary["max_zmp_violation_m"] == 0.0 else 1
+    print(f"demo: pursuit-evasion around a cylinder, {args.duration:g} s at the lip fidelity, "
+          f"files in {args.out}/ (replay: pursuit replay {args.out}/session.rrd)", flush=True)
+    session = argparse.Namespace(
+        scenario="cylinder", fidelity="lip", duration=args.duration, out=args.out, clock="lockstep",
+        seed=None, session=None, deadline_ms=100.0, sensor_rate=50.0, quiet=False,
+    )
+    return run_command.run(session)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("demo", help="run the main job")
+    parser = sub.add_parser("demo", help="run the main job: a recorded pursuit-evasion session")
+    parser.add_argument("--duration", type=float, default=30.0, metavar="S", help="simulated seconds")
+    parser.add_argument("--out", type=Path, default=DEMO_OUT, metavar="DIR", help="where the session's files go")
     parser.set_defaults(run=run)
