@@ -343,7 +343,7 @@ class Launcher:
                 "round_trip_ms": commands.get("round_trip_ms"),
                 "evading_since_s": status["evading_since_s"],
                 "agent": {key: agent.get(key) for key in ("ticks", "subscriptions", "queries", "dropped",
-                                                          "skipped_sensors")},
+                                                          "skipped_sensors", "published")},
             }
         min_distance = self.metrics.min_distance()
         return {
@@ -362,7 +362,23 @@ class Launcher:
             "failure": self.failure, "exit_codes": codes, "pids": {name: child.pid for name, child in self.children.items()},
             "launcher_wall_time_s": round(total_wall_s, 3),
             "bad_payloads": self.bad_payloads,
+            "recording": self.recording_counts(world, agents),
         }
+
+    def recording_counts(self, world: dict[str, Any], agents: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
+        """Per key: what the world and the agents published, what the recorder received."""
+        if "recorder" not in self.children:
+            return None
+        published: dict[str, int] = dict(world.get("published") or {})
+        for agent in agents.values():
+            published.update(agent.get("published") or {})
+        try:
+            counts = json.loads((self.options.out / "session.counts.json").read_text())
+        except (OSError, ValueError):
+            return {"published": published, "recorded": None, "lossless": False}
+        recorded = {key: counts["received"].get(key, 0) for key in published}
+        return {"published": published, "recorded": recorded, "lossless": recorded == published,
+                "malformed": counts.get("malformed")}
 
 
 def stop_on_signals(stop: threading.Event):

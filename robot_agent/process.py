@@ -146,6 +146,7 @@ class Agent:
         self.world_gone = threading.Event()
         self.body: Body | None = None
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self.published: dict[str, int] = {}  # per key, so a recording can be checked for losses
         self._last_mpc_ms = 0.0
         self._token = None
         self._declared: list[object] = []  # held: a dropped declaration may end early
@@ -333,7 +334,7 @@ class Agent:
                     com_estimate=np.array([*sensed.com, self.options.params.mpc.com_height]),
                     forbidden_half_plane=None if out.obstacle is None
                     else np.concatenate([out.obstacle.normal, out.obstacle.point]))
-        self._publishers["plan"].put(plan.encode())
+        self._put("plan", plan.encode())
 
     def _publish_status(self, sensed: Message, tick_ms: float) -> None:
         c = self.command
@@ -348,10 +349,20 @@ class Agent:
                         heading_error=wrap_angle(c.heading_error), tick_ms=tick_ms, mpc_solve_ms=self._last_mpc_ms,
                         qp_fallbacks=self.qp_fallbacks, late_ticks=0, missed_ticks=self.body.skipped,  # type: ignore[union-attr]
                         fell=False, state=state)
-        self._publishers["status"].put(status.encode())
+        self._put("status", status.encode())
+
+    def _put(self, name: str, payload: bytes) -> None:
+        publisher = self._publishers[name]
+        publisher.put(payload)
+        key = str(publisher.key_expr)
+        self.published[key] = self.published.get(key, 0) + 1
 
     def summary(self) -> dict[str, object]:
+        published = dict(self.published)
+        if self.body is not None:
+            published.update(self.body.published)
         return {
+            "published": published,
             "robot": self.name, "role": self.options.role, "fidelity": self.options.fidelity,
             "ticks": self.ticks, "last_tick": self.last_tick, "subscriptions": list(self.subscriptions),
             "queries": dict(self.queries), "dropped": self.drops.counts(),

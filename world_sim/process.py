@@ -198,6 +198,7 @@ class World:
         self.tick_costs: deque = deque(maxlen=100_000)
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self.published: dict[str, int] = {}  # per key, so a recording can be checked for losses
 
     # --- wiring ----------------------------------------------------------------------------
 
@@ -314,7 +315,7 @@ class World:
         log.info("world: session %s, scenario %s, %s, robots %s", self.options.session, self.scenario.name,
                  self.clock.mode, ", ".join(self.physics.robots))
         self.wait_for_agents()
-        self._publishers["episode"].put(self.info.encode())
+        self._put("episode", self.info.encode())
         self._event("start", 0, f"{self.scenario.name}: {self.scenario.n_ticks} ticks of "
                                 f"{self.scenario.control_period_s * 1e3:g} ms, {self.clock.mode}")
         verdict, tick = None, 0
@@ -330,6 +331,7 @@ class World:
             detail = kind
         summary = self.summary(tick, detail)
         self._event("end", tick, self._end_text(summary))
+        summary["published"] = dict(self.published)  # the end event included
         return summary
 
     def _observe(self, tick: int) -> tuple[str, str, str | None] | None:
@@ -337,7 +339,7 @@ class World:
         poses = self.physics.poses()
         self.sensing.update(tick, self.physics.time, poses)
         if tick == self.scenario.n_ticks or tick % self.options.state_every == 0:
-            self._publishers["state"].put(self.physics.world_state(tick).encode())
+            self._put("state", self.physics.world_state(tick).encode())
         self._track_obstacles()
         self._report_presence(tick)
         falls = {robot: self.physics.fall_reason(robot) for robot in self.physics.robots}
@@ -348,7 +350,7 @@ class World:
         # Open before publishing: a quick agent's answer may arrive before put returns.
         self.clock.open(tick)
         for robot in self.physics.robots:
-            self._publishers[f"sensors/{robot}"].put(self.physics.proprioception(robot, tick).encode())
+            self._put(f"sensors/{robot}", self.physics.proprioception(robot, tick).encode())
         busy = time.perf_counter() - started
         self.clock.wait(self.stop)
         outcome = self.clock.close()
@@ -383,8 +385,14 @@ class World:
         if len(detail) > MAX_DETAIL_TEXT:
             detail = detail[: MAX_DETAIL_TEXT - 3] + "..."
         log.info("world: %s at tick %d: %s", kind, tick, detail)
-        self._publishers["events"].put(EpisodeEvent(kind=kind, tick=tick, time=self.physics.time,
-                                                    detail=detail, robot=robot).encode())
+        self._put("events", EpisodeEvent(kind=kind, tick=tick, time=self.physics.time,
+                                         detail=detail, robot=robot).encode())
+
+    def _put(self, name: str, payload: bytes) -> None:
+        publisher = self._publishers[name]
+        publisher.put(payload)
+        key = str(publisher.key_expr)
+        self.published[key] = self.published.get(key, 0) + 1
 
     def summary(self, tick: int, reason: str) -> dict[str, object]:
         with self._queries_lock:
@@ -399,6 +407,7 @@ class World:
             "end": reason, "last_tick": tick, "sim_time_s": round(self.physics.time, 6),
             "commands": self.clock.stats(), "dropped": self.drops.counts(), "queries": queries,
             "tick_cost_ms": _milliseconds(self.tick_costs), "obstacles": obstacles,
+            "published": dict(self.published),
         }
 
     @staticmethod

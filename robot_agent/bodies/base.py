@@ -25,6 +25,8 @@ class Body(Protocol):
     @property
     def skipped(self) -> int: ...
 
+    published: dict[str, int]  # commands sent, per key (for checking a recording)
+
 
 class WireDrops:
     """Counts payloads an agent refused, per kind, logging the first few and then every

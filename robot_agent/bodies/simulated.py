@@ -36,6 +36,8 @@ class SimulatedBody:
         self._latest: Message | None = None
         self._skipped = 0
         self._newest_tick = -1
+        self._command_key = keys.command(robot)
+        self.published: dict[str, int] = {}
         # A command is small and the world may be waiting for it (lockstep): never drop it.
         self._publisher = session.declare_publisher(
             keys.command(robot), encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK,
@@ -77,3 +79,4 @@ class SimulatedBody:
 
     def send(self, command: Message) -> None:
         self._publisher.put(command.encode())
+        self.published[self._command_key] = self.published.get(self._command_key, 0) + 1

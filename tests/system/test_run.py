@@ -66,6 +66,10 @@ def recorded_losslessly(out: Path, summary: dict, ticks: int) -> None:
         # An agent that falls behind answers only the newest tick; what it sent all arrived.
         assert received[keys.command(robot)] == received[keys.status(robot)] == entry["agent"]["ticks"]
     assert received[keys.world_state()] == ticks + 1
+    # The summary holds both sides: every key published by the world and the agents.
+    recording = summary["recording"]
+    assert recording["lossless"] and recording["recorded"] == recording["published"]
+    assert recording["published"][keys.sensors("red")] == ticks
 
 
 def test_unicycle_lockstep_run_of_the_open_scenario(tmp_path):
