@@ -10,6 +10,21 @@ sees ground truth; this harness reads it only to judge the walk.
 Perturbations, in the simulated robot only (the controller keeps its own model): pushes on
 the torso (a force at the torso's centre of mass for a while, in the torso's heading frame),
 the torso's centre of mass moved, link masses scaled.
+
+How the walk is judged (the summary's keys):
+- `cop_inside_fraction`: of the single-support ticks, those after which the measured CoP
+  (the force-weighted centre of both soles' contacts) lies inside the support sole at least
+  `COP_MARGIN` from its edges (a CoP on an edge means the foot is tipping). The last tick of
+  each single support is not judged: at its end the plan has the swing foot on the floor.
+- `swing_scuff_fraction`: of the same ticks, those after which the swing sole presses the
+  floor with more than `TOUCH_FORCE`.
+- `odometry_drift_m`: the estimator's CoM (its own odometry frame) against the true CoM, the
+  two frames aligned at the start; `gait_frame_drift_m` the same for the gait's frame.
+- `foot_slip_m`: summed over every contact period of a foot (landing to lift-off), how far
+  its true sole moved; `landing_error_mean_m`: each landing relative to the support foot,
+  true against planned.
+- `feet_touched`: the two soles ever in contact with each other (the only parts of one
+  robot that can collide with each other).
 """
 
 from __future__ import annotations
@@ -270,7 +285,7 @@ class MujocoWalker:
         if single and not landing:
             sole = self._true_sole(support)
             corners = sole_corners(sole[0], sole[1], sole[2], nao.sole_rectangle(support))
-            log.cop_margin.append(-math.inf if cop is None else _margin(cop, corners))
+            log.cop_margin.append(-1.0 if cop is None else _margin(cop, corners))  # no contact: far outside
             log.scuff.append(pressures[swing].normal_force > TOUCH_FORCE)
         if cop is not None and out.zmp is not None:
             # Both relative to the support sole, as the estimate and as the truth has it.

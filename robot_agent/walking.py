@@ -34,14 +34,21 @@ walking NAO's ZMP is not the LIP's (the swing leg alone moves it 2-5 cm). Re-ini
 the MPC from the measurement hands these errors to the plan, the plan moves the commanded
 CoM by them, the servos trail the new command by the same again, and the plan integrates
 them into a drift (the probe in the notes fell within 0.35 s; here a per-tick gain of 0.1
-without dead zone fell within 3 s). A stiff position-controlled body also rejects small
-pushes by itself, its servos pulling it back onto the plan; moving the plan with the push
-takes that restoring force away (here it turned survived pushes into falls). So the dead
-zone is the ankle's own capacity: the ZMP may leave the MPC's ±1 cm box by about 6 cm along
-the sole and 3.5 cm across it before the foot tips, and only a DCM error beyond that needs
-the plan (new footsteps through the stability constraint (7)). The bias filter keeps
-persistent offsets (model errors) out. With these defaults no acceptance test of the walk
-ever leaves the dead zone, so they run open loop in the MPC; `gain = 0` is the open loop.
+without a dead zone fell within 3 s of walking). A stiff position-controlled body also
+rejects moderate pushes by itself, its servos pulling it back onto the plan; moving the
+plan with the push takes that restoring force away (with a 4 × 2.5 cm dead zone, gains of
+0.1-0.3 turned survived 15 N pushes into falls). So the dead zone is the ankle's own
+capacity: the ZMP may leave the MPC's ±1 cm box by about 6 cm along the sole and 3.5 cm
+across it before the foot tips, and only a DCM error beyond that needs the plan (new
+footsteps through the stability constraint (7)). The bias filter keeps persistent offsets
+(model errors) out.
+
+What it measurably does here: nothing in normal walking (no acceptance walk leaves the dead
+zone); of the pushes the issue asks for (0.1 s, 10 N sideways, 15 N fore-aft) only the
+forward one reaches it, for 6 ticks, without a measurable effect; over a scan of 15-30 N
+pushes it moved the plan in the larger ones and changed the outcome once, for the worse
+(25 N to the left: survived open loop, fell with the correction). It is kept, low and
+dead-banded, as the brief asks; `gain = 0` is the MPC open loop and loses nothing measured.
 
 Kinematic control. Two proprioceptive loops that do make the walk more robust:
 - servo sag compensation (`robot_agent.compliance`): the targets are raised by τ/kp for the

@@ -1,7 +1,10 @@
 """Robustness of the MuJoCo walk (`deploy.mujoco_walker`): pushes on the torso while walking,
-and a simulated robot whose masses differ from the controller's model. Each push is also
-walked with the MPC open loop (DCM correction gain 0): the closed loop must survive at
-least what the open loop survives.
+and a simulated robot whose masses differ from the controller's model.
+
+Each push is walked three ways: the default controller (proprioceptive feedback into the MPC
+through the DCM correction, and into the joint targets through servo sag compensation and
+gyro damping), with the MPC open loop (DCM gain 0), and with no proprioceptive feedback at
+all. All must survive, and the closed loops must walk at least as well as the open ones.
 
 The pushes last 0.1 s and start at 4.0 s, at the beginning of a single support (the walk
 starts at 1.0 s); the robot then walks 4 s more, which is when it has settled back into
@@ -15,7 +18,8 @@ from deploy.mujoco_walker import MujocoWalker, Perturbation, Push, Segment
 from robot_agent.walking import DcmCorrection, WalkingSettings
 
 WALK = (Segment(0.0, 0.0, 0.0), Segment(1.0, 0.1, 0.0))
-OPEN_LOOP = WalkingSettings(correction=DcmCorrection(gain=0.0))
+MPC_OPEN_LOOP = WalkingSettings(correction=DcmCorrection(gain=0.0))
+NO_FEEDBACK = WalkingSettings(correction=DcmCorrection(gain=0.0), compliance=0.0, gyro_feedback=(0.0, 0.0))
 
 
 def walk(duration, settings=None, pushes=(), perturbation=Perturbation()):
@@ -29,11 +33,16 @@ def walk(duration, settings=None, pushes=(), perturbation=Perturbation()):
 def test_a_push_while_walking_is_survived_closed_and_open_loop(forward, left):
     push = (Push(4.0, forward, left, 0.1),)
     closed = walk(8.0, pushes=push)
-    open_loop = walk(8.0, OPEN_LOOP, pushes=push)
-    assert not open_loop["fell"], open_loop["fall_reason"]
-    assert not closed["fell"], closed["fall_reason"]
+    mpc_open = walk(8.0, MPC_OPEN_LOOP, pushes=push)
+    no_feedback = walk(8.0, NO_FEEDBACK, pushes=push)
+    for summary in (closed, mpc_open, no_feedback):
+        assert not summary["fell"], summary["fall_reason"]
     assert not closed["feet_touched"]
     assert closed["footsteps"] >= 20  # it kept walking after the push
+    # How well it walked through it: the CoP off the sole's edges (tipping) in single support.
+    assert closed["cop_inside_fraction"] >= mpc_open["cop_inside_fraction"] - 0.01
+    assert closed["cop_inside_fraction"] >= no_feedback["cop_inside_fraction"]
+    assert closed["cop_inside_fraction"] >= 0.9
 
 
 @pytest.mark.parametrize("perturbation", [
