@@ -7,7 +7,6 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -29,16 +28,11 @@ from messages.telemetry import Plan
 from messages.world import EpisodeEvent, EpisodeInfo, RobotState, WorldState
 
 import rerun as rr
+from loopback import client, free_port
 
 REPO = Path(__file__).resolve().parents[2]
 RERUN = Path(sys.executable).with_name("rerun")
 MSGPACK = zenoh.Encoding("application/msgpack")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def start(*args: str) -> subprocess.Popen:
@@ -68,17 +62,6 @@ def router():
         yield endpoint
     finally:
         stop(process)
-
-
-def client(endpoint: str) -> zenoh.Session:
-    config = zenoh.Config.from_file(str(REPO / "deploy" / "zenoh" / "local-client.json5"))
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    for _ in range(75):  # the router may still be starting
-        try:
-            return zenoh.open(config)
-        except zenoh.ZError:
-            time.sleep(0.2)
-    return zenoh.open(config)
 
 
 def wait_for_recorder(session: zenoh.Session, keys: Keys, timeout: float = 20.0) -> None:

@@ -8,7 +8,6 @@ import json
 import os
 import queue
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -23,35 +22,12 @@ from messages.schema import (
     BodyVelocityCommand, JointCommand, LineOfSightReply, ObstacleReply, Status, TemplateSensors,
 )
 from messages.robot import N_JOINTS
+from loopback import client, router  # noqa: F401 - router is a fixture
 
 REPO = Path(__file__).resolve().parents[2]
 MSGPACK = zenoh.Encoding("application/msgpack")
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def router():
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    config = zenoh.Config()
-    config.insert_json5("mode", json.dumps("router"))
-    config.insert_json5("listen/endpoints", json.dumps([endpoint]))
-    config.insert_json5("scouting/multicast/enabled", "false")
-    session = zenoh.open(config)
-    try:
-        yield endpoint
-    finally:
-        session.close()
-
-
-def client(endpoint: str) -> zenoh.Session:
-    config = zenoh.Config.from_file(str(REPO / "deploy" / "zenoh" / "local-client.json5"))
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    return zenoh.open(config)
 
 
 def sensors(robot: str, tick: int) -> TemplateSensors:

@@ -5,7 +5,6 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -29,6 +28,7 @@ from world_sim.oracle import Pose, SensingOracle
 from world_sim.process import episode_info, judge
 from world_sim.scenario import load_scenario
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
+from loopback import client, free_port, router  # noqa: F401 - router is a fixture
 
 REPO = Path(__file__).resolve().parents[2]
 STAND = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
@@ -74,30 +74,6 @@ line_of_sight_rate_hz = 50.0
 """
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def router():
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    config = zenoh.Config()
-    config.insert_json5("mode", json.dumps("router"))
-    config.insert_json5("listen/endpoints", json.dumps([endpoint]))
-    config.insert_json5("scouting/multicast/enabled", "false")
-    session = zenoh.open(config)
-    try:
-        yield endpoint
-    finally:
-        session.close()
-
-
-def client(endpoint: str) -> zenoh.Session:
-    config = zenoh.Config.from_file(str(REPO / "deploy" / "zenoh" / "local-client.json5"))
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    return zenoh.open(config)
 
 
 def start_world(scenario: Path, session: str, endpoint: str, *extra: str) -> subprocess.Popen:

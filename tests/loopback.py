@@ -1,0 +1,49 @@
+"""Real Zenoh on loopback for tests: free ports, an in-process router, client sessions."""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def router():
+    """A router session in this process, listening on a free loopback port."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps("router"))
+    config.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(config)
+    try:
+        yield endpoint
+    finally:
+        session.close()
+
+
+def client(endpoint: str, attempts: int = 75) -> zenoh.Session:
+    """A client of the router at `endpoint`, from the shipped local config; retries while
+    a router process may still be starting."""
+    config = zenoh.Config.from_file(str(REPO / "deploy" / "zenoh" / "local-client.json5"))
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    for attempt in range(attempts):
+        try:
+            return zenoh.open(config)
+        except zenoh.ZError:
+            if attempt == attempts - 1:
+                raise
+            time.sleep(0.2)
+    raise AssertionError("unreachable")
