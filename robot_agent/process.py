@@ -9,6 +9,9 @@ for the answer):
     unicycle: command/<robot> ◄── BodyVelocityCommand(v, ω)
     lip:      GaitGenerator (3)-(9) on the reported LIP state ──► LipCommand(ZMP velocity,
               landing footstep, heading); plan/<robot> ◄── Plan every `plan_every` ticks
+    mujoco:   WalkingController (robot_agent.joint_level) on the body's Proprioception, the
+              same (v, ω) and closest obstacle ──► JointCommand(positions, velocities,
+              stiffness 1); plan/<robot> as lip, in the controller's gait frame
     status/<robot> ◄── Status (role, evading, v, ω, heading error, timing, solver stats)
 
 What the agent may see. It subscribes to its own `sensors/<robot>` and to the world's
@@ -72,10 +75,21 @@ class NoWalkingController(RuntimeError):
 # an object with `tick(proprioception, velocity_command, obstacle_sighting | None) ->
 # (JointCommand, GaitOutput | None)`, i.e. a thin adapter from the wire's Proprioception
 # to the controller's reading and from its joint targets to a JointCommand. Set it here
-# (the agent runs in its own process, so it must be set at import). While it is None,
-# `pursuit agent` and `pursuit run` refuse `--fidelity mujoco` with a clear message.
+# (the agent runs in its own process, so it must be set at import): it is
+# `robot_agent.joint_level`'s adapter. Set to None, `pursuit agent` and `pursuit run` refuse
+# `--fidelity mujoco` with a clear message.
 JointControllerFactory = Callable[[ControllerParams, str, Proprioception], object]
-joint_controller_factory: JointControllerFactory | None = None
+
+
+def _walking_controller(params: ControllerParams, role: str, first: Proprioception) -> object:
+    """robot_agent.joint_level's adapter, imported only when a mujoco agent starts (it loads
+    the robot model)."""
+    from robot_agent.joint_level import make_joint_controller
+
+    return make_joint_controller(params, role, first)
+
+
+joint_controller_factory: JointControllerFactory | None = _walking_controller
 
 
 @dataclass(frozen=True)
@@ -118,6 +132,16 @@ def _percentiles(samples: list[float]) -> dict[str, float] | None:
         return None
     ordered = np.sort(np.asarray(samples))
     return {"p50": round(float(np.percentile(ordered, 50)), 4), "p99": round(float(np.percentile(ordered, 99)), 4)}
+
+
+@dataclass(frozen=True)
+class _PlanSource:
+    """What `_publish_plan` reads of a tick's sensors: the `mujoco` fidelity's CoM is the
+    walking controller's estimate, not a reported one."""
+
+    tick: int
+    time: float
+    com: np.ndarray
 
 
 class Agent:
@@ -312,9 +336,18 @@ class Agent:
                 raise NoWalkingController("the mujoco fidelity needs the NAO walking controller, which is not "
                                           "plugged in yet (robot_agent.process.joint_controller_factory)")
             self.joint_controller = joint_controller_factory(self.options.params, self.options.role, sensed)
-        command, out = self.joint_controller.tick(sensed, self.command, self.obstacle)  # type: ignore[attr-defined]
+        controller = self.joint_controller
+        command, out = controller.tick(sensed, self.command, self.obstacle)  # type: ignore[attr-defined]
         if out is not None:  # a GaitOutput: the same telemetry as the lip fidelity's
             self._note_gait(out)
+            gait = getattr(controller, "gait", None)
+            if gait is not None:
+                self.gait = gait  # the status's gait state
+                self.qp_fallbacks = gait.stats.fallbacks
+            last = getattr(controller, "last", None)
+            if sensed.tick % self.options.plan_every == 0 and last is not None:
+                # The plan's frame is the controller's gait frame; its CoM estimate, mapped there.
+                self._publish_plan(_PlanSource(sensed.tick, sensed.time, np.asarray(last.com[:2], dtype=float)), out)
         return command
 
     def _note_gait(self, out) -> None:

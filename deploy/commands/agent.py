@@ -19,7 +19,6 @@ from pathlib import Path
 
 from deploy.errors import UsageError
 from messages.names import name_problem
-from robot_agent import process as agent_process
 from robot_agent.params import ControllerParams, ParamsError
 from robot_agent.process import AgentOptions, run_agent, stop_on_signals
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
@@ -61,9 +60,6 @@ def run(args: argparse.Namespace) -> int:
         problem = name_problem(value)
         if problem is not None:
             raise UsageError(f"{flag}: {problem}")
-    if args.fidelity == "mujoco" and agent_process.joint_controller_factory is None:
-        raise UsageError("--fidelity mujoco: the NAO walking controller is not plugged into the agent yet "
-                         "(robot_agent.process.joint_controller_factory); use unicycle or lip")
     try:
         params = ControllerParams.from_toml(args.params) if args.params else ControllerParams()
     except ParamsError as exc:
@@ -75,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
             status_every=args.status_every, plan_every=args.plan_every)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if args.fidelity == "lip" and abs(params.mpc.delta - args.control_period) > 1e-9:
+    if args.fidelity in ("lip", "mujoco") and abs(params.mpc.delta - args.control_period) > 1e-9:
         raise UsageError(f"--params: mpc.delta {params.mpc.delta} differs from the control period {args.control_period}")
     try:
         config = load_config(args.config, connect=tuple(args.connect))

@@ -3,6 +3,7 @@ its own process (see `deploy.launcher`).
 
     pursuit run --scenario open --fidelity unicycle --duration 20 --out runs/open-uni
     pursuit run --scenario cylinder --fidelity lip --duration 60 --out runs/cyl-lip --realtime --seed 3
+    pursuit run --scenario cylinder --fidelity mujoco --duration 30 --out runs/cyl-mujoco
 
 Writes DIR/summary.json (and prints it), DIR/controller.toml (the scenario's controller
 table, as the agents read it) and DIR/logs/.
@@ -58,12 +59,6 @@ def run(args: argparse.Namespace) -> int:
             scenario = scenario.with_duration(args.duration)
     except ScenarioError as exc:
         raise UsageError(f"--seed/--duration: {exc}") from None
-    if args.fidelity == "mujoco":
-        from robot_agent import process as agent_process
-
-        if agent_process.joint_controller_factory is None:
-            raise UsageError("--fidelity mujoco: the NAO walking controller is not plugged into the agent yet; "
-                             "use unicycle or lip")
     options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
                          clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
                          sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr)
