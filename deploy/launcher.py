@@ -366,7 +366,9 @@ class Launcher:
         }
 
     def recording_counts(self, world: dict[str, Any], agents: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
-        """Per key: what the world and the agents published, what the recorder received."""
+        """Per key: what the world and the agents published, what the recorder wrote to the
+        file (received and logged: a recorder that fell behind and could not drain counts
+        the rest as unlogged)."""
         if "recorder" not in self.children:
             return None
         published: dict[str, int] = dict(world.get("published") or {})
@@ -376,7 +378,7 @@ class Launcher:
             counts = json.loads((self.options.out / "session.counts.json").read_text())
         except (OSError, ValueError):
             return {"published": published, "recorded": None, "lossless": False}
-        recorded = {key: counts["received"].get(key, 0) for key in published}
+        recorded = {key: counts["logged"].get(key, 0) for key in published}
         return {"published": published, "recorded": recorded, "lossless": recorded == published,
                 "malformed": counts.get("malformed")}
 
