@@ -1,9 +1,6 @@
-"""`pursuit demo`: the main job — a pursuit-evasion session around the paper's cylinder,
-every robot its own process over Zenoh, recorded for Rerun.
-
-Until the NAO walking controller is plugged into the agents, the robots walk at the
-`lip` fidelity (the full gait core per agent, the world integrating each LIP and placing
-its feet); the session's files land in `runs/demo/`."""
+"""`pursuit demo`: the main job — a pursuit-evasion session between two NAOs walking in
+MuJoCo around the paper's cylinder, every robot its own process over Zenoh, recorded for
+Rerun; the session's files land in `runs/demo/`."""
 
 from __future__ import annotations
 
@@ -16,10 +13,10 @@ DEMO_OUT = Path("runs") / "demo"
 
 
 def run(args: argparse.Namespace) -> int:
-    print(f"demo: pursuit-evasion around a cylinder, {args.duration:g} s at the lip fidelity, "
+    print(f"demo: pursuit-evasion around a cylinder, {args.duration:g} s of two NAOs in MuJoCo, "
           f"files in {args.out}/ (replay: pursuit replay {args.out}/session.rrd)", flush=True)
     session = argparse.Namespace(
-        scenario="cylinder", fidelity="lip", duration=args.duration, out=args.out, clock="lockstep",
+        scenario="cylinder", fidelity="mujoco", duration=args.duration, out=args.out, clock="lockstep",
         seed=None, session=None, deadline_ms=100.0, sensor_rate=50.0, quiet=False,
     )
     return run_command.run(session)
@@ -27,6 +24,6 @@ def run(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("demo", help="run the main job: a recorded pursuit-evasion session")
-    parser.add_argument("--duration", type=float, default=30.0, metavar="S", help="simulated seconds")
+    parser.add_argument("--duration", type=float, default=20.0, metavar="S", help="simulated seconds")
     parser.add_argument("--out", type=Path, default=DEMO_OUT, metavar="DIR", help="where the session's files go")
     parser.set_defaults(run=run)
