@@ -13,12 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from messages.nao import sole_rectangle
 from robot_agent.footsteps import ObstacleSighting
 from robot_agent.gait import GaitGenerator, GaitOutput
 from robot_agent.lip import LipState
 from robot_agent.params import ControllerParams
-from robot_agent.support_polygon import convex_hull, distance_outside, sole_corners
+from robot_agent.support_polygon import distance_outside, support_region
 from robot_agent.timeline import Footstep
 from robot_agent.velocity import Role, VelocityCommand, wrap_angle
 
@@ -55,16 +54,6 @@ class WalkLog:
     half_planes: list = field(default_factory=list)
 
 
-def support_region(out: GaitOutput) -> np.ndarray:
-    """The polygon the ZMP must stay in during this tick."""
-    support = out.support
-    corners = sole_corners(support.x, support.y, support.theta, sole_rectangle(support.side))
-    if out.window.single_support:
-        return convex_hull(corners)
-    other = out.window.previous
-    return convex_hull(np.vstack([corners, sole_corners(other.x, other.y, other.theta, sole_rectangle(other.side))]))
-
-
 class LipWalker:
     def __init__(self, params: ControllerParams, role: Role = "pursuer", obstacles: tuple[Cylinder, ...] = ()) -> None:
         half_width = params.mpc.step_width / 2.0
@@ -95,7 +84,7 @@ class LipWalker:
         log.com.append(self.state.com.copy())
         log.com_velocity.append(self.state.com_velocity.copy())
         log.zmp.append(self.state.zmp.copy())
-        log.zmp_violation.append(distance_outside(self.state.zmp, support_region(out)))
+        log.zmp_violation.append(distance_outside(self.state.zmp, support_region(out.window)))
         log.single_support.append(out.window.single_support)
         log.heading.append(self.gait.heading())
         if out.touchdown is not None:

@@ -23,6 +23,9 @@ MAX_PREVIEW_SAMPLES = 1000
 MAX_STATE_TEXT = 64
 
 
+MAX_REGION_CORNERS = 16
+
+
 @message
 class Plan(Message):
     """The agent's plan at one tick, for the recorder to draw."""
@@ -41,6 +44,8 @@ class Plan(Message):
     # The obstacle constraint (9) of this tick, when an obstacle is sensed: footsteps must
     # satisfy normal · (f − point) ≥ 0; [normal x, normal y, point x, point y].
     forbidden_half_plane: np.ndarray | None = wire(Optional(Array(4)))
+    # The support polygon of this tick (support sole, or both soles' hull in double support).
+    support_region: np.ndarray | None = wire(Optional(Array(None, 2, max_rows=MAX_REGION_CORNERS)))
 
 
 @message

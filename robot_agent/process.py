@@ -53,6 +53,7 @@ from robot_agent.footsteps import ObstacleSighting
 from robot_agent.gait import GaitGenerator
 from robot_agent.lip import LipState
 from robot_agent.params import ControllerParams
+from robot_agent.support_polygon import support_region
 from robot_agent.timeline import Footstep
 from robot_agent.velocity import LineOfSight, VelocityCommand, VelocityLaw, wrap_angle
 
@@ -366,8 +367,14 @@ class Agent:
                     zmp_prediction=np.asarray(solution.zmp, dtype=float),
                     com_estimate=np.array([*sensed.com, self.options.params.mpc.com_height]),
                     forbidden_half_plane=None if out.obstacle is None
-                    else np.concatenate([out.obstacle.normal, out.obstacle.point]))
+                    else np.concatenate([out.obstacle.normal, out.obstacle.point]),
+                    support_region=support_region(out.window, self._footstep_ahead_of_sole()))
         self._put("plan", plan.encode())
+
+    def _footstep_ahead_of_sole(self) -> float:
+        """Where the gait's footstep point sits on the foot (see `support_polygon`)."""
+        controller = getattr(self.joint_controller, "controller", None)
+        return controller.settings.sole_offset if controller is not None else 0.0
 
     def _publish_status(self, sensed: Message, tick_ms: float) -> None:
         c = self.command

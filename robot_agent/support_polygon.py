@@ -8,6 +8,9 @@ import math
 
 import numpy as np
 
+from messages.nao import sole_rectangle
+from robot_agent.timeline import GaitWindow
+
 
 def sole_corners(x: float, y: float, yaw: float, rect: tuple[float, float, float, float]) -> np.ndarray:
     """(4, 2) corners of a sole rectangle (x_min, x_max, y_min, y_max) in its own frame,
@@ -53,3 +56,19 @@ def distance_outside(point: np.ndarray, polygon: np.ndarray) -> float:
         t = min(max(float(np.dot(p - a, edge) / max(np.dot(edge, edge), 1e-18)), 0.0), 1.0)
         best = min(best, float(np.linalg.norm(p - (a + t * edge))))
     return 0.0 if inside else best
+
+
+def support_region(window: GaitWindow, footstep_ahead_of_sole: float = 0.0) -> np.ndarray:
+    """The support polygon of a tick: the support sole in single support, the hull of both
+    soles in double support. Footsteps are points `footstep_ahead_of_sole` metres ahead of
+    the sole frame (below the ankle) along the foot: 0 for the LIP walker, the sole's
+    centre for the MuJoCo walking controller."""
+
+    def corners(step) -> np.ndarray:
+        x0, x1, y0, y1 = sole_rectangle(step.side)
+        rect = (x0 - footstep_ahead_of_sole, x1 - footstep_ahead_of_sole, y0, y1)
+        return sole_corners(step.x, step.y, step.theta, rect)
+
+    if window.single_support:
+        return convex_hull(corners(window.support))
+    return convex_hull(np.vstack([corners(window.support), corners(window.previous)]))

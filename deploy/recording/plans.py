@@ -120,6 +120,10 @@ class PlansView:
         rec.log(f"{base}/com_estimate", rr.Points3D.from_fields(positions=[plan.com_estimate]))
         if plan.measured_zmp is not None:
             rec.log(f"{base}/zmp_measured", rr.Points3D.from_fields(positions=[[*plan.measured_zmp, ZMP_Z]]))
+        if plan.support_region is not None:
+            ring = np.vstack([plan.support_region, plan.support_region[:1]])
+            rec.log(f"{base}/support_region", rr.LineStrips3D(
+                [np.column_stack([ring, np.full(len(ring), ZMP_Z)])], colors=[rgba(SUPPORT)], radii=[0.003]))
         if plan.forbidden_half_plane is not None:
             rec.log(f"{base}/forbidden_half_plane", rr.LineStrips3D(
                 [half_plane_edge(plan.forbidden_half_plane)], colors=[rgba(FORBIDDEN)], radii=[0.004]))

@@ -92,7 +92,9 @@ def messages(session: str, ticks: int) -> Iterator[tuple[str, bytes]]:
                               support_foot=support, support_side=side, com_prediction=preview,
                               zmp_prediction=preview * [1.0, 2.0], com_estimate=np.array([ox, 0.0, 0.26]),
                               measured_zmp=np.array([ox + 0.01, 0.01]),
-                              forbidden_half_plane=np.array([-1.0, 0.0, ox + 0.5, 0.0])))
+                              forbidden_half_plane=np.array([-1.0, 0.0, ox + 0.5, 0.0]),
+                              support_region=np.array([[ox - 0.05, -0.1], [ox + 0.1, -0.1], [ox + 0.1, 0.1],
+                                                       [ox - 0.05, 0.1]])))
             statuses.append(Status(robot=name, tick=tick, time=t, role=role, evading=role == "evader" and tick > ticks // 2,
                                    commanded_speed=0.1, commanded_turn_rate=0.1, heading_error=0.05 * math.sin(t),
                                    tick_ms=2.0, mpc_solve_ms=1.0, qp_fallbacks=tick // 25, late_ticks=0,

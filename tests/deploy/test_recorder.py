@@ -171,7 +171,7 @@ def test_every_published_message_is_recorded_and_the_file_verifies(tmp_path, rou
         for entity in ("links/boxes", "links/capsules", "links/cylinders", "links/spheres", "com"):
             assert rows[f"/world/robots/{robot}/{entity}"] == n_state, entity
         for entity in ("footsteps", "support_foot", "zmp_planned", "com_predicted", "com_estimate", "zmp_measured",
-                       "forbidden_half_plane"):
+                       "forbidden_half_plane", "support_region"):
             assert rows[f"/world/robots/{robot}/plan/{entity}"] == good_plans, entity
         assert rows[f"/world/robots/{robot}/plan"] == 1  # one anchor of the odometry frame
         for entity in (f"commands/{robot}", f"timing/{robot}", f"late/{robot}", f"heading/{robot}/error"):
