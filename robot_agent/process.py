@@ -143,6 +143,7 @@ class _PlanSource:
     tick: int
     time: float
     com: np.ndarray
+    measured_zmp: np.ndarray | None = None  # from the foot forces, when they carry load
 
 
 class Agent:
@@ -348,7 +349,9 @@ class Agent:
             last = getattr(controller, "last", None)
             if sensed.tick % self.options.plan_every == 0 and last is not None:
                 # The plan's frame is the controller's gait frame; its CoM estimate, mapped there.
-                self._publish_plan(_PlanSource(sensed.tick, sensed.time, np.asarray(last.com[:2], dtype=float)), out)
+                measured = None if last.zmp is None else np.asarray(last.zmp[:2], dtype=float)
+                source = _PlanSource(sensed.tick, sensed.time, np.asarray(last.com[:2], dtype=float), measured)
+                self._publish_plan(source, out)
         return command
 
     def _note_gait(self, out) -> None:
@@ -368,7 +371,8 @@ class Agent:
                     com_estimate=np.array([*sensed.com, self.options.params.mpc.com_height]),
                     forbidden_half_plane=None if out.obstacle is None
                     else np.concatenate([out.obstacle.normal, out.obstacle.point]),
-                    support_region=support_region(out.window, self._footstep_ahead_of_sole()))
+                    support_region=support_region(out.window, self._footstep_ahead_of_sole()),
+                    measured_zmp=getattr(sensed, "measured_zmp", None))
         self._put("plan", plan.encode())
 
     def _footstep_ahead_of_sole(self) -> float:
