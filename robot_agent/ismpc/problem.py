@@ -9,10 +9,13 @@ The decision variables are the paper's (footsteps, and the ZMP velocities throug
 ZMP positions they integrate to, see `layout`); predicted CoM states are eliminated
 through the exact model (4). The Hessian is constant; the sparsity pattern
 is built once; each tick updates A's values, the bounds and the linear cost, and
-warm-starts from the previous solution. If the QP is infeasible, the
-tick is solved again with (7) and (9) as heavily weighted costs (fallback 1); if even
-that fails, the previous plan is shifted by one sample (fallback 2). Every fallback is
-counted; the MPC never raises on a bad tick and never returns non-finite numbers.
+warm-starts from the previous solution shifted by one sample. Each solve has an iteration
+limit (deterministic, unlike a time limit) so a hard tick cannot overrun the control
+period; an iterate it stops is used when it nearly satisfies the constraints (inexact).
+If the QP is infeasible or does not get there, the tick is solved again with (7) and (9)
+as heavily weighted costs (fallback 1); if even that yields nothing finite, the previous
+plan is shifted by one sample (fallback 2). Every fallback is counted; the MPC never
+raises on a bad tick and never returns non-finite numbers.
 """
 
 from __future__ import annotations
