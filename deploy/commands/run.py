@@ -18,10 +18,9 @@ import sys
 from pathlib import Path
 
 from deploy.errors import UsageError
-from deploy.commands.world import find_scenario, resolve_scenario
+from deploy.commands.world import find_scenario, resolve_scenario, with_overrides
 from deploy.launcher import RunOptions, run_session
 from messages.names import name_problem
-from world_sim.scenario import ScenarioError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,14 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if args.session is not None and name_problem(args.session):
         raise UsageError(f"--session: {name_problem(args.session)}")
     path = find_scenario(args.scenario)
-    scenario = resolve_scenario(str(path))
-    try:
-        if args.seed is not None:
-            scenario = scenario.with_seed(args.seed)
-        if args.duration is not None:
-            scenario = scenario.with_duration(args.duration)
-    except ScenarioError as exc:
-        raise UsageError(f"--seed/--duration: {exc}") from None
+    scenario = with_overrides(resolve_scenario(str(path)), args.seed, args.duration)
     options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
                          clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
                          sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr)

@@ -47,6 +47,18 @@ def resolve_scenario(name_or_path: str) -> Scenario:
         raise UsageError(str(exc)) from None
 
 
+def with_overrides(scenario: Scenario, seed: int | None, duration: float | None) -> Scenario:
+    """The scenario with the command line's --seed and --duration, when given."""
+    try:
+        if seed is not None:
+            scenario = scenario.with_seed(seed)
+        if duration is not None:
+            scenario = scenario.with_duration(duration)
+    except ScenarioError as exc:
+        raise UsageError(f"--seed/--duration: {exc}") from None
+    return scenario
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "world", help="run the world: MuJoCo physics, sensing oracle, episode",
@@ -93,14 +105,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--deadline-ms must be positive")
     if args.state_every < 1:
         raise UsageError("--state-every must be at least 1")
-    scenario = resolve_scenario(args.scenario)
-    try:
-        if args.seed is not None:
-            scenario = scenario.with_seed(args.seed)
-        if args.duration is not None:
-            scenario = scenario.with_duration(args.duration)
-    except ScenarioError as exc:
-        raise UsageError(f"--seed/--duration: {exc}") from None
+    scenario = with_overrides(resolve_scenario(args.scenario), args.seed, args.duration)
     options = WorldOptions(
         scenario=scenario, session=args.session, config=args.config, connect=tuple(args.connect),
         listen=tuple(args.listen), clock=args.clock, deadline_s=args.deadline_ms / 1e3,
