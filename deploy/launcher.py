@@ -13,7 +13,8 @@ Children's stdout and stderr go to `DIR/logs/<name>.out|.log`.
 
 The launcher is a client of the router too. It subscribes to the world state, the events
 and the agents' status (it is not an agent) to show a progress line and to compute
-`DIR/summary.json` (see `deploy.metrics`).
+`DIR/summary.json` (see `deploy.metrics`); for `pursuit report` it also keeps the tracks
+(`DIR/tracks.npz`) and a copy of the scenario file (`DIR/scenario.toml`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import importlib.util
 import json
 import logging
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -312,7 +314,16 @@ class Launcher:
             codes = self.stop_all()
         summary = self.summary(codes, time.monotonic() - wall_start)
         (o.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        self.save_figure_inputs()
         return summary
+
+    def save_figure_inputs(self) -> None:
+        """What `pursuit report` draws from: the tracks, and the scenario file as run."""
+        o = self.options
+        self.metrics.save_tracks(o.out / "tracks.npz")
+        copy = o.out / "scenario.toml"
+        if not (copy.exists() and copy.samefile(o.scenario_path)):
+            shutil.copyfile(o.scenario_path, copy)
 
     def summary(self, codes: dict[str, int], total_wall_s: float) -> dict[str, Any]:
         o = self.options

@@ -12,6 +12,11 @@ Decisions:
   centre; otherwise null. `separation_m` is the mean distance between the two robots over
   that window, `relative_heading_rad` the circular mean of the angle between their
   directions of motion (not their torsos: the evader walks backwards).
+- `save_tracks` writes what the figures of `pursuit report` need to `DIR/tracks.npz`
+  (plain arrays, loadable with ``allow_pickle=False``): per robot NAME, `NAME/role` and from
+  the world states `NAME/time`, `NAME/torso_xy`, `NAME/yaw`, `NAME/com_xy`, `NAME/left_sole`,
+  `NAME/right_sole` (planar poses), from the agent's status `NAME/status_time`, `NAME/speed`,
+  `NAME/turn_rate`, `NAME/evading`. Every list stops growing at `MAX_SAMPLES`.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -48,12 +54,19 @@ class _Track:
     time: list[float] = field(default_factory=list)
     xy: list[tuple[float, float]] = field(default_factory=list)
     yaw: list[float] = field(default_factory=list)
+    com_xy: list[tuple[float, float]] = field(default_factory=list)
+    left_sole: list[tuple[float, float, float]] = field(default_factory=list)
+    right_sole: list[tuple[float, float, float]] = field(default_factory=list)
 
 
 @dataclass
 class _StatusLog:
     tick_ms: list[float] = field(default_factory=list)
     mpc_ms: list[float] = field(default_factory=list)
+    time: list[float] = field(default_factory=list)
+    speed: list[float] = field(default_factory=list)
+    turn_rate: list[float] = field(default_factory=list)
+    evading: list[bool] = field(default_factory=list)
     qp_fallbacks: int = 0
     evading_since_s: float | None = None
     count: int = 0
@@ -88,6 +101,9 @@ class RunMetrics:
                 track.time.append(state.time)
                 track.xy.append(xy)
                 track.yaw.append(yaw_of_quaternion(robot.base_pose[3:]))
+                track.com_xy.append((float(robot.com[0]), float(robot.com[1])))
+                track.left_sole.append(tuple(float(v) for v in robot.left_sole))
+                track.right_sole.append(tuple(float(v) for v in robot.right_sole))
                 positions[robot.name] = xy
             distances = [math.dist(positions[p], positions[e]) for p, e in self.pairs()
                          if p in positions and e in positions]
@@ -106,6 +122,11 @@ class RunMetrics:
             log.qp_fallbacks = max(log.qp_fallbacks, status.qp_fallbacks)
             if status.evading and log.evading_since_s is None:
                 log.evading_since_s = status.time
+            if len(log.time) < MAX_SAMPLES:
+                log.time.append(status.time)
+                log.speed.append(status.commanded_speed)
+                log.turn_rate.append(status.commanded_turn_rate)
+                log.evading.append(bool(status.evading))
 
     def pairs(self) -> list[tuple[str, str]]:
         return [(p, e) for p, rp in self.roles.items() for e, re in self.roles.items()
@@ -146,6 +167,30 @@ class RunMetrics:
         start = n - n // 3
         xp, xe = xp[start:n], xe[start:n]
         return fit_limit_cycle(xp, xe)
+
+    def track_arrays(self) -> dict[str, np.ndarray]:
+        """Every robot's track and commands as the named arrays of `tracks.npz`."""
+        arrays: dict[str, np.ndarray] = {}
+        with self._lock:
+            for name, role in self.roles.items():
+                track, log = self._tracks[name], self._status[name]
+                arrays[f"{name}/role"] = np.array(role)
+                arrays[f"{name}/time"] = np.array(track.time, dtype=float)
+                arrays[f"{name}/torso_xy"] = np.array(track.xy, dtype=float).reshape(-1, 2)
+                arrays[f"{name}/yaw"] = np.array(track.yaw, dtype=float)
+                arrays[f"{name}/com_xy"] = np.array(track.com_xy, dtype=float).reshape(-1, 2)
+                arrays[f"{name}/left_sole"] = np.array(track.left_sole, dtype=float).reshape(-1, 3)
+                arrays[f"{name}/right_sole"] = np.array(track.right_sole, dtype=float).reshape(-1, 3)
+                arrays[f"{name}/status_time"] = np.array(log.time, dtype=float)
+                arrays[f"{name}/speed"] = np.array(log.speed, dtype=float)
+                arrays[f"{name}/turn_rate"] = np.array(log.turn_rate, dtype=float)
+                arrays[f"{name}/evading"] = np.array(log.evading, dtype=bool)
+        return arrays
+
+    def save_tracks(self, path: Path) -> None:
+        """`tracks.npz` for `pursuit report` (see the module's docstring)."""
+        with open(path, "wb") as out:
+            np.savez_compressed(out, **self.track_arrays())
 
     def status_summary(self, robot: str) -> dict[str, object]:
         with self._lock:
