@@ -2,7 +2,7 @@
 (see `deploy.mujoco_walker`), judged against ground truth.
 
     pursuit walk --vx 0.1 --omega 0.15 --duration 30 --json
-    pursuit walk --scene wall --vx 0.1 --duration 20 --json
+    pursuit walk --scene wall-walk --vx 0.1 --duration 20 --json
     pursuit walk --push 4.0,15,0 --push 8.0,0,-10 --json          # t, forward N, left N [, s]
     pursuit walk --torso-com 0.02,0,0 --mass-scale 1.1 --json      # the simulated robot only
 
@@ -50,7 +50,7 @@ def add_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--start", type=float, default=1.0, help="seconds standing before the walk starts")
     parser.add_argument("--stop", type=float, default=None, help="time at which to stop walking and stand (s)")
     parser.add_argument("--scene", metavar="NAME|PATH", help="a scenario TOML (its first robot and its obstacles), "
-                        "or the name of one under deploy/scenarios (e.g. wall)")
+                        "or the name of one under deploy/scenarios (e.g. wall-walk)")
     parser.add_argument("--params", metavar="FILE", help="controller parameters (TOML) over the scene's [controller]")
     parser.add_argument("--push", type=parse_push, action="append", default=[], metavar="T,FWD,LEFT[,DUR]",
                         help="push the torso: at T s, forward and left force (N) in its heading frame, "

@@ -115,7 +115,7 @@ def test_starts_and_stops():
 
 
 def test_a_wall_deflects_the_walk_without_being_touched():
-    scenario = resolve_scenario("wall")
+    scenario = resolve_scenario("wall-walk")
     walker, summary = walk([Segment(0.0, 0.0, 0.0), Segment(1.0, 0.1, 0.0)], 20.0, scenario)
     check_gait(summary)
     assert summary["obstacle_sightings"] > 0
