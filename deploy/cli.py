@@ -23,6 +23,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "deploy.commands.run",
     "deploy.commands.record",
     "deploy.commands.replay",
+    "deploy.commands.report",
+    "deploy.commands.compare",
 )
 
 
