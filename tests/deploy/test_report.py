@@ -21,6 +21,7 @@ from deploy.report.plotting import EVADER_COLOURS, PURSUER_COLOURS, robot_colour
 from messages.telemetry import Status  # noqa: E402
 from messages.world import RobotState, WorldState  # noqa: E402
 from system.test_run import pursuit_run  # noqa: E402  (tests/ is on sys.path: see conftest.py)
+from world_sim.scenario import load_scenario  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 OPEN_SCENARIO = REPO / "deploy" / "scenarios" / "open.toml"
@@ -108,8 +109,9 @@ def test_a_run_keeps_tracks_that_match_its_summary(lip_run):
         assert len(status_time) >= 100 and np.all(np.diff(status_time) >= 0)
         assert tracks[f"{name}/speed"].shape == tracks[f"{name}/turn_rate"].shape == status_time.shape
         assert tracks[f"{name}/evading"].dtype == bool
-    # The pursuer commands v̄ = 0.1 m/s from the start (the cylinder scenario's controller).
-    assert np.median(tracks["red/speed"]) == pytest.approx(0.1, abs=1e-6)
+    # The pursuer commands v̄ all along (law (1)), as the scenario's controller table sets it.
+    v_bar = load_scenario(lip_run / "scenario.toml").controller.get("velocity", {}).get("v_bar", 0.1)
+    assert np.median(tracks["red/speed"]) == pytest.approx(v_bar, abs=1e-6)
     assert (lip_run / "scenario.toml").read_text() == (REPO / "deploy" / "scenarios" / "cylinder.toml").read_text()
 
 
