@@ -52,7 +52,7 @@ class RunData:
 
     @property
     def label(self) -> str:
-        return f"{self.directory.name} ({self.summary.get('scenario', '?')}, {self.summary.get('fidelity', '?')})"
+        return f"{self.directory.resolve().name} ({self.summary.get('scenario', '?')}, {self.summary.get('fidelity', '?')})"
 
     def pairs(self) -> list[tuple[RobotTrack, RobotTrack]]:
         """Every (pursuer, evader) pair."""

@@ -23,7 +23,7 @@ from world_sim.scenario import Scenario
 
 TIME_MARK_EVERY_S = 10.0
 START_ARROW_M = 0.25
-MARGIN_M = 0.3
+MARGIN_FRACTION = 0.08  # of the data's extent, around it
 FIGURE_SIZE_IN = (7.5, 7.0)
 
 
@@ -133,7 +133,7 @@ def _at_time(track: RobotTrack, when: float) -> np.ndarray | None:
 def finish_axes(axes, title: str) -> None:
     axes.set_aspect("equal", adjustable="datalim")
     axes.autoscale_view()
-    axes.margins(MARGIN_M / 4)
+    axes.margins(MARGIN_FRACTION)
     axes.set_xlabel("x (m)")
     axes.set_ylabel("y (m)")
     axes.grid(True, linewidth=0.3, alpha=0.5)

@@ -26,6 +26,7 @@ from world_sim.scenario import load_scenario  # noqa: E402
 REPO = Path(__file__).resolve().parents[2]
 OPEN_SCENARIO = REPO / "deploy" / "scenarios" / "open.toml"
 MIN_FIGURE_PIXELS = (600, 500)
+OBSTACLE_ON_WHITE = "#aeaeae"  # plotting.OBSTACLE_FACE at alpha 0.8 over the white background
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +37,29 @@ def lip_run(tmp_path_factory) -> Path:
     return out
 
 
-def synthetic_run(out: Path, captured_at: float | None = 7.0, duration: float = 12.0) -> Path:
+def with_obstacles(out: Path) -> Path:
+    """The open scenario with a turned box and a cylinder added (a scenario file of the test's own)."""
+    path = out / "obstacles.toml"
+    path.write_text(OPEN_SCENARIO.read_text() + """
+[[obstacles]]
+kind = "box"
+x = 0.0
+y = 1.0
+yaw = 0.5
+half_x = 0.6
+half_y = 0.1
+
+[[obstacles]]
+kind = "cylinder"
+x = -0.5
+y = -0.8
+radius = 0.3
+""")
+    return path
+
+
+def synthetic_run(out: Path, captured_at: float | None = 7.0, duration: float = 12.0,
+                  scenario: Path = OPEN_SCENARIO) -> Path:
     """A run directory as the launcher writes it, from made-up states fed through RunMetrics:
     the pursuer walks along +x at 0.1 m/s, the evader backs away at 0.05 m/s."""
     out.mkdir(parents=True, exist_ok=True)
@@ -54,7 +77,7 @@ def synthetic_run(out: Path, captured_at: float | None = 7.0, duration: float = 
                                      qp_fallbacks=0, late_ticks=0, missed_ticks=0, fell=False, state="walking"))
         metrics.on_state(WorldState(tick=tick, time=float(time), robots=tuple(robots)))
     metrics.save_tracks(out / "tracks.npz")
-    shutil.copyfile(OPEN_SCENARIO, out / "scenario.toml")
+    shutil.copyfile(scenario, out / "scenario.toml")
     summary = {"scenario": "open", "fidelity": "unicycle", "sim_time_s": duration,
                "captured": captured_at is not None, "capture_time_s": captured_at,
                "min_distance_m": metrics.min_distance(),
@@ -127,11 +150,11 @@ def test_report_draws_the_top_down_figure_and_the_time_plots(lip_run, capsys):
     assert_figure(timeplots, PURSUER_COLOURS[0], EVADER_COLOURS[0])
 
 
-def test_report_of_a_capture(tmp_path, capsys):
-    run = synthetic_run(tmp_path / "caught")
+def test_report_of_a_capture_among_a_box_and_a_cylinder(tmp_path, capsys):
+    run = synthetic_run(tmp_path / "caught", scenario=with_obstacles(tmp_path))
     code, _, err = report(capsys, "report", str(run))
     assert code == 0, err
-    assert_figure(run / "topdown.png", PURSUER_COLOURS[0], EVADER_COLOURS[0])
+    assert_figure(run / "topdown.png", PURSUER_COLOURS[0], EVADER_COLOURS[0], OBSTACLE_ON_WHITE)
 
 
 def test_compare_overlays_two_runs(lip_run, tmp_path, capsys):
