@@ -138,6 +138,14 @@ def test_a_run_keeps_tracks_that_match_its_summary(lip_run):
     assert (lip_run / "scenario.toml").read_text() == (REPO / "deploy" / "scenarios" / "cylinder.toml").read_text()
 
 
+def test_the_tracks_keep_the_memory_bound_of_the_metrics(tmp_path, monkeypatch):
+    monkeypatch.setattr("deploy.metrics.MAX_SAMPLES", 5)
+    run = synthetic_run(tmp_path / "bounded", duration=1.0)  # 20 states and 20 statuses per robot
+    with np.load(run / "tracks.npz", allow_pickle=False) as archive:
+        lengths = {key: len(archive[key]) for key in archive.files if not key.endswith("/role")}
+    assert set(lengths.values()) == {5}, lengths
+
+
 # --- the figures --------------------------------------------------------------------------------
 
 
