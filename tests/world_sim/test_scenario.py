@@ -3,9 +3,11 @@ table passes untouched, and `transformed` moves the whole world rigidly."""
 
 import copy
 import math
+import re
 from pathlib import Path
 
 import pytest
+from toml_writer import toml_text
 
 from world_sim.oracle import FULL_CIRCLE
 from world_sim.scenario import ScenarioError, load_scenario, scenario_from_mapping
@@ -32,11 +34,82 @@ def broken(change):
 def test_shipped_scenarios_load():
     cylinder = load_scenario(SCENARIOS / "cylinder.toml")
     assert cylinder.name == "cylinder" and cylinder.control_period_s == 0.01
-    assert [o.kind for o in cylinder.obstacles] == ["cylinder"] and cylinder.obstacles[0].radius == pytest.approx(0.3)
+    assert [o.kind for o in cylinder.obstacles] == ["cylinder"] and cylinder.obstacles[0].radius == pytest.approx(0.25)
     assert {r.role for r in cylinder.robots} == {"pursuer", "evader"}
     assert cylinder.controller["velocity"]["v_bar"] == 0.1
     open_field = load_scenario(SCENARIOS / "open.toml")
     assert open_field.obstacles == () and open_field.field_of_view("blue") == pytest.approx(FULL_CIRCLE)
+
+
+SHIPPED = ("open", "cylinder", "wall", "clutter", "two-pursuers")
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_every_pursuit_evasion_scenario_is_the_acceptance_episode(name):
+    """Section V's set-up: 120 s, 100 Hz, the paper's v̄ and k, at least one robot of each
+    role, and the pursuer starting outside the evader's safety area but headed at it."""
+    s = load_scenario(SCENARIOS / f"{name}.toml")
+    assert s.name == name and s.duration_s == 120.0 and s.control_period_s == 0.01
+    assert s.capture_radius_m >= 0.25  # not below two torsos touching
+    assert s.controller["velocity"]["v_bar"] == 0.1 and s.controller["velocity"]["k"] == 0.2
+    safety = s.controller["velocity"]["safety_radius"]
+    evaders = [r for r in s.robots if r.role == "evader"]
+    pursuers = [r for r in s.robots if r.role == "pursuer"]
+    assert evaders and pursuers
+    for p in pursuers:
+        e = min(evaders, key=lambda e: math.hypot(e.x - p.x, e.y - p.y))
+        assert math.hypot(e.x - p.x, e.y - p.y) > safety
+        aim = math.atan2(e.y - p.y, e.x - p.x)
+        assert abs(math.remainder(aim - p.yaw, 2 * math.pi)) < 1e-6  # headed for collision
+
+
+def _mutations(data):
+    """(description, change, message) per kind of mistake, for this file's content."""
+    second = data["robots"][1]["name"]
+    yield "wrong type", lambda d: d.update(duration_s="120"), r"^duration_s: expected a number, got str"
+    yield "wrong type in a robot", lambda d: d["robots"][1].update(yaw="pi"), r"^robots\[1\]\.yaw: expected a number"
+    yield "unknown key", lambda d: d["robots"][0].update(heading=0.0), r"^robots\[0\]\.heading: unknown key"
+    yield "unknown sensing key", lambda d: d["sensing"].update(fov=1.0), r"^sensing\.fov: unknown key"
+    yield "duplicate names", lambda d: d["robots"][0].update(name=second), rf"^robots\[1\]\.name: '{second}' is not unique"
+    if data.get("obstacles"):
+        def into_obstacle(d):
+            o = d["obstacles"][-1]
+            d["robots"][0].update(x=o["x"], y=o["y"])
+        yield "robot inside an obstacle", into_obstacle, rf"^robots\[0\]: starts inside obstacles\[{len(data['obstacles']) - 1}\]"
+
+
+@pytest.mark.parametrize("name", SHIPPED + ("wall-walk",))
+def test_mutations_of_every_shipped_file_are_named(name, tmp_path):
+    """Each shipped file, broken in a few typical ways and loaded from disk: the error names
+    the file and the field."""
+    import tomllib
+    data = tomllib.loads((SCENARIOS / f"{name}.toml").read_text())
+    if len(data["robots"]) < 2:  # the one-robot walking scene: a second robot to duplicate
+        data["robots"].append({"name": "blue", "role": "evader", "x": -3.0, "y": 0.0})
+    path = tmp_path / f"{name}.toml"
+    path.write_text(toml_text(data))
+    load_scenario(path)  # unbroken, the re-written file loads: the errors below are the mutations'
+    for what, change, message in _mutations(data):
+        mutated = copy.deepcopy(data)
+        change(mutated)
+        path = tmp_path / f"{name}.toml"
+        path.write_text(toml_text(mutated))
+        with pytest.raises(ScenarioError, match=message.replace("^", rf"^{re.escape(str(path))}: ")):
+            load_scenario(path)
+
+
+def test_a_robot_touching_an_obstacle_is_refused():
+    """The torso 5 cm from a surface would put the NAO's arm inside it at tick 0."""
+    near_cylinder = broken(lambda d: d["robots"][0].update(x=1.0, y=0.5 - 0.35))
+    with pytest.raises(ScenarioError, match=r"robots\[0\]: starts inside obstacles\[0\] \(or within 0.1 m"):
+        scenario_from_mapping(near_cylinder)
+    box = GOOD["obstacles"][1]  # yaw 0.4, half_x 0.5: 0.05 m beyond its end along its own x axis
+    ux, uy = math.cos(box["yaw"]), math.sin(box["yaw"])
+    near_box = broken(lambda d: d["robots"][0].update(x=box["x"] + 0.55 * ux, y=box["y"] + 0.55 * uy))
+    with pytest.raises(ScenarioError, match=r"robots\[0\]: starts inside obstacles\[1\]"):
+        scenario_from_mapping(near_box)
+    clear = broken(lambda d: d["robots"][0].update(x=box["x"] + 0.65 * ux, y=box["y"] + 0.65 * uy))
+    scenario_from_mapping(clear)
 
 
 def test_fields_defaults_and_field_of_view_by_role_and_robot():
