@@ -364,6 +364,8 @@ class Launcher:
             "real_time_factor": None if not wall else round(sim_time / wall, 3),
             "captured": capture is not None, "capture_time_s": None if capture is None else capture.time,
             "min_distance_m": None if min_distance is None else round(min_distance, 4),
+            "pairs": [{**entry, "min_distance_m": None if entry["min_distance_m"] is None
+                       else round(entry["min_distance_m"], 4)} for entry in self.metrics.pair_distances()],
             "limit_cycle": self.metrics.limit_cycle(),
             "robots": robots,
             "world": {"tick_cost_ms": world.get("tick_cost_ms"), "dropped": world.get("dropped"),

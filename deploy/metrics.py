@@ -140,21 +140,29 @@ class RunMetrics:
             return np.array(track.time), np.array(track.xy).reshape(-1, 2), np.array(track.yaw)
 
     def min_distance(self) -> float | None:
-        best = None
+        """The closest any pursuer came to any evader."""
+        distances = [entry["min_distance_m"] for entry in self.pair_distances() if entry["min_distance_m"] is not None]
+        return min(distances) if distances else None
+
+    def pair_distances(self) -> list[dict[str, object]]:
+        """Per pursuer-evader pair (all of them: with several robots each pursuer chases the
+        nearest evader it senses, so any pair may meet): the names and their closest distance."""
+        entries = []
         for p, e in self.pairs():
             tp, xp, _ = self.arrays(p)
             te, xe, _ = self.arrays(e)
             n = min(len(tp), len(te))
-            if n:
-                d = float(np.min(np.linalg.norm(xp[:n] - xe[:n], axis=1)))
-                best = d if best is None else min(best, d)
-        return best
+            d = float(np.min(np.linalg.norm(xp[:n] - xe[:n], axis=1))) if n else None
+            entries.append({"pursuer": p, "evader": e, "min_distance_m": d})
+        return entries
 
     def path_length(self, robot: str) -> float:
         _, xy, _ = self.arrays(robot)
         return float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1))) if len(xy) > 1 else 0.0
 
     def limit_cycle(self) -> dict[str, object] | None:
+        """Section III's two-robot cycle, fitted to the first pursuer-evader pair (the file's
+        order); the entry names that pair, since with several robots there are others."""
         pairs = self.pairs()
         if not pairs:
             return None
@@ -166,7 +174,8 @@ class RunMetrics:
             return None
         start = n - n // 3
         xp, xe = xp[start:n], xe[start:n]
-        return fit_limit_cycle(xp, xe)
+        cycle = fit_limit_cycle(xp, xe)
+        return None if cycle is None else {**cycle, "pursuer": p, "evader": e}
 
     def track_arrays(self) -> dict[str, np.ndarray]:
         """Every robot's track and commands as the named arrays of `tracks.npz`."""
