@@ -43,6 +43,10 @@ class LipState:
     def axis(self, a: int) -> np.ndarray:
         return np.array([self.com[a], self.com_velocity[a], self.zmp[a]])
 
+    def columns(self) -> np.ndarray:
+        """(3, 2): the state of each axis as a column."""
+        return np.array([self.com, self.com_velocity, self.zmp])
+
     def divergent_component(self, eta: float) -> np.ndarray:
         """x_u = c + ċ/η, the unstable mode the stability constraint (7) keeps bounded."""
         return self.com + self.com_velocity / eta

@@ -87,6 +87,10 @@ class MpcParams:
     single_support: float = 0.2  # s (Section V)
     double_support: float = 0.1  # s (Section V)
     start_double_support: float = 0.3  # s, first weight shift from standing (open in the paper)
+    # s, the ZMP velocity is held over blocks this long (ismpc.blocking): five times fewer
+    # ZMP variables than samples. Must divide the support durations; = delta is the paper's
+    # problem exactly (one ZMP velocity per sample).
+    zmp_block: float = 0.05
     zmp_box_x: float = 0.02  # m, x_z^max of (6) (Section V); the ZMP stays within ±x_z^max/2
     zmp_box_y: float = 0.02  # m, y_z^max of (6) (Section V)
     step_width: float = 0.125  # m, L of (8) (Section V)
@@ -114,6 +118,10 @@ class MpcParams:
         return int(round(self.horizon / self.delta))
 
     @property
+    def block_samples(self) -> int:
+        return int(round(self.zmp_block / self.delta))
+
+    @property
     def step_duration(self) -> float:
         return self.single_support + self.double_support
 
@@ -133,7 +141,7 @@ class MpcParams:
         for name in ("k_vel_x", "k_vel_y", "footstep_regularization"):
             _check(getattr(self, name) >= 0.0, f"mpc.{name}", "must be >= 0")
         for name in (
-            "delta", "horizon", "single_support", "double_support", "start_double_support",
+            "delta", "horizon", "single_support", "double_support", "start_double_support", "zmp_block",
             "zmp_box_x", "zmp_box_y", "step_width", "footstep_box_x", "footstep_box_y",
             "com_height", "gravity", "obstacle_safety", "fallback_weight", "solver_eps", "solver_rho",
             "solver_inexact_tolerance",
@@ -144,6 +152,11 @@ class MpcParams:
             ratio = getattr(self, name) / self.delta
             _check(abs(ratio - round(ratio)) < 1e-6, f"mpc.{name}", "must be a multiple of delta")
         _check(self.n_samples >= 2, "mpc.horizon", "must hold at least two samples")
+        ratio = self.zmp_block / self.delta
+        _check(abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1, "mpc.zmp_block", "must be a multiple of delta")
+        for name in ("single_support", "double_support", "start_double_support"):
+            _check(self.ticks(getattr(self, name)) % self.block_samples == 0, "mpc.zmp_block",
+                   f"must divide mpc.{name} ({getattr(self, name)} s), so that support phases start on knots")
         _check(self.preview_steps >= 0, "mpc.preview_steps", "must be >= 0")
         _check(self.solver_max_iter > 0, "mpc.solver_max_iter", "must be > 0")
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robot_agent.ismpc.blocking import KnotPhase
 from robot_agent.ismpc.layout import AXES, VariableLayout
 from robot_agent.ismpc.support import Regions, SupportPlan
 from robot_agent.lip import LipState
@@ -36,7 +37,8 @@ class MpcTick:
     state: LipState
     window: GaitWindow
     plan: SupportPlan
-    regions: Regions  # the ZMP box at samples 1..N
+    knots: KnotPhase  # where the ZMP variables sit in the horizon
+    regions: Regions  # the ZMP box at the knots
     obstacle: HalfPlane | None
     committed: np.ndarray | None  # footstep 1 pinned here (its swing is about to land)
     relaxed: bool  # fallback: (7) and (9) become weighted costs
@@ -47,7 +49,8 @@ Filled = tuple[np.ndarray, np.ndarray, np.ndarray]  # values, lower, upper
 
 class ZmpBalance:
     """Balance (6): the ZMP stays in a box of the support foot's orientation. Beyond the
-    paper, in double support too (see `SupportPlan.regions`)."""
+    paper, in double support too (see `SupportPlan.regions`). Imposed at the ZMP knots,
+    which is at every sample between them too (see `blocking`)."""
 
     def __init__(self, lay: VariableLayout, params: MpcParams) -> None:
         self.lay = lay
@@ -67,21 +70,21 @@ class ZmpBalance:
     def fill(self, tick: MpcTick) -> Filled:
         reg = tick.regions
         c, s = np.cos(reg.theta), np.sin(reg.theta)
-        rx = np.stack([c, -s], axis=1)  # (N, 2): per row, the box axis' x and y components
+        rx = np.stack([c, -s], axis=1)  # (K, 2): per row, the box axis' x and y components
         ry = np.stack([s, c], axis=1)
         values = np.concatenate(
             [rx[..., None], ry[..., None], -rx[..., None] * reg.coef[:, None, :], -ry[..., None] * reg.coef[:, None, :]],
             axis=2,
         )
         offset = (rx * reg.const[:, None, 0] + ry * reg.const[:, None, 1]).ravel()
-        half = np.tile(self.half, self.lay.n) + reg.widen.ravel()
+        half = (self.half + reg.widen).ravel()
         return values.ravel(), offset - half, offset + half
 
 
 class Stability:
     """The stability constraint (7): the divergent component x_u = c + ċ/η matches the
     discounted future ZMP motion, which keeps the CoM bounded whatever the horizon:
-    Σ k_i ż_i (+ the tail) = x_u − z_0, written in the ZMP positions (see `layout`).
+    Σ k_i ż_i (+ the tail) = x_u − z_0, written in the ZMP knots (see `blocking`).
 
     Tails: `truncated` (ZMP at rest after the horizon), `periodic` (the horizon's inputs
     repeat; the paper's printed form), `anticipative` (after the horizon the ZMP follows
@@ -90,18 +93,14 @@ class Stability:
 
     def __init__(self, lay: VariableLayout, params: MpcParams) -> None:
         self.lay, self.tail = lay, params.tail
-        eta, delta, n = params.eta, params.delta, lay.n
-        self.eta, self.horizon, self.delta = eta, n * delta, delta
+        eta, delta, n = params.eta, params.delta, params.n_samples
+        self.eta, self.horizon = eta, n * delta
         i = np.arange(1, n + 1)
         k = (np.exp(-eta * (i - 1) * delta) - np.exp(-eta * i * delta)) / eta
         if self.tail == "periodic":
             k = k / (1.0 - math.exp(-eta * n * delta))
+        self.weights = k  # of the sample ZMP velocities ż_1..ż_N
         self.discount = math.exp(-eta * self.horizon)
-        # Σ k_i (z_i − z_{i−1})/δ = Σ (k_i − k_{i+1})/δ · z_i − k_1 z_0/δ
-        self.zmp_coef = (k - np.append(k[1:], 0.0)) / delta
-        if self.tail == "anticipative":
-            self.zmp_coef[-1] -= self.discount  # the jump from z_N to the previewed centre
-        self.k1 = k[0]
         self.n_rows = 2
         rows, cols = [], []
         for axis in AXES:
@@ -116,10 +115,13 @@ class Stability:
     def fill(self, tick: MpcTick) -> Filled:
         n, m = self.lay.n, self.lay.m
         values = np.zeros((2, n + m + 1))
-        values[:, :n] = self.zmp_coef
+        # ż = diff · z_knots − start · z_0, so Σ k_i ż_i = (k · diff) z_knots − (k · start) z_0
+        values[:, :n] = self.weights @ tick.knots.diff
+        if self.tail == "anticipative":
+            values[:, n - 1] -= self.discount  # the jump from z_N (the last knot) to the previewed centre
         values[:, -1] = 1.0
         z0 = tick.state.zmp
-        rhs = tick.state.divergent_component(self.eta) - z0 + self.k1 * z0 / self.delta
+        rhs = tick.state.divergent_component(self.eta) - z0 + float(self.weights @ tick.knots.start) * z0
         if self.tail == "anticipative":
             centre = tick.plan.regions(np.array([self.horizon]))
             motion_coef, motion_const = tick.plan.tail_integral(self.horizon, self.eta)
@@ -154,19 +156,17 @@ class KinematicFeasibility:
         return self._pattern
 
     def fill(self, tick: MpcTick) -> Filled:
-        values, lower, upper = [], np.empty(self.n_rows), np.empty(self.n_rows)
-        support = tick.window.support
-        for j in range(self.lay.m):
-            theta_prev = tick.plan.theta[j + 1]  # footstep j's predecessor (table row j + 1)
-            c, s = math.cos(theta_prev), math.sin(theta_prev)
-            side = 1.0 if tick.window.sides[j] == "left" else -1.0
-            centre = np.array([0.0, side * self.width])
-            for r, (rx, ry) in enumerate(((c, s), (-s, c))):
-                values += [rx, ry] if j == 0 else [rx, ry, -rx, -ry]
-                shift = rx * support.x + ry * support.y if j == 0 else 0.0
-                lower[2 * j + r] = centre[r] - self.half[r] + shift
-                upper[2 * j + r] = centre[r] + self.half[r] + shift
-        return np.array(values), lower, upper
+        m, support = self.lay.m, tick.window.support
+        theta_prev = tick.plan.theta[1: m + 1]  # footstep j's predecessor (table row j + 1)
+        c, s = np.cos(theta_prev), np.sin(theta_prev)
+        axes = np.stack([np.stack([c, s], axis=1), np.stack([-s, c], axis=1)], axis=1)  # (M, 2 rows, 2)
+        first = axes[0].ravel()  # footstep 1 is relative to the support foot, a constant
+        rest = np.concatenate([axes[1:], -axes[1:]], axis=2).ravel()
+        sides = np.array([1.0 if side == "left" else -1.0 for side in tick.window.sides[:m]])
+        centre = np.zeros((m, 2))
+        centre[:, 1] = sides * self.width
+        centre[0] += axes[0] @ np.array([support.x, support.y])
+        return (np.concatenate([first, rest]), (centre - self.half).ravel(), (centre + self.half).ravel())
 
 
 class ObstacleAvoidance:
@@ -181,6 +181,7 @@ class ObstacleAvoidance:
             rows += [j, j, j]
             cols += [lay.footstep(0)[j], lay.footstep(1)[j], lay.obstacle_slack]
         self._pattern = (np.array(rows), np.array(cols))
+        self._zeros, self._free, self._upper = np.zeros(3 * lay.m), np.full(lay.m, -INF), np.full(lay.m, INF)
 
     def pattern(self) -> tuple[np.ndarray, np.ndarray]:
         return self._pattern
@@ -188,9 +189,9 @@ class ObstacleAvoidance:
     def fill(self, tick: MpcTick) -> Filled:
         m = self.lay.m
         if tick.obstacle is None:
-            return np.zeros(3 * m), np.full(m, -INF), np.full(m, INF)
+            return self._zeros, self._free, self._upper
         n, b = tick.obstacle.normal, tick.obstacle.point
-        return np.tile([n[0], n[1], 1.0], m), np.full(m, float(n @ b)), np.full(m, INF)
+        return np.tile([n[0], n[1], 1.0], m), np.full(m, float(n @ b)), self._upper
 
 
 class Pins:

@@ -6,10 +6,12 @@ A small regularisation pulls footsteps towards nominal ones; (5) does not involv
 footsteps, so without it the ones the horizon does not constrain would be arbitrary.
 
 The decision variables are the paper's (footsteps, and the ZMP velocities through the
-ZMP positions they integrate to, see `layout`); predicted CoM states are eliminated
-through the exact model (4). The Hessian is constant; the sparsity pattern
-is built once; each tick updates A's values, the bounds and the linear cost, and
-warm-starts from the previous solution shifted by one sample. Each solve has an iteration
+ZMP positions they integrate to, see `layout`), with the ZMP velocity held over blocks
+of samples (`blocking`; `mpc.zmp_block = delta` is the paper's problem exactly);
+predicted CoM states are eliminated through the exact model (4). The sparsity pattern
+is built once; the Hessian takes one of b precomputed values (one per position of the
+block grid); each tick updates A's values, the bounds and the linear cost, and
+warm-starts from the previous solution moved on by one sample. Each solve has an iteration
 limit (deterministic, unlike a time limit) so a hard tick cannot overrun the control
 period; an iterate it stops is used when it nearly satisfies the constraints (inexact).
 If the QP is infeasible or does not get there, the tick is solved again with (7) and (9)
@@ -28,6 +30,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from robot_agent.ismpc.blocking import KnotPhase, ZmpKnots
 from robot_agent.ismpc.constraints import (
     HalfPlane,
     KinematicFeasibility,
@@ -71,10 +74,13 @@ class IsMpc:
     def __init__(self, params: MpcParams) -> None:
         params.validate()
         self.p = params
-        self.lay = VariableLayout(params.n_samples, params.n_footsteps)
+        self.n = params.n_samples
+        self.knots = ZmpKnots(self.n, params.block_samples, params.delta)
+        self.lay = VariableLayout(self.knots.count, params.n_footsteps)
         self.a, self.b = discrete_lip(params.eta, params.delta)
-        self.pred = Prediction.build(self.a, self.b, self.lay.n)
-        self.sample_times = params.delta * np.arange(1, self.lay.n + 1)
+        self.pred = Prediction.build(self.a, self.b, self.n)
+        self.sample_times = params.delta * np.arange(1, self.n + 1)
+        self._k_vel = np.array([params.k_vel_x, params.k_vel_y])
         self.stats = MpcStats()
         self._families = [
             ZmpBalance(self.lay, params),
@@ -88,6 +94,8 @@ class IsMpc:
         self._last_x: np.ndarray | None = None
         self._last_y: np.ndarray | None = None
         self._last_support = None
+        self._last_phase: KnotPhase | None = None
+        self._last_z0: np.ndarray | None = None
         self._zmp_rows = self._row_slices[0]
 
     # -- construction -------------------------------------------------------------------
@@ -117,21 +125,32 @@ class IsMpc:
         self._upper = np.zeros(offset)
 
         p, lay = self.p, self.lay
-        # Cost (5) in the ZMP positions: ż = D z − w with D the differences over δ and
-        # w = e1·z0/δ; ẋc = Γ ż + (terms of the state) = G z + (the rest), G = Γ D.
-        n = lay.n
-        self._diff = (np.eye(n) - np.eye(n, k=-1)) / p.delta
+        # Cost (5) in the ZMP knots: ż = Dₖ z − w with Dₖ = `KnotPhase.diff` and w the
+        # current ZMP's share; ẋc = Γ ż + (terms of the state) = Gₖ z + (the rest), Gₖ = Γ Dₖ.
+        # Dₖ depends on where the block grid sits, so the Hessian has one value per phase.
         gamma = self.pred.from_inputs[1]
-        self._g = gamma @ self._diff
-        blocks = []
-        for axis in AXES:
-            k_vel = p.k_vel_x if axis == 0 else p.k_vel_y
-            blocks.append(2.0 * (self._diff.T @ self._diff + k_vel * self._g.T @ self._g))
+        self._gains = {first: gamma @ self.knots.phase_at(first).diff for first in range(1, self.knots.block + 1)}
         tail = np.concatenate([
             np.full(2 * lay.m, 2.0 * p.footstep_regularization),
             np.full(3, 2.0 * p.fallback_weight),
         ])
-        self._p_matrix = sp.triu(sp.block_diag([*blocks, sp.diags(tail)]), format="csc")
+        upper = np.triu_indices(lay.n)
+        p_rows = np.concatenate([upper[0] + axis * lay.n for axis in AXES] + [np.arange(2 * lay.n, lay.size)])
+        p_cols = np.concatenate([upper[1] + axis * lay.n for axis in AXES] + [np.arange(2 * lay.n, lay.size)])
+        # One fixed pattern (the full upper triangle of each axis' block) for every phase,
+        # as OSQP's update needs; the values come in that pattern's CSC order.
+        order = sp.coo_matrix((np.arange(1, len(p_rows) + 1, dtype=float), (p_rows, p_cols)),
+                              shape=(lay.size, lay.size)).tocsc()
+        p_perm = order.data.astype(np.int64) - 1
+        self._p_values = {}
+        for first, gain in self._gains.items():
+            diff = self.knots.phase_at(first).diff
+            blocks = [2.0 * (diff.T @ diff + (p.k_vel_x if axis == 0 else p.k_vel_y) * gain.T @ gain) for axis in AXES]
+            values = np.concatenate([block[upper] for block in blocks] + [tail])
+            self._p_values[first] = values[p_perm]
+        first = self.knots.block
+        self._p_matrix = sp.csc_matrix((self._p_values[first], order.indices, order.indptr), shape=order.shape)
+        self._p_phase = first
         self._solver = osqp.OSQP()
         self._solver.setup(
             P=self._p_matrix, q=np.zeros(lay.size), A=self._with_values(np.ones(nnz)),
@@ -169,15 +188,18 @@ class IsMpc:
         committed = None
         if window.committed and self._previous is not None:
             committed = self._previous.footsteps[0, :2]
-        q = self._linear_cost(state, plan, v, omega, heading)
-        regions = plan.regions(self.sample_times)
-        tick = MpcTick(state, window, plan, regions, obstacle, committed, relaxed=False)
+        knots = self.knots.phase(window)
+        q = self._linear_cost(state, plan, knots, v, omega, heading)
+        # A knot on a phase boundary takes the box of the phase it begins: the box of
+        # both feet that ends there contains it, so the samples before it are covered too.
+        regions = plan.regions(knots.times, entering=True)
+        tick = MpcTick(state, window, plan, knots, regions, obstacle, committed, relaxed=False)
         self.stats.ticks += 1
         result = self._solve_tick(tick, q)
         fallback = 0
         if result is None:
             fallback = 1
-            relaxed = MpcTick(state, window, plan, regions, obstacle, committed, relaxed=True)
+            relaxed = MpcTick(state, window, plan, knots, regions, obstacle, committed, relaxed=True)
             result = self._solve_tick(relaxed, q)
         elapsed_ms = (time.perf_counter() - start) * 1e3
         if result is None:
@@ -185,32 +207,25 @@ class IsMpc:
             solution = self._shifted_previous(state, thetas, elapsed_ms)
         else:
             x, iters = result
-            solution = self._unpack(state, x, thetas, fallback, iters, elapsed_ms)
+            solution = self._unpack(state, knots, x, thetas, fallback, iters, elapsed_ms)
         if fallback:
             self.stats.fallbacks += 1
             self.stats.failures += fallback == 2
         self._previous = solution
         return solution
 
-    def _zmp_velocity_offset(self, z0: float) -> np.ndarray:
-        """w with ż = D z − w: only the first difference involves the current ZMP."""
-        w = np.zeros(self.lay.n)
-        w[0] = z0 / self.p.delta
-        return w
-
-    def _linear_cost(self, state: LipState, plan: SupportPlan, v: float, omega: float, heading: float) -> np.ndarray:
+    def _linear_cost(self, state: LipState, plan: SupportPlan, knots: KnotPhase, v: float, omega: float,
+                     heading: float) -> np.ndarray:
         p, lay = self.p, self.lay
-        q = np.zeros(lay.size)
         angles = heading + omega * self.sample_times
         gamma, free = self.pred.from_inputs[1], self.pred.from_state[1]
-        refs = (v * np.cos(angles), v * np.sin(angles))
-        for axis in AXES:
-            k_vel = p.k_vel_x if axis == 0 else p.k_vel_y
-            w = self._zmp_velocity_offset(state.zmp[axis])
-            rest = free @ state.axis(axis) - gamma @ w
-            q[lay.zmp(axis)] = -2.0 * self._diff.T @ w + 2.0 * k_vel * self._g.T @ (rest - refs[axis])
-            q[lay.footstep(axis)] = -2.0 * p.footstep_regularization * plan.nominal[:, axis]
-        return q
+        refs = v * np.column_stack([np.cos(angles), np.sin(angles)])  # (N, 2)
+        # Both axes at once, as columns: w (N, 2) is the current ZMP's share of ż.
+        w = np.outer(knots.start, state.zmp)
+        rest = free @ state.columns() - gamma @ w
+        zmp_terms = -2.0 * knots.diff.T @ w + 2.0 * self._gains[knots.first].T @ ((rest - refs) * self._k_vel)
+        footstep_terms = -2.0 * p.footstep_regularization * plan.nominal
+        return np.concatenate([zmp_terms.T.ravel(), footstep_terms.T.ravel(), np.zeros(3)])
 
     def _solve_tick(self, tick: MpcTick, q: np.ndarray) -> tuple[np.ndarray, int] | None:
         """One OSQP solve. The relaxed problem is always feasible, so its iterate is used
@@ -220,9 +235,14 @@ class IsMpc:
             self._values[entries] = values
             self._lower[rows] = lower
             self._upper[rows] = upper
-        self._solver.update(Ax=self._values[self._csc_perm], q=q, l=self._lower, u=self._upper)
+        # One update call: OSQP refactorises once per call that changes a matrix.
+        matrices = {"Ax": self._values[self._csc_perm]}
+        if tick.knots.first != self._p_phase:
+            matrices["Px"] = self._p_values[tick.knots.first]
+            self._p_phase = tick.knots.first
+        self._solver.update(q=q, l=self._lower, u=self._upper, **matrices)
         if self._last_x is not None:
-            self._solver.warm_start(x=self._shifted_primal(tick), y=self._shifted_dual())
+            self._solver.warm_start(x=self._shifted_primal(tick), y=self._shifted_dual(tick.knots))
         res = self._solver.solve(raise_error=False)
         status = str(res.info.status)
         self.stats.statuses[status] = self.stats.statuses.get(status, 0) + 1
@@ -238,33 +258,41 @@ class IsMpc:
             self.stats.inexact += 1
         self._last_x, self._last_y = res.x.copy(), res.y.copy()
         self._last_support = tick.window.support
+        self._last_phase, self._last_z0 = tick.knots, tick.state.zmp.copy()
         return res.x, int(res.info.iter)
 
     def _shifted_primal(self, tick: MpcTick) -> np.ndarray:
-        """Last solution moved one sample on: the best guess of this tick's (warm start)."""
-        x, lay = self._last_x.copy(), self.lay
+        """Last solution moved one sample on: the best guess of this tick's (warm start).
+        The ZMP knots take the last plan's ZMP one sample later than their own times."""
+        x, lay, last = self._last_x.copy(), self.lay, self._last_phase
+        nodes = np.concatenate([[0], last.samples])
         for axis in AXES:
             z = lay.zmp(axis)
-            x[z[:-1]] = x[z[1:]]
+            values = np.concatenate([[self._last_z0[axis]], self._last_x[z]])
+            x[z] = np.interp(tick.knots.samples + 1, nodes, values)
             f = lay.footstep(axis)
             if tick.window.support is not self._last_support:  # a footstep landed: shift them too
                 x[f[:-1]] = x[f[1:]]
         return x
 
-    def _shifted_dual(self) -> np.ndarray:
+    def _shifted_dual(self, knots: KnotPhase) -> np.ndarray:
+        """The balance rows' multipliers move one knot on when the grid has passed a knot."""
         y = self._last_y.copy()
-        rows = np.arange(self._zmp_rows.start, self._zmp_rows.stop)
+        if knots.first == self._last_phase.first - 1:
+            return y
+        rows = np.arange(self._zmp_rows.start, self._zmp_rows.start + 2 * self.lay.n)  # the knots' rows
         y[rows[:-2]] = y[rows[2:]]
         return y
 
-    def _unpack(self, state: LipState, x: np.ndarray, thetas: np.ndarray, fallback: int, iters: int, ms: float) -> MpcSolution:
+    def _unpack(self, state: LipState, knots: KnotPhase, x: np.ndarray, thetas: np.ndarray, fallback: int,
+                iters: int, ms: float) -> MpcSolution:
         lay, pred = self.lay, self.pred
-        zmp = np.stack([x[lay.zmp(0)], x[lay.zmp(1)]], axis=1)
-        u = np.stack([self._diff @ zmp[:, a] - self._zmp_velocity_offset(state.zmp[a]) for a in AXES], axis=1)
-        s0 = [state.axis(axis) for axis in AXES]
-        com, com_velocity = (
-            np.stack([pred.from_state[k] @ s0[a] + pred.from_inputs[k] @ u[:, a] for a in AXES], axis=1) for k in (0, 1)
-        )
+        z_knots = x[: 2 * lay.n].reshape(2, lay.n).T  # (K, 2): the layout puts x's knots first
+        zmp = knots.interp @ z_knots + np.outer(knots.hold, state.zmp)
+        u = knots.diff @ z_knots - np.outer(knots.start, state.zmp)
+        s0 = state.columns()
+        com = pred.from_state[0] @ s0 + pred.from_inputs[0] @ u
+        com_velocity = pred.from_state[1] @ s0 + pred.from_inputs[1] @ u
         steps = np.column_stack([x[lay.footstep(0)], x[lay.footstep(1)], thetas])
         return MpcSolution(u, com, com_velocity, zmp, steps, fallback, iters, ms)
 
@@ -272,7 +300,7 @@ class IsMpc:
         prev = self._previous
         if prev is None:
             # Nothing to shift: hold the ZMP still, keep the footsteps where they are.
-            n = self.lay.n
+            n = self.n
             steps = np.column_stack([np.tile(state.zmp, (self.lay.m, 1)), thetas])
             zero = np.zeros((n, 2))
             return MpcSolution(zero, np.tile(state.com, (n, 1)), zero, np.tile(state.zmp, (n, 1)), steps, 2, 0, ms)

@@ -19,6 +19,8 @@ import numpy as np
 
 from robot_agent.timeline import GaitWindow
 
+_BOUNDARY_SLACK = 1e-9  # s
+
 
 def nominal_displacement(theta_prev: float, side_sign: float, forward: float, step_width: float) -> np.ndarray:
     """A step of `forward` metres along the previous foot's heading, `step_width` apart."""
@@ -50,8 +52,20 @@ class SupportPlan:
     seg_alpha0: np.ndarray
     seg_alpha1: np.ndarray
 
-    def regions(self, times: np.ndarray) -> Regions:
-        """The ZMP box at each time (s from now).
+    def __post_init__(self) -> None:
+        # Per segment: start, 1/duration (0 for segments that never end: α holds), α0 and
+        # α1 − α0; and whether α has not yet settled on the new foot (both feet bear load).
+        finite = np.isfinite(self.seg_end) & (self.seg_end > self.seg_start)
+        ramp = np.zeros(len(self.seg_end))
+        ramp[finite] = 1.0 / (self.seg_end[finite] - self.seg_start[finite])
+        a0 = np.where(np.isfinite(self.seg_end), self.seg_alpha0, self.seg_alpha1)
+        slope = np.where(finite, self.seg_alpha1 - self.seg_alpha0, 0.0)
+        object.__setattr__(self, "_ramps", np.array([self.seg_start, ramp, a0, slope]))
+        object.__setattr__(self, "_not_settled", ~((self.seg_alpha0 == 1.0) & (self.seg_alpha1 == 1.0)))
+
+    def regions(self, times: np.ndarray, entering: bool = False) -> Regions:
+        """The ZMP box at each time (s from now); at a phase boundary the box of the phase
+        ending there, or with `entering` the one beginning there.
 
         While both feet already stand on the floor (the current double support, or
         standing) the box spans from one foot's centre to the other's: the support
@@ -59,17 +73,17 @@ class SupportPlan:
         this a standing start is infeasible: to move the CoM over one foot the ZMP must
         first swing towards the other. Double supports between footsteps still to be
         placed keep the nominal box with a moving centre, which stays linear."""
-        k = np.minimum(np.searchsorted(self.seg_end, times, side="left"), len(self.seg_end) - 1)
-        start, end = self.seg_start[k], self.seg_end[k]
-        a0, a1 = self.seg_alpha0[k], self.seg_alpha1[k]
-        span = np.where(np.isfinite(end) & (end > start), end - start, 1.0)
-        s = np.clip((times - start) / span, 0.0, 1.0)
-        alpha = np.where(np.isfinite(end), a0 + (a1 - a0) * s, a1)
+        # Boundaries are sums of sample times: compare them with a rounding slack.
+        lookup = times + _BOUNDARY_SLACK if entering else times - _BOUNDARY_SLACK
+        k = np.minimum(np.searchsorted(self.seg_end, lookup, side="left"), len(self.seg_end) - 1)
+        start, ramp, a0, slope = self._ramps[:, k]
+        alpha = a0 + slope * np.clip((times - start) * ramp, 0.0, 1.0)
         ra, rb = self.seg_a[k], self.seg_b[k]
-        coef = (1 - alpha)[:, None] * self.coef[ra] + alpha[:, None] * self.coef[rb]
-        const = (1 - alpha)[:, None] * self.const[ra] + alpha[:, None] * self.const[rb]
-        theta = (1 - alpha) * self.theta[ra] + alpha * self.theta[rb]
-        both_down = (rb == 1) & ~((a0 == 1.0) & (a1 == 1.0))
+        coef_a, const_a, theta_a = self.coef[ra], self.const[ra], self.theta[ra]
+        coef = coef_a + alpha[:, None] * (self.coef[rb] - coef_a)
+        const = const_a + alpha[:, None] * (self.const[rb] - const_a)
+        theta = theta_a + alpha * (self.theta[rb] - theta_a)
+        both_down = (rb == 1) & self._not_settled[k]
         widen = np.zeros((len(times), 2))
         if np.any(both_down):
             prev, support = self.const[0], self.const[1]
