@@ -14,30 +14,49 @@ from deploy.lip_walker import Cylinder, LipWalker, percentiles
 from robot_agent.params import ControllerParams
 from robot_agent.velocity import VelocityCommand
 
+GAIT_WARMUP = 50
+
+
+def _gait_run(params: ControllerParams, ticks: int) -> tuple[LipWalker, float]:
+    walker = LipWalker(params, "pursuer", (Cylinder(0.9, 0.55, 0.2),))
+    command = VelocityCommand(0.1, 0.15, 0.0, False)
+    start = time.perf_counter()
+    for _ in range(ticks + GAIT_WARMUP):
+        walker.tick(command)
+    return walker, time.perf_counter() - start
+
+
+def _gait_figures(walker: LipWalker) -> dict:
+    log = walker.log
+    return {
+        "footstep_qp_ms": percentiles(log.footstep_ms[GAIT_WARMUP:]),
+        "mpc_update_solve_ms": percentiles(log.mpc_ms[GAIT_WARMUP:]),
+        "core_tick_ms": percentiles(log.tick_ms[GAIT_WARMUP:]),
+        "qp_fallbacks": walker.gait.stats.fallbacks,
+        "qp_inexact": walker.gait.stats.inexact,
+        "max_zmp_violation_m": max(log.zmp_violation[GAIT_WARMUP:], default=0.0),
+        "min_footstep_clearance_m": min(
+            (walker.obstacles[0].closest_point([f.x, f.y])[1] for f in log.footsteps), default=None
+        ),
+    }
+
 
 def bench_gait(ticks: int) -> dict:
     """A turning walk that passes near an obstacle: footstep QP, MPC update + solve, and
-    the whole core tick, per tick."""
-    walker = LipWalker(ControllerParams(), "pursuer", (Cylinder(0.9, 0.55, 0.2),))
-    command = VelocityCommand(0.1, 0.15, 0.0, False)
-    warmup = 50
-    start = time.perf_counter()
-    for _ in range(ticks + warmup):
-        walker.tick(command)
-    wall = time.perf_counter() - start
-    log = walker.log
+    the whole core tick, per tick; with the default ZMP blocking and, in the same run for
+    the ratio, with the paper's unblocked problem (`mpc.zmp_block = delta`)."""
+    blocked, wall = _gait_run(ControllerParams(), ticks)
+    figures = _gait_figures(blocked)
+    delta = blocked.gait.params.mpc.delta
+    unblocked, _ = _gait_run(ControllerParams.from_mapping({"mpc": {"zmp_block": delta}}), ticks)
+    reference = _gait_figures(unblocked)
     return {
         "benchmark": "gait",
         "ticks": ticks,
         "scenario": "LIP walker, v=0.1 m/s, omega=0.15 rad/s, cylinder r=0.2 m at (0.9, 0.55)",
-        "footstep_qp_ms": percentiles(log.footstep_ms[warmup:]),
-        "mpc_update_solve_ms": percentiles(log.mpc_ms[warmup:]),
-        "core_tick_ms": percentiles(log.tick_ms[warmup:]),
-        "qp_fallbacks": walker.gait.stats.fallbacks,
-        "qp_inexact": walker.gait.stats.inexact,
-        "min_footstep_clearance_m": min(
-            (walker.obstacles[0].closest_point([f.x, f.y])[1] for f in log.footsteps), default=None
-        ),
+        **figures,
+        "unblocked": reference,
+        "mpc_speedup_p50": reference["mpc_update_solve_ms"]["p50"] / figures["mpc_update_solve_ms"]["p50"],
         "wall_s": wall,
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "processor": platform.machine()},
     }
