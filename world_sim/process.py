@@ -8,7 +8,9 @@ Per tick k (keys from `messages.keys.Keys`):
                                             at the unicycle and lip fidelities)
     command/<robot>     JointCommand k      awaited (lockstep) or taken as it comes (real time);
                                             BodyVelocityCommand (unicycle) or LipCommand (lip)
-    los/<robot>, obstacle/<robot>           queryables: the oracle's answer in the asker's frame
+    los/<robot>, obstacle/<robot>           queryables: the oracle's answer in the asker's frame,
+                                            from the snapshot of the tick the request names
+                                            (the last 100 ticks are held; see world_sim.sensing)
     episode             EpisodeInfo         at the start, and as a queryable for late joiners
     world/events        EpisodeEvent        start, deadline_miss, robot_lost, capture, fall, end
     alive/world/<name>  liveliness token while the world runs
@@ -49,7 +51,7 @@ from world_sim.clock import LockstepClock, RealtimeClock
 from world_sim.oracle import Pose
 from world_sim.templates import make_physics
 from world_sim.scenario import Scenario
-from world_sim.sensing import SensingError, SensingService
+from world_sim.sensing import SensingError, SensingService, TickNotHeld
 from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("world")
@@ -193,7 +195,9 @@ class World:
         self.drops = DropLog()
         self.presence = _Presence(frozenset(robots))
         self.recorder_up = threading.Event()  # a recorder announced itself (see wait_recorder)
-        self.queries = {"los": 0, "obstacle": 0, "episode": 0, "refused": 0}
+        # refused: every request answered with an error; not_held: of those, the ones naming
+        # a tick outside the sensing history (an agent far behind, or ahead of, the world).
+        self.queries = {"los": 0, "obstacle": 0, "episode": 0, "refused": 0, "not_held": 0}
         self._queries_lock = threading.Lock()
         self.tick_costs: deque = deque(maxlen=100_000)
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
@@ -259,6 +263,8 @@ class World:
             except (WireError, SensingError) as exc:
                 with self._queries_lock:
                     self.queries["refused"] += 1
+                    if isinstance(exc, TickNotHeld):
+                        self.queries["not_held"] += 1
                 self.drops.drop(f"{request_type.__name__}", key, str(exc))
                 query.reply_err(str(exc))
                 return

@@ -1,9 +1,10 @@
 """The world's sensing service: turns an agent's request into the reply its sensors would
-give, from the latest ground-truth snapshot, using the oracle's geometry.
+give at the tick the request names, from that tick's ground-truth snapshot, using the
+oracle's geometry.
 
 The world loop calls `update` once per tick with every robot's pose; the query handlers
-(Zenoh threads) call `line_of_sight` / `closest_obstacle` concurrently, so the snapshot is
-swapped under a lock and never mutated.
+(Zenoh threads) call `line_of_sight` / `closest_obstacle` concurrently, so the history is
+changed under a lock and a snapshot is never mutated.
 
 Decisions:
 - Whom a robot looks for: the nearest robot of the other role that it sees; when it sees
@@ -12,8 +13,13 @@ Decisions:
   at every n-th tick (n = control rate / camera rate, from tick 0) and held in between; the
   reply's tick and time are the measurement's, which may precede the request's. Obstacle
   sensing is measured at the current tick.
-- The reply describes the world's latest tick whatever tick the request names: a late
-  asker learns how old the answer is from the reply's tick.
+- A request is answered from the snapshot of the tick it names, even when the world has
+  stepped on since: an agent asks at tick k and uses the answer from tick k+1 on, and in
+  lockstep the world may already be at k+1 when the question arrives. Answering from the
+  latest snapshot instead would make the answer depend on that race. The last
+  `history_ticks` snapshots are held (1 s at 100 Hz by default); a request for a tick not
+  held (evicted, or not reached yet) is refused with `TickNotHeld`, which says which ticks
+  are held.
 - Noise draws come from a generator seeded by (noise seed, robot, measurement tick, kind),
   so a run's answers do not depend on the order or number of queries.
 """
@@ -22,7 +28,8 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass
+from collections import OrderedDict
+from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
@@ -32,10 +39,15 @@ from world_sim.oracle import Pose, SensingOracle, SensorNoise, Sighting
 from world_sim.scenario import Scenario
 
 _LINE_OF_SIGHT, _OBSTACLE = 0, 1
+HISTORY_TICKS = 100
 
 
 class SensingError(ValueError):
     """A well-formed request the world cannot answer (unknown robot, episode not begun)."""
+
+
+class TickNotHeld(SensingError):
+    """A request for a tick whose snapshot the world does not hold (any more, or yet)."""
 
 
 @dataclass(frozen=True)
@@ -45,8 +57,20 @@ class _Snapshot:
     poses: Mapping[str, Pose]
 
 
+@dataclass(frozen=True)
+class _Held:
+    """What the world knows of one tick: its snapshot, the camera's last measurement at or
+    before it, and that measurement's line-of-sight replies, computed once per asker."""
+
+    now: _Snapshot
+    camera: _Snapshot
+    sightings: dict[str, LineOfSightReply] = field(default_factory=dict)  # shared by a camera's ticks
+
+
 class SensingService:
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, history_ticks: int = HISTORY_TICKS) -> None:
+        if history_ticks < 1:
+            raise ValueError(f"history_ticks must be at least 1, got {history_ticks!r}")
         sensing = scenario.sensing
         self.oracle = SensingOracle(scenario.obstacles,
                                     SensorNoise(sensing.bearing_noise_std_rad, sensing.range_noise_std_m))
@@ -58,10 +82,10 @@ class SensingService:
         self.hold_ticks = 1 if rate is None else max(1, round(1.0 / (rate * scenario.control_period_s)))
         self._noise_seed = scenario.noise_seed
         self._noisy = sensing.bearing_noise_std_rad > 0.0 or sensing.range_noise_std_m > 0.0
+        self.history_ticks = history_ticks
         self._lock = threading.Lock()
-        self._now: _Snapshot | None = None
-        self._camera: _Snapshot | None = None  # the poses of the last line-of-sight measurement
-        self._sightings: dict[str, LineOfSightReply] = {}
+        self._history: OrderedDict[int, _Held] = OrderedDict()  # by tick, oldest first
+        self._last: _Held | None = None
 
     def update(self, tick: int, time: float, poses: Mapping[str, Pose]) -> None:
         missing = set(self._roles) - set(poses)
@@ -69,32 +93,39 @@ class SensingService:
             raise ValueError(f"poses lack robots {sorted(missing)}")
         snapshot = _Snapshot(tick, time, dict(poses))
         with self._lock:
-            self._now = snapshot
-            if self._camera is None or tick % self.hold_ticks == 0 or tick - self._camera.tick >= self.hold_ticks:
-                self._camera = snapshot
-                self._sightings = {}
+            last = self._last
+            if last is not None and tick <= last.now.tick:
+                raise ValueError(f"tick {tick} after tick {last.now.tick}")
+            if last is None or tick % self.hold_ticks == 0 or tick - last.camera.tick >= self.hold_ticks:
+                held = _Held(snapshot, snapshot)
+            else:  # the camera's measurement (and its replies) are held from the tick it was taken
+                held = _Held(snapshot, last.camera, last.sightings)
+            self._history[tick] = self._last = held
+            while len(self._history) > self.history_ticks:
+                self._history.popitem(last=False)
+
+    def held_ticks(self) -> tuple[int, int] | None:
+        """The oldest and newest tick a request may name, or None before the first."""
+        with self._lock:
+            if not self._history:
+                return None
+            return next(iter(self._history)), self._last.now.tick  # type: ignore[union-attr]
 
     def line_of_sight(self, request: LineOfSightRequest) -> LineOfSightReply:
         asker = self._known(request.robot)
+        held = self._held(request.tick)
         with self._lock:
-            camera = self._camera
-            cached = self._sightings.get(asker)
-        if camera is None:
-            raise SensingError("the episode has not begun: no measurement yet")
+            cached = held.sightings.get(asker)
         if cached is not None:
             return cached
-        reply = self._measure_line_of_sight(asker, camera)
+        reply = self._measure_line_of_sight(asker, held.camera)
         with self._lock:
-            if self._camera is camera:  # not replaced meanwhile by a newer measurement
-                self._sightings[asker] = reply
+            held.sightings.setdefault(asker, reply)
         return reply
 
     def closest_obstacle(self, request: ObstacleRequest) -> ObstacleReply:
         asker = self._known(request.robot)
-        with self._lock:
-            now = self._now
-        if now is None:
-            raise SensingError("the episode has not begun: no measurement yet")
+        now = self._held(request.tick).now
         rng = self._rng(asker, now.tick, _OBSTACLE)
         seen = self.oracle.closest_obstacle(now.poses[asker], self._fov[asker], self._max_range, rng)
         return ObstacleReply(robot=asker, tick=now.tick, time=now.time, found=seen.found,
@@ -123,6 +154,17 @@ class SensingService:
             sighting = self.oracle.line_of_sight(pose, camera.poses[target], fov, with_range, rng)
         return LineOfSightReply(robot=asker, target=target, tick=camera.tick, time=camera.time,
                                 visible=sighting.visible, bearing=sighting.bearing, range=sighting.range)
+
+    def _held(self, tick: int) -> _Held:
+        with self._lock:
+            held = self._history.get(tick)
+            if held is not None:
+                return held
+            if not self._history:
+                raise SensingError("the episode has not begun: no measurement yet")
+            oldest, newest = next(iter(self._history)), self._last.now.tick  # type: ignore[union-attr]
+        when = "not reached yet" if tick > newest else "no longer held"
+        raise TickNotHeld(f"tick {tick} is {when}: the world holds ticks {oldest}..{newest}")
 
     def _known(self, robot: str) -> str:
         if robot not in self._roles:

@@ -205,11 +205,13 @@ def test_lockstep_episode_with_two_agents(tmp_path, router):
         los, obstacles, refused = [], [], []
         garbage_sent = False
         while not recorder.ended.is_set() and world.poll() is None:
+            with recorder.lock:  # a tick the world has reached, so one it holds
+                now = max(recorder.states)
             for robot in ("red", "blue"):
-                oks, errors = ask(session, keys.los_query(robot), LineOfSightRequest(robot=robot, tick=0).encode())
+                oks, errors = ask(session, keys.los_query(robot), LineOfSightRequest(robot=robot, tick=now).encode())
                 los += [LineOfSightReply.decode(p) for p in oks]
                 refused += errors
-                oks, errors = ask(session, keys.obstacle_query(robot), ObstacleRequest(robot=robot, tick=0).encode())
+                oks, errors = ask(session, keys.obstacle_query(robot), ObstacleRequest(robot=robot, tick=now).encode())
                 obstacles += [ObstacleReply.decode(p) for p in oks]
                 refused += errors
             if not garbage_sent:
@@ -219,6 +221,7 @@ def test_lockstep_episode_with_two_agents(tmp_path, router):
                     ask(session, keys.los_query("red"), ObstacleRequest(robot="red", tick=0).encode()),
                     ask(session, keys.obstacle_query("red"), ObstacleRequest(robot="blue", tick=0).encode()),
                     ask(session, keys.obstacle_query("blue"), None),
+                    ask(session, keys.los_query("red"), LineOfSightRequest(robot="red", tick=10 ** 6).encode()),
                 ]
                 session.put(keys.command("red"), b"\xc1")  # a malformed command
                 tick_after_garbage = max(red.ticks, default=0)
@@ -258,15 +261,18 @@ def test_lockstep_episode_with_two_agents(tmp_path, router):
     assert recorder.infos and recorder.infos[0].scenario == "process-test" and recorder.infos[0].clock == "lockstep"
 
     # Malformed requests were refused with the schema's reason, and counted.
-    (no_ok, not_msgpack), (no_ok2, wrong_type), (no_ok3, wrong_robot), (no_ok4, empty) = malformed
-    assert not (no_ok or no_ok2 or no_ok3 or no_ok4)
+    (no_ok, not_msgpack), (no_ok2, wrong_type), (no_ok3, wrong_robot), (no_ok4, empty), (no_ok5, future) = malformed
+    assert not (no_ok or no_ok2 or no_ok3 or no_ok4 or no_ok5)
     assert "LineOfSightRequest" in not_msgpack[0] and "not msgpack" in not_msgpack[0]
     assert "got a 'ObstacleRequest'" in wrong_type[0]
     assert "asked on the key of 'red'" in wrong_robot[0]
     assert "no payload" in empty[0]
-    assert summary["dropped"]["command"] == 1 and summary["queries"]["refused"] == 4 and not refused
+    assert "tick 1000000 is not reached yet: the world holds ticks" in future[0]
+    assert summary["dropped"]["command"] == 1 and not refused
+    assert summary["queries"]["refused"] == 5 and summary["queries"]["not_held"] == 1
 
-    # Every reply is what the oracle says in the asker's frame at the reply's tick.
+    # Every reply is what the oracle says in the asker's frame at the reply's tick: the
+    # tick asked about (obstacles), or the camera's last measurement at or before it.
     assert len(los) >= 10 and len(obstacles) >= 10
     checked = 0
     for reply in los:

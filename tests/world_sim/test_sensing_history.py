@@ -1,0 +1,87 @@
+"""The sensing service answers a request from the snapshot of the tick it names, even after
+the world has stepped on, and refuses ticks it does not hold (world_sim.sensing)."""
+
+import math
+
+import pytest
+
+from messages.sensing import LineOfSightRequest, ObstacleRequest
+from world_sim.oracle import Pose, SensingOracle
+from world_sim.scenario import scenario_from_mapping
+from world_sim.sensing import SensingError, SensingService, TickNotHeld
+
+SCENARIO = {
+    "name": "history", "duration_s": 1.0, "capture_radius_m": 0.2, "seed": 3,
+    "obstacles": [{"kind": "cylinder", "x": 1.0, "y": -0.6, "radius": 0.3}],
+    "robots": [{"name": "red", "role": "pursuer", "x": 0.0, "y": 0.0, "yaw": 0.0},
+               {"name": "blue", "role": "evader", "x": 2.0, "y": 1.0, "yaw": math.pi}],
+    "sensing": {"max_range_m": 1.5, "line_of_sight_rate_hz": 50.0},
+}
+
+
+def poses_at(tick: int) -> dict[str, Pose]:
+    """red drives along x and turns; blue stands: every tick's answers differ."""
+    return {"red": Pose(0.02 * tick, 0.0, 0.01 * tick), "blue": Pose(2.0, 1.0, math.pi)}
+
+
+def stepped(service: SensingService, ticks: range) -> SensingService:
+    for tick in ticks:
+        service.update(tick, tick * 0.01, poses_at(tick))
+    return service
+
+
+def test_a_request_is_answered_from_the_snapshot_of_its_tick_after_the_world_stepped_on():
+    scenario = scenario_from_mapping(SCENARIO)
+    oracle = SensingOracle(scenario.obstacles)
+    fov = scenario.field_of_view("red")
+    service = stepped(SensingService(scenario), range(4))
+    asked_early = (service.line_of_sight(LineOfSightRequest(robot="red", tick=3)),
+                   service.closest_obstacle(ObstacleRequest(robot="red", tick=3)))
+    stepped(service, range(4, 20))  # the world moves on before the next question about tick 3
+    sight = service.line_of_sight(LineOfSightRequest(robot="red", tick=3))
+    obstacle = service.closest_obstacle(ObstacleRequest(robot="red", tick=3))
+    assert (sight, obstacle) == asked_early  # the same answer whenever it is asked
+    # The obstacle as at tick 3; the line of sight as the 50 Hz camera saw it at tick 2.
+    assert obstacle.tick == 3 and obstacle.time == pytest.approx(0.03)
+    expected = oracle.closest_obstacle(poses_at(3)["red"], fov, 1.5)
+    assert obstacle.found and obstacle.range == pytest.approx(expected.range)
+    assert obstacle.bearing == pytest.approx(expected.bearing)
+    assert sight.tick == 2 and sight.time == pytest.approx(0.02)
+    camera = oracle.line_of_sight(poses_at(2)["red"], poses_at(2)["blue"], fov, False)
+    assert sight.visible and sight.bearing == pytest.approx(camera.bearing)
+    # And the newest tick is answered from its own snapshot, not from an older one.
+    newest = service.closest_obstacle(ObstacleRequest(robot="red", tick=19))
+    assert newest.tick == 19 and newest.range == pytest.approx(oracle.closest_obstacle(poses_at(19)["red"], fov, 1.5).range)
+    assert service.line_of_sight(LineOfSightRequest(robot="red", tick=19)).tick == 18
+
+
+def test_ticks_outside_the_history_are_refused_with_the_ticks_held():
+    scenario = scenario_from_mapping(SCENARIO)
+    service = SensingService(scenario, history_ticks=5)
+    assert service.held_ticks() is None
+    with pytest.raises(SensingError, match="not begun"):
+        service.closest_obstacle(ObstacleRequest(robot="red", tick=0))
+    stepped(service, range(10))
+    assert service.held_ticks() == (5, 9)
+    with pytest.raises(TickNotHeld, match=r"tick 4 is no longer held: the world holds ticks 5\.\.9"):
+        service.closest_obstacle(ObstacleRequest(robot="red", tick=4))
+    with pytest.raises(TickNotHeld, match=r"tick 10 is not reached yet: the world holds ticks 5\.\.9"):
+        service.line_of_sight(LineOfSightRequest(robot="red", tick=10))
+    assert issubclass(TickNotHeld, SensingError)  # the world process answers both with an error reply
+    assert service.closest_obstacle(ObstacleRequest(robot="red", tick=5)).tick == 5
+
+
+def test_a_camera_measurement_outlives_the_tick_it_was_taken_at_in_the_history():
+    scenario = scenario_from_mapping(dict(SCENARIO, sensing=dict(SCENARIO["sensing"], line_of_sight_rate_hz=25.0)))
+    service = stepped(SensingService(scenario, history_ticks=1), range(7))  # camera at ticks 0 and 4
+    assert service.held_ticks() == (6, 6)
+    assert service.line_of_sight(LineOfSightRequest(robot="red", tick=6)).tick == 4
+
+
+def test_ticks_must_increase_and_the_history_must_hold_a_tick():
+    scenario = scenario_from_mapping(SCENARIO)
+    service = stepped(SensingService(scenario), range(3))
+    with pytest.raises(ValueError, match="tick 2 after tick 2"):
+        service.update(2, 0.02, poses_at(2))
+    with pytest.raises(ValueError, match="history_ticks"):
+        SensingService(scenario, history_ticks=0)
