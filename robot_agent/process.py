@@ -4,15 +4,34 @@ Per control tick k, driven by the body (the world publishes tick k, and in locks
 for the answer):
 
     sensors/<robot>  ──► proprioception k (the robot's odometry, in its own frame)
-    every n-th tick: los/<robot>, obstacle/<robot> queries ──► line of sight, closest obstacle
+    line of sight, closest obstacle: the answers to the queries of the last sensor tick
                      ──► VelocityLaw (1)-(2) ──► (v, ω), held until the next measurement
     unicycle: command/<robot> ◄── BodyVelocityCommand(v, ω)
     lip:      GaitGenerator (3)-(9) on the reported LIP state ──► LipCommand(ZMP velocity,
-              landing footstep, heading); plan/<robot> ◄── Plan every `plan_every` ticks
+              landing footstep, heading)
     mujoco:   WalkingController (robot_agent.joint_level) on the body's Proprioception, the
               same (v, ω) and closest obstacle ──► JointCommand(positions, velocities,
-              stiffness 1); plan/<robot> as lip, in the controller's gait frame
+              stiffness 1)
+    ---- the command is sent; nothing below delays it ----
+    every n-th tick: los/<robot>, obstacle/<robot> queries for tick k leave, not awaited
+    plan/<robot> ◄── Plan every `plan_every` ticks (lip, mujoco: in the gait's frame)
     status/<robot> ◄── Status (role, evading, v, ω, heading error, timing, solver stats)
+
+The command goes first: in lockstep the world waits for it, so whatever the command does
+not need (the plan, the status, the bookkeeping, the next questions) comes after it.
+
+A one-tick sensing delay. The queries of sensor tick k are answered (on Zenoh's threads,
+while the agent and the world go on) from the world's snapshot of tick k, and their
+answers are first used at tick k+1: the law and the gait see exteroception one control
+tick (10 ms) old, as behind any real camera pipeline, whose frame is processed while the
+robot moves. At tick k+1 the agent waits for them only if they have not arrived yet, so
+the answer used at every tick is exactly the tick-k one, whatever the timing: lockstep
+runs stay deterministic (on one host or several). The first tick the agent sees is the
+exception: there is no earlier measurement, so it asks and waits before its command
+(the robot does not move before it has looked). A question that gets no valid answer
+within `query_timeout_s` is counted (`queries.failed`, and the reason in `dropped`); the
+law then holds its last measurement (its last command) and the gait its last obstacle
+sighting; before any valid line of sight the law runs without one.
 
 What the agent may see. It subscribes to its own `sensors/<robot>` and to the world's
 liveliness tokens (to notice the world going away), and it asks its own sensing
@@ -63,6 +82,7 @@ MSGPACK = zenoh.Encoding("application/msgpack")
 FIDELITIES = ("unicycle", "lip", "mujoco")
 SENSORS_TYPES: dict[str, type[Message]] = {"unicycle": TemplateSensors, "lip": TemplateSensors, "mujoco": Proprioception}
 READ_TIMEOUT_S = 0.2
+QUERY_GRACE_S = 0.1  # beyond the query timeout, for Zenoh to deliver its time-out reply
 FLUSH_GRACE_S = 0.1
 TIMING_SAMPLES = 100_000
 
@@ -146,6 +166,36 @@ class _PlanSource:
     measured_zmp: np.ndarray | None = None  # from the foot forces, when they carry load
 
 
+class _Questions:
+    """One sensor tick's queries in flight. Replies are checked and decoded as they come, on
+    Zenoh's threads; `done` is set when every query is over (answered, refused or timed out)."""
+
+    def __init__(self, tick: int, kinds: tuple[str, ...], issued_at: float) -> None:
+        self.tick = tick
+        self.issued_at = issued_at
+        self.answers: dict[str, Message | None] = dict.fromkeys(kinds)
+        self.done = threading.Event()
+        self._open = set(kinds)
+        self._closed = False  # set once the agent has used the answers: late ones are ignored
+        self._lock = threading.Lock()
+
+    def answer(self, kind: str, reply: Message) -> None:
+        with self._lock:
+            if not self._closed:
+                self.answers[kind] = reply  # several valid replies: the last one, as they come
+
+    def finish(self, kind: str) -> None:
+        with self._lock:
+            self._open.discard(kind)
+            if not self._open:
+                self.done.set()
+
+    def close(self) -> dict[str, Message | None]:
+        with self._lock:
+            self._closed = True
+            return dict(self.answers)
+
+
 class Agent:
     """One robot's agent on an open session."""
 
@@ -162,6 +212,10 @@ class Agent:
         self.joint_controller: object | None = None
         self.command = VelocityCommand(0.0, 0.0, 0.0, False)
         self.obstacle: ObstacleSighting | None = None
+        self._sighted = False  # a valid line-of-sight answer has come at least once
+        self._pending: _Questions | None = None  # the last sensor tick's questions, in flight
+        self._queriers: dict[str, tuple[zenoh.Querier, type[Message], type[Message]]] = {}
+        self.sensing_tick = -1  # the tick of the answers in use (the one-tick delay, see above)
         self.ticks = 0
         self.last_tick = -1
         self.queries = {"los": 0, "obstacle": 0, "failed": 0}
@@ -202,6 +256,14 @@ class Agent:
         telemetry = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP)
         self._publishers["status"] = s.declare_publisher(k.status(name), **telemetry)
         self._publishers["plan"] = s.declare_publisher(k.plan(name), **telemetry)
+        # Declared once: a querier resolves its key and route once, not per question. Not
+        # express: sent express, right after the command, the questions made the loaded
+        # machine drop about 3 % of the statuses behind them (DROP congestion) on their way
+        # to the recorder; batched, none (a 20 s unicycle run, load 9).
+        questions = dict(timeout=self.options.query_timeout_s)
+        self._queriers["los"] = (s.declare_querier(k.los_query(name), **questions), LineOfSightRequest, LineOfSightReply)
+        self._queriers["obstacle"] = (s.declare_querier(k.obstacle_query(name), **questions), ObstacleRequest,
+                                      ObstacleReply)
         world_tokens = self.allowed_subscriptions()[1]  # the world's presence: a liveliness subscriber
         self.subscriptions.append(world_tokens)
         self._declared.append(s.liveliness().declare_subscriber(world_tokens, self._on_world_token, history=True))
@@ -239,79 +301,105 @@ class Agent:
     def tick(self, sensed: Message) -> None:
         started = time.perf_counter()
         tick = sensed.tick
-        if tick % self.options.sensor_every == 0 or self.ticks == 0:
-            sight, self.obstacle = self.sense(tick)
-            self.command = self.law.update(sight)
+        first = self.ticks == 0
+        if self._pending is not None:  # the last sensor tick's answers: from this tick on
+            self._use(self._pending)
+            self._pending = None
+        if first:  # nothing measured yet: this one tick waits for its own answers
+            self._use(self._ask(tick))
         fidelity = self.options.fidelity
+        plan = None
         if fidelity == "unicycle":
             # Within the wire's sanity bounds whatever the parameters say (the schema would refuse it).
-            command = BodyVelocityCommand(robot=self.name, tick=tick, v=_clip(self.command.v, MAX_SPEED),
-                                          omega=_clip(self.command.omega, MAX_TURN_RATE))
+            command: Message = BodyVelocityCommand(robot=self.name, tick=tick, v=_clip(self.command.v, MAX_SPEED),
+                                                   omega=_clip(self.command.omega, MAX_TURN_RATE))
         elif fidelity == "lip":
-            command = self._lip_command(sensed)  # type: ignore[arg-type]
+            command, plan = self._lip_command(sensed)  # type: ignore[arg-type]
         else:
-            command = self._joint_command(sensed)  # type: ignore[arg-type]
+            command, plan = self._joint_command(sensed)  # type: ignore[arg-type]
         self.body.send(command)  # type: ignore[union-attr]
+        # tick_ms: what the world waits for, from the sensors to the command sent.
         elapsed_ms = (time.perf_counter() - started) * 1e3
+        if not first and tick % self.options.sensor_every == 0:
+            self._pending = self._ask(tick)
         self.ticks += 1
         self.last_tick = tick
         if len(self.tick_ms) < TIMING_SAMPLES:
             self.tick_ms.append(elapsed_ms)
+        if plan is not None:
+            self._publish_plan(*plan)
         if tick % self.options.status_every == 0:
             self._publish_status(sensed, elapsed_ms)
 
     # --- exteroception -----------------------------------------------------------------------
 
-    def _ask(self, questions: list[tuple[str, Message, type[Message]]]) -> list[Message | None]:
-        """Per question (key, request, reply type): the one valid reply on our own key, or
-        None (counted). All queries leave before any answer is awaited, so their round
-        trips overlap."""
-        pending = []
-        for key, request, reply_type in questions:
+    def _ask(self, tick: int) -> _Questions:
+        """Send this tick's questions (line of sight, closest obstacle) without waiting: the
+        replies are checked as they come, on Zenoh's threads (see `_use`)."""
+        questions = _Questions(tick, tuple(self._queriers), time.monotonic())
+        for kind, (querier, request_type, reply_type) in self._queriers.items():
+            self.queries[kind] += 1
+            key = str(querier.key_expr)
+            handler = zenoh.handlers.Callback(self._reply_handler(questions, kind, key, reply_type),
+                                              lambda kind=kind: questions.finish(kind), indirect=False)
             try:
-                pending.append(self.session.get(key, payload=request.encode(), timeout=self.options.query_timeout_s))
+                querier.get(handler, payload=request_type(robot=self.name, tick=tick).encode())
             except zenoh.ZError as exc:
                 self.drops.drop("reply", key, f"query failed: {exc}")
-                pending.append(None)
-        answers: list[Message | None] = []
-        for (key, _, reply_type), replies in zip(questions, pending):
-            answer = None
-            try:
-                for reply in replies or ():
-                    if reply.ok is None:
-                        self.drops.drop("reply", key, f"error: {reply.err.payload.to_string()[:200]}")
-                        continue
-                    try:
-                        decoded = reply_type.decode(reply.ok.payload.to_bytes())
-                    except WireError as exc:
-                        self.drops.drop("reply", key, str(exc))
-                        continue
-                    if decoded.robot != self.name:
-                        self.drops.drop("reply", key, f"answers {decoded.robot!r}")
-                        continue
-                    answer = decoded
-            except zenoh.ZError as exc:
-                self.drops.drop("reply", key, f"query failed: {exc}")
-            if answer is None:
-                self.queries["failed"] += 1
-            answers.append(answer)
-        return answers
+                questions.finish(kind)
+        return questions
 
-    def sense(self, tick: int) -> tuple[LineOfSight | None, ObstacleSighting | None]:
-        """Exteroception (A2, A3): the line of sight to the opponent and the closest obstacle."""
-        self.queries["los"] += 1
-        self.queries["obstacle"] += 1
-        los, obstacle = self._ask([
-            (self.keys.los_query(self.name), LineOfSightRequest(robot=self.name, tick=tick), LineOfSightReply),
-            (self.keys.obstacle_query(self.name), ObstacleRequest(robot=self.name, tick=tick), ObstacleReply),
-        ])
-        sight = LineOfSight(los.bearing, los.range) if los is not None and los.visible else None
-        seen = ObstacleSighting(obstacle.range, obstacle.bearing) if obstacle is not None and obstacle.found else None
-        return sight, seen
+    def _reply_handler(self, questions: _Questions, kind: str, key: str,
+                       reply_type: type[Message]) -> Callable[[zenoh.Reply], None]:
+        """Zenoh's thread: keep a reply only if it is valid, for us, and about a tick we
+        asked or earlier (a camera's measurement may precede the question)."""
+
+        def on_reply(reply: zenoh.Reply) -> None:
+            try:
+                if reply.ok is None:
+                    self.drops.drop("reply", key, f"error: {reply.err.payload.to_string()[:200]}")
+                    return
+                decoded = reply_type.decode(reply.ok.payload.to_bytes())
+            except WireError as exc:
+                self.drops.drop("reply", key, str(exc))
+                return
+            except Exception as exc:  # noqa: BLE001 - never raise into Zenoh's thread
+                self.drops.drop("reply", key, f"unreadable: {exc!r}"[:200])
+                return
+            if decoded.robot != self.name:
+                self.drops.drop("reply", key, f"answers {decoded.robot!r}")
+            elif decoded.tick > questions.tick:
+                self.drops.drop("reply", key, f"describes tick {decoded.tick}, asked about tick {questions.tick}")
+            else:
+                questions.answer(kind, decoded)
+
+        return on_reply
+
+    def _use(self, questions: _Questions) -> None:
+        """Take in a sensor tick's answers, waiting for them if they are still on their way
+        (at most until the query timeout, plus a margin for Zenoh to say so)."""
+        remaining = questions.issued_at + self.options.query_timeout_s + QUERY_GRACE_S - time.monotonic()
+        if not questions.done.wait(max(0.0, remaining)):
+            log.warning("agent %s: the questions of tick %d were not over after %.2f s", self.name,
+                        questions.tick, self.options.query_timeout_s + QUERY_GRACE_S)
+        answers = questions.close()
+        self.queries["failed"] += sum(answer is None for answer in answers.values())
+        self.sensing_tick = questions.tick
+        los, obstacle = answers["los"], answers["obstacle"]
+        if los is not None:
+            assert isinstance(los, LineOfSightReply)
+            self._sighted = True
+            self.command = self.law.update(LineOfSight(los.bearing, los.range) if los.visible else None)
+        elif not self._sighted:  # no answer yet to hold on to: the law without a line of sight
+            self.command = self.law.update(None)
+        if obstacle is not None:
+            assert isinstance(obstacle, ObstacleReply)
+            self.obstacle = ObstacleSighting(obstacle.range, obstacle.bearing) if obstacle.found else None
 
     # --- the fidelities ------------------------------------------------------------------------
 
-    def _lip_command(self, sensed: TemplateSensors) -> LipCommand:
+    def _lip_command(self, sensed: TemplateSensors) -> tuple[LipCommand, tuple | None]:
+        """The LIP body's command, and the plan to publish after it (or None)."""
         if self.gait is None:  # stand where the body says the feet are
             left, right = sensed.left_foot, sensed.right_foot
             self.gait = GaitGenerator(self.options.params, self.options.role,  # type: ignore[arg-type]
@@ -322,17 +410,17 @@ class Agent:
         self._note_gait(out)
         self.qp_fallbacks = self.gait.stats.fallbacks
         landing = out.touchdown
-        if sensed.tick % self.options.plan_every == 0:
-            self._publish_plan(sensed, out)
-        return LipCommand(
+        command = LipCommand(
             robot=self.name, tick=sensed.tick,
             zmp_velocity=np.clip(np.asarray(out.solution.zmp_velocity[0], dtype=float), -MAX_ZMP_SPEED, MAX_ZMP_SPEED),
             heading=wrap_angle(self.gait.heading()),
             landing=None if landing is None else np.array([landing.x, landing.y, landing.theta]),
             landing_side=None if landing is None else landing.side)
+        return command, (sensed, out) if sensed.tick % self.options.plan_every == 0 else None
 
-    def _joint_command(self, sensed: Proprioception) -> Message:
-        """`mujoco`: the walking controller's joint targets (plugged in by its module)."""
+    def _joint_command(self, sensed: Proprioception) -> tuple[Message, tuple | None]:
+        """`mujoco`: the walking controller's joint targets (plugged in by its module), and
+        the plan to publish after them (or None)."""
         if self.joint_controller is None:
             if joint_controller_factory is None:
                 raise NoWalkingController("the mujoco fidelity needs the NAO walking controller, which is not "
@@ -340,6 +428,7 @@ class Agent:
             self.joint_controller = joint_controller_factory(self.options.params, self.options.role, sensed)
         controller = self.joint_controller
         command, out = controller.tick(sensed, self.command, self.obstacle)  # type: ignore[attr-defined]
+        plan = None
         if out is not None:  # a GaitOutput: the same telemetry as the lip fidelity's
             self._note_gait(out)
             gait = getattr(controller, "gait", None)
@@ -350,9 +439,8 @@ class Agent:
             if sensed.tick % self.options.plan_every == 0 and last is not None:
                 # The plan's frame is the controller's gait frame; its CoM estimate, mapped there.
                 measured = None if last.zmp is None else np.asarray(last.zmp[:2], dtype=float)
-                source = _PlanSource(sensed.tick, sensed.time, np.asarray(last.com[:2], dtype=float), measured)
-                self._publish_plan(source, out)
-        return command
+                plan = (_PlanSource(sensed.tick, sensed.time, np.asarray(last.com[:2], dtype=float), measured), out)
+        return command, plan
 
     def _note_gait(self, out) -> None:
         self._last_mpc_ms = out.mpc_ms
@@ -409,7 +497,7 @@ class Agent:
             "published": published,
             "robot": self.name, "role": self.options.role, "fidelity": self.options.fidelity,
             "ticks": self.ticks, "last_tick": self.last_tick, "subscriptions": list(self.subscriptions),
-            "queries": dict(self.queries), "dropped": self.drops.counts(),
+            "queries": dict(self.queries), "sensing_tick": self.sensing_tick, "dropped": self.drops.counts(),
             "skipped_sensors": self.body.skipped if self.body is not None else 0,
             "tick_ms": _percentiles(self.tick_ms), "mpc_solve_ms": _percentiles(self.mpc_ms),
             "qp_fallbacks": self.qp_fallbacks, "evading": self.law.evading,
