@@ -3,10 +3,13 @@ loopback (router, world, one agent per robot and the recorder, as `pursuit run` 
 
 - World→agent→world tick latency: the world's own lockstep measurement (per robot, from
   opening a tick, i.e. just before publishing the proprioception, to that robot's on-time
-  command: it includes the agent's whole tick, with its sensing queries on every
-  `sensor_every`-th tick), pooled over the robots of the two-robot unicycle run. Beside
-  it the bare transport: the same two messages echoed client → router → client →
-  router → client with no controller in between (`transport_echo_ms`).
+  command), pooled over the robots of the two-robot unicycle run. It holds the agent's
+  tick up to its command (`agent_tick_ms`); the sensing queries are not in it unless their
+  answers come late: an agent asks them at tick k after sending its command and uses the
+  answers from tick k+1, waiting then only for answers still on their way (see
+  robot_agent.process). Beside it the bare transport: the same two messages echoed
+  client → router → client → router → client with no controller in between
+  (`transport_echo_ms`).
 - Real-time factor of lockstep runs with the recorder: two robots (unicycle and lip), and
   four and eight robots (lip) on generated scenarios: roles alternate pursuer / evader,
   positions evenly on a circle, each facing the centre.
@@ -202,5 +205,25 @@ def bench_system(ticks: int) -> dict[str, Any]:
     }
 
 
+def bench_latency(duration_s: float = DEFAULT_DURATION_S, runs: int = 1) -> dict[str, Any]:
+    """Only the latency part: the bare transport, then ``runs`` two-robot unicycle lockstep
+    runs with the recorder (about 10 s each), each with its own load average."""
+    started = time.monotonic()
+    echo = transport_echo()
+    results = []
+    with tempfile.TemporaryDirectory(prefix="bench-latency-") as tmp:
+        for i in range(runs):
+            results.append(system_run(OPEN_SCENARIO, "unicycle", Path(tmp) / f"unicycle-{i}", duration_s))
+    return {"benchmark": "system latency", "transport_echo_ms": echo,
+            "runs": [{key: r[key] for key in ("tick_latency_ms", "agent_tick_ms", "real_time_factor", "late_commands",
+                                              "missed_commands", "load_average_before")} for r in results],
+            "wall_s": round(time.monotonic() - started, 1)}
+
+
 if __name__ == "__main__":
-    print(json.dumps(bench_system(int(sys.argv[1]) if len(sys.argv) > 1 else 1000), indent=2))
+    # python -m deploy.bench_system [TICKS]    the whole benchmark
+    # python -m deploy.bench_system latency [RUNS]    only the transport and the tick latency
+    if len(sys.argv) > 1 and sys.argv[1] == "latency":
+        print(json.dumps(bench_latency(runs=int(sys.argv[2]) if len(sys.argv) > 2 else 1), indent=2))
+    else:
+        print(json.dumps(bench_system(int(sys.argv[1]) if len(sys.argv) > 1 else 1000), indent=2))

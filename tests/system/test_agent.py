@@ -289,3 +289,32 @@ def test_sensing_answers_are_used_from_the_next_tick_and_never_hold_up_a_command
     assert agent.summary["queries"] == {"los": 4, "obstacle": 4, "failed": 1}
     assert agent.summary["dropped"] == {"reply": 1}  # the time-out, said by Zenoh
     assert agent.summary["sensing_tick"] == 6
+
+
+def test_two_identical_lockstep_runs_give_identical_trajectories(tmp_path):
+    """With the sensing answers of tick k used at tick k+1 whatever their timing, and the
+    world answering from tick k's snapshot however far it has stepped meanwhile, lockstep
+    is exactly repeatable: the lip gait core steers by both the line of sight and the
+    closest obstacle (the cylinder scenario), so a single answer taken from another tick
+    would show."""
+    tracks = []
+    for run in ("a", "b"):
+        out = tmp_path / run
+        process = subprocess.run(
+            [sys.executable, "-m", "deploy.cli", "run", "--out", str(out), "--quiet", "--scenario", "cylinder",
+             "--fidelity", "lip", "--duration", "3", "--seed", "5", "--deadline-ms", "5000"],
+            cwd=REPO, capture_output=True, text=True, timeout=180)
+        assert process.returncode == 0, process.stderr[-3000:]
+        summary = json.loads((out / "summary.json").read_text())
+        for name, robot in summary["robots"].items():
+            # Every command on time: the precondition of a repeatable lockstep run.
+            assert robot["late_commands"] == robot["missed_commands"] == 0, (run, name)
+            assert robot["agent"]["queries"]["failed"] == 0 and robot["agent"]["dropped"] == {}, (run, name)
+        with np.load(out / "tracks.npz") as data:
+            tracks.append({key: data[key] for key in data.files if key.endswith(("/torso_xy", "/yaw", "/com_xy"))})
+    a, b = tracks
+    assert sorted(a) == sorted(b) and len(a) == 6
+    for key in a:
+        assert len(a[key]) == 301 and np.array_equal(a[key], b[key]), key
+    moved = max(np.abs(a[f"{robot}/torso_xy"][-1] - a[f"{robot}/torso_xy"][0]).sum() for robot in ("red", "blue"))
+    assert moved > 0.05  # not two standing starts
