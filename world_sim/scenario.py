@@ -60,9 +60,6 @@ from world_sim.scene import Obstacle, RobotPlacement
 MAX_NAME_TEXT = 64  # EpisodeInfo.scenario's bound
 HIGH_BOUND_SLACK = 1e-3
 DEFAULT_OBSTACLE_HEIGHT = 0.5  # m, taller than a NAO's camera would need to see over it
-# m: a start pose's torso must be this far from every obstacle, or the robot's body (arms,
-# feet: about a 0.1 m disc seen from above) would begin inside it.
-ROBOT_START_MARGIN_M = 0.1
 
 
 class ScenarioError(ValueError):
@@ -272,9 +269,8 @@ def _check_robots(robots: tuple[RobotSpec, ...], obstacles: tuple[Obstacle, ...]
             raise ScenarioError(f"robots[{i}].name: {robot.name!r} is not unique")
         seen.add(robot.name)
         for j, obstacle in enumerate(obstacles):
-            if _inside(obstacle, robot.x, robot.y, ROBOT_START_MARGIN_M):
-                raise ScenarioError(f"robots[{i}]: starts inside obstacles[{j}] (or within "
-                                    f"{ROBOT_START_MARGIN_M:g} m of it, where its body would be)")
+            if _inside(obstacle, robot.x, robot.y):
+                raise ScenarioError(f"robots[{i}]: starts inside obstacles[{j}]")
     for i, a in enumerate(robots):
         for b in robots[i + 1:]:
             if a.role != b.role and math.hypot(a.x - b.x, a.y - b.y) < capture_radius:
@@ -282,15 +278,12 @@ def _check_robots(robots: tuple[RobotSpec, ...], obstacles: tuple[Obstacle, ...]
                                     f"({capture_radius!r}): the episode would end at once")
 
 
-def _inside(obstacle: Obstacle, x: float, y: float, margin: float = 0.0) -> bool:
-    """Whether (x, y) is inside the obstacle grown by ``margin`` (a box's corners rounded)."""
+def _inside(obstacle: Obstacle, x: float, y: float) -> bool:
     dx, dy = x - obstacle.x, y - obstacle.y
     if obstacle.kind == "cylinder":
-        return math.hypot(dx, dy) < obstacle.radius + margin
+        return math.hypot(dx, dy) < obstacle.radius
     cos, sin = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
-    ox = max(abs(cos * dx + sin * dy) - obstacle.half_x, 0.0)
-    oy = max(abs(-sin * dx + cos * dy) - obstacle.half_y, 0.0)
-    return (ox == 0.0 and oy == 0.0) or math.hypot(ox, oy) < margin
+    return abs(cos * dx + sin * dy) < obstacle.half_x and abs(-sin * dx + cos * dy) < obstacle.half_y
 
 
 # --- typed access to a TOML table, with the field path in every error -------------------

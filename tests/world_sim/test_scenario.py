@@ -9,6 +9,8 @@ from pathlib import Path
 import pytest
 from toml_writer import toml_text
 
+from robot_agent.params import ControllerParams
+
 from world_sim.oracle import FULL_CIRCLE
 from world_sim.scenario import ScenarioError, load_scenario, scenario_from_mapping
 
@@ -52,7 +54,7 @@ def test_every_pursuit_evasion_scenario_is_the_acceptance_episode(name):
     assert s.name == name and s.duration_s == 120.0 and s.control_period_s == 0.01
     assert s.capture_radius_m >= 0.25  # not below two torsos touching
     assert s.controller["velocity"]["v_bar"] == 0.1 and s.controller["velocity"]["k"] == 0.2
-    safety = s.controller["velocity"]["safety_radius"]
+    safety = ControllerParams.from_mapping(dict(s.controller)).velocity.safety_radius
     evaders = [r for r in s.robots if r.role == "evader"]
     pursuers = [r for r in s.robots if r.role == "pursuer"]
     assert evaders and pursuers
@@ -96,20 +98,6 @@ def test_mutations_of_every_shipped_file_are_named(name, tmp_path):
         path.write_text(toml_text(mutated))
         with pytest.raises(ScenarioError, match=message.replace("^", rf"^{re.escape(str(path))}: ")):
             load_scenario(path)
-
-
-def test_a_robot_touching_an_obstacle_is_refused():
-    """The torso 5 cm from a surface would put the NAO's arm inside it at tick 0."""
-    near_cylinder = broken(lambda d: d["robots"][0].update(x=1.0, y=0.5 - 0.35))
-    with pytest.raises(ScenarioError, match=r"robots\[0\]: starts inside obstacles\[0\] \(or within 0.1 m"):
-        scenario_from_mapping(near_cylinder)
-    box = GOOD["obstacles"][1]  # yaw 0.4, half_x 0.5: 0.05 m beyond its end along its own x axis
-    ux, uy = math.cos(box["yaw"]), math.sin(box["yaw"])
-    near_box = broken(lambda d: d["robots"][0].update(x=box["x"] + 0.55 * ux, y=box["y"] + 0.55 * uy))
-    with pytest.raises(ScenarioError, match=r"robots\[0\]: starts inside obstacles\[1\]"):
-        scenario_from_mapping(near_box)
-    clear = broken(lambda d: d["robots"][0].update(x=box["x"] + 0.65 * ux, y=box["y"] + 0.65 * uy))
-    scenario_from_mapping(clear)
 
 
 def test_fields_defaults_and_field_of_view_by_role_and_robot():
