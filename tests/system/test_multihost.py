@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -173,7 +174,9 @@ def scenario_file(tmp: Path) -> Path:
     """The open scenario with measurement noise (seeded per robot, tick and kind, so the
     answers do not depend on the order the agents ask in)."""
     text = (REPO / "deploy" / "scenarios" / "open.toml").read_text()
-    text = text.replace("[sensing]\n", "[sensing]\nbearing_noise_std_rad = 0.02\nrange_noise_std_m = 0.01\n")
+    for key, value in (("bearing_noise_std_rad", 0.02), ("range_noise_std_m", 0.01)):
+        text, replaced = re.subn(rf"^{key} = .*$", f"{key} = {value}", text, flags=re.MULTILINE)
+        assert replaced == 1, f"open.toml no longer has one {key} line to set"
     path = tmp / "open-noisy.toml"
     path.write_text(text)
     return path

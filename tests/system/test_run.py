@@ -140,8 +140,9 @@ def test_ctrl_c_stops_every_process_and_still_writes_the_summary(tmp_path):
 
 def test_a_failing_agent_ends_the_run_at_once(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text((REPO / "deploy" / "scenarios" / "open.toml").read_text().replace(
-        "velocity = { v_bar = 0.1, k = 0.2 }", "velocity = { v_bar = 0.1, k = -1.0 }"))  # agents refuse it
+    text = (REPO / "deploy" / "scenarios" / "open.toml").read_text()
+    assert "velocity = { v_bar = 0.1, k = 0.2 }" in text  # the line this test breaks
+    bad.write_text(text.replace("velocity = { v_bar = 0.1, k = 0.2 }", "velocity = { v_bar = 0.1, k = -1.0 }"))  # agents refuse it
     started = time.monotonic()
     process = subprocess.run([sys.executable, "-m", "deploy.cli", "run", "--out", str(tmp_path / "out"), "--quiet",
                               "--scenario", str(bad), "--fidelity", "unicycle", "--duration", "30"],
