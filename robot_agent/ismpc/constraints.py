@@ -68,15 +68,15 @@ class ZmpBalance:
         return self._pattern
 
     def fill(self, tick: MpcTick) -> Filled:
-        reg = tick.regions
+        reg, m = tick.regions, self.lay.m
         c, s = np.cos(reg.theta), np.sin(reg.theta)
-        rx = np.stack([c, -s], axis=1)  # (K, 2): per row, the box axis' x and y components
-        ry = np.stack([s, c], axis=1)
-        values = np.concatenate(
-            [rx[..., None], ry[..., None], -rx[..., None] * reg.coef[:, None, :], -ry[..., None] * reg.coef[:, None, :]],
-            axis=2,
-        )
-        offset = (rx * reg.const[:, None, 0] + ry * reg.const[:, None, 1]).ravel()
+        # Per knot and row (the box's two axes): coefficients of z_x, z_y, then −those
+        # times each footstep's share in the box centre, for f_x and f_y.
+        values = np.empty((self.lay.n, 2, 2 + 2 * m))
+        values[:, 0, 0], values[:, 0, 1], values[:, 1, 0], values[:, 1, 1] = c, s, -s, c
+        values[:, :, 2: 2 + m] = -values[:, :, 0, None] * reg.coef[:, None, :]
+        values[:, :, 2 + m:] = -values[:, :, 1, None] * reg.coef[:, None, :]
+        offset = (values[:, :, 0] * reg.const[:, None, 0] + values[:, :, 1] * reg.const[:, None, 1]).ravel()
         half = (self.half + reg.widen).ravel()
         return values.ravel(), offset - half, offset + half
 
@@ -100,6 +100,7 @@ class Stability:
         if self.tail == "periodic":
             k = k / (1.0 - math.exp(-eta * n * delta))
         self.weights = k  # of the sample ZMP velocities ż_1..ż_N
+        self._phases: dict[int, tuple[np.ndarray, float]] = {}  # per grid phase: k · diff, k · start
         self.discount = math.exp(-eta * self.horizon)
         self.n_rows = 2
         rows, cols = [], []
@@ -112,16 +113,23 @@ class Stability:
     def pattern(self) -> tuple[np.ndarray, np.ndarray]:
         return self._pattern
 
+    def _of_phase(self, knots: KnotPhase) -> tuple[np.ndarray, float]:
+        cached = self._phases.get(knots.first)
+        if cached is None:
+            cached = self._phases[knots.first] = (self.weights @ knots.diff, float(self.weights @ knots.start))
+        return cached
+
     def fill(self, tick: MpcTick) -> Filled:
         n, m = self.lay.n, self.lay.m
         values = np.zeros((2, n + m + 1))
         # ż = diff · z_knots − start · z_0, so Σ k_i ż_i = (k · diff) z_knots − (k · start) z_0
-        values[:, :n] = self.weights @ tick.knots.diff
+        on_knots, on_z0 = self._of_phase(tick.knots)
+        values[:, :n] = on_knots
         if self.tail == "anticipative":
             values[:, n - 1] -= self.discount  # the jump from z_N (the last knot) to the previewed centre
         values[:, -1] = 1.0
         z0 = tick.state.zmp
-        rhs = tick.state.divergent_component(self.eta) - z0 + float(self.weights @ tick.knots.start) * z0
+        rhs = tick.state.divergent_component(self.eta) - z0 + on_z0 * z0
         if self.tail == "anticipative":
             centre = tick.plan.regions(np.array([self.horizon]))
             motion_coef, motion_const = tick.plan.tail_integral(self.horizon, self.eta)
@@ -156,17 +164,23 @@ class KinematicFeasibility:
         return self._pattern
 
     def fill(self, tick: MpcTick) -> Filled:
-        m, support = self.lay.m, tick.window.support
-        theta_prev = tick.plan.theta[1: m + 1]  # footstep j's predecessor (table row j + 1)
-        c, s = np.cos(theta_prev), np.sin(theta_prev)
-        axes = np.stack([np.stack([c, s], axis=1), np.stack([-s, c], axis=1)], axis=1)  # (M, 2 rows, 2)
-        first = axes[0].ravel()  # footstep 1 is relative to the support foot, a constant
-        rest = np.concatenate([axes[1:], -axes[1:]], axis=2).ravel()
-        sides = np.array([1.0 if side == "left" else -1.0 for side in tick.window.sides[:m]])
-        centre = np.zeros((m, 2))
-        centre[:, 1] = sides * self.width
-        centre[0] += axes[0] @ np.array([support.x, support.y])
-        return (np.concatenate([first, rest]), (centre - self.half).ravel(), (centre + self.half).ravel())
+        # Scalar maths: M is two or three, where numpy's per-call cost would dominate.
+        values, bounds = [], []
+        support = tick.window.support
+        hx, hy = float(self.half[0]), float(self.half[1])
+        for j in range(self.lay.m):
+            theta_prev = float(tick.plan.theta[j + 1])  # footstep j's predecessor (table row j + 1)
+            c, s = math.cos(theta_prev), math.sin(theta_prev)
+            lateral = self.width if tick.window.sides[j] == "left" else -self.width
+            if j == 0:  # relative to the support foot, a constant
+                values += [c, s, -s, c]
+                along, across = c * support.x + s * support.y, -s * support.x + c * support.y
+            else:
+                values += [c, s, -c, -s, -s, c, s, -c]
+                along = across = 0.0
+            bounds += [along - hx, along + hx, across + lateral - hy, across + lateral + hy]
+        limits = np.array(bounds).reshape(-1, 2)
+        return np.array(values), limits[:, 0], limits[:, 1]
 
 
 class ObstacleAvoidance:

@@ -81,6 +81,9 @@ class IsMpc:
         self.pred = Prediction.build(self.a, self.b, self.n)
         self.sample_times = params.delta * np.arange(1, self.n + 1)
         self._k_vel = np.array([params.k_vel_x, params.k_vel_y])
+        # CoM and CoM velocity over the horizon in one product each (`_unpack`).
+        self._com_from_state = np.vstack(self.pred.from_state[:2])
+        self._com_from_inputs = np.vstack(self.pred.from_inputs[:2])
         self.stats = MpcStats()
         self._families = [
             ZmpBalance(self.lay, params),
@@ -129,7 +132,10 @@ class IsMpc:
         # current ZMP's share; ẋc = Γ ż + (terms of the state) = Gₖ z + (the rest), Gₖ = Γ Dₖ.
         # Dₖ depends on where the block grid sits, so the Hessian has one value per phase.
         gamma = self.pred.from_inputs[1]
-        self._gains = {first: gamma @ self.knots.phase_at(first).diff for first in range(1, self.knots.block + 1)}
+        phases = [self.knots.phase_at(first) for first in range(1, self.knots.block + 1)]
+        self._gains = {ph.first: gamma @ ph.diff for ph in phases}
+        # How the current ZMP enters the linear cost, per phase: Dₖᵀ·start and Γ·start.
+        self._z0_terms = {ph.first: (ph.diff.T @ ph.start, gamma @ ph.start) for ph in phases}
         tail = np.concatenate([
             np.full(2 * lay.m, 2.0 * p.footstep_regularization),
             np.full(3, 2.0 * p.fallback_weight),
@@ -218,12 +224,12 @@ class IsMpc:
                      heading: float) -> np.ndarray:
         p, lay = self.p, self.lay
         angles = heading + omega * self.sample_times
-        gamma, free = self.pred.from_inputs[1], self.pred.from_state[1]
+        free = self.pred.from_state[1]
         refs = v * np.column_stack([np.cos(angles), np.sin(angles)])  # (N, 2)
-        # Both axes at once, as columns: w (N, 2) is the current ZMP's share of ż.
-        w = np.outer(knots.start, state.zmp)
-        rest = free @ state.columns() - gamma @ w
-        zmp_terms = -2.0 * knots.diff.T @ w + 2.0 * self._gains[knots.first].T @ ((rest - refs) * self._k_vel)
+        # Both axes at once, as columns: w = start ⊗ z₀ (N, 2) is the current ZMP's share of ż.
+        diff_start, gamma_start = self._z0_terms[knots.first]
+        rest = free @ state.columns() - np.outer(gamma_start, state.zmp)
+        zmp_terms = -2.0 * np.outer(diff_start, state.zmp) + 2.0 * self._gains[knots.first].T @ ((rest - refs) * self._k_vel)
         footstep_terms = -2.0 * p.footstep_regularization * plan.nominal
         return np.concatenate([zmp_terms.T.ravel(), footstep_terms.T.ravel(), np.zeros(3)])
 
@@ -286,13 +292,12 @@ class IsMpc:
 
     def _unpack(self, state: LipState, knots: KnotPhase, x: np.ndarray, thetas: np.ndarray, fallback: int,
                 iters: int, ms: float) -> MpcSolution:
-        lay, pred = self.lay, self.pred
+        lay = self.lay
         z_knots = x[: 2 * lay.n].reshape(2, lay.n).T  # (K, 2): the layout puts x's knots first
         zmp = knots.interp @ z_knots + np.outer(knots.hold, state.zmp)
         u = knots.diff @ z_knots - np.outer(knots.start, state.zmp)
-        s0 = state.columns()
-        com = pred.from_state[0] @ s0 + pred.from_inputs[0] @ u
-        com_velocity = pred.from_state[1] @ s0 + pred.from_inputs[1] @ u
+        both = self._com_from_state @ state.columns() + self._com_from_inputs @ u  # (2N, 2)
+        com, com_velocity = both[: self.n], both[self.n:]
         steps = np.column_stack([x[lay.footstep(0)], x[lay.footstep(1)], thetas])
         return MpcSolution(u, com, com_velocity, zmp, steps, fallback, iters, ms)
 

@@ -45,23 +45,15 @@ class SupportPlan:
     const: np.ndarray  # (K + 2, 2)
     theta: np.ndarray  # (K + 2,)
     nominal: np.ndarray  # (M, 2): nominal positions of footsteps 1..M (regularisation target)
-    seg_start: np.ndarray
-    seg_end: np.ndarray
-    seg_a: np.ndarray  # table rows
-    seg_b: np.ndarray
-    seg_alpha0: np.ndarray
-    seg_alpha1: np.ndarray
+    # The timeline's segments as columns, built by `plan_support` in one pass: rows 0-5
+    # start, end, a, b (table rows), α0, α1; rows 6-9 what `regions` evaluates: start,
+    # 1/duration (0 for a segment that never ends: α holds), α at its start, α1 − α0 (0
+    # when α holds); row 10 whether α has not settled on the new foot (both feet loaded).
+    segments: np.ndarray  # (11, S)
 
-    def __post_init__(self) -> None:
-        # Per segment: start, 1/duration (0 for segments that never end: α holds), α0 and
-        # α1 − α0; and whether α has not yet settled on the new foot (both feet bear load).
-        finite = np.isfinite(self.seg_end) & (self.seg_end > self.seg_start)
-        ramp = np.zeros(len(self.seg_end))
-        ramp[finite] = 1.0 / (self.seg_end[finite] - self.seg_start[finite])
-        a0 = np.where(np.isfinite(self.seg_end), self.seg_alpha0, self.seg_alpha1)
-        slope = np.where(finite, self.seg_alpha1 - self.seg_alpha0, 0.0)
-        object.__setattr__(self, "_ramps", np.array([self.seg_start, ramp, a0, slope]))
-        object.__setattr__(self, "_not_settled", ~((self.seg_alpha0 == 1.0) & (self.seg_alpha1 == 1.0)))
+    @property
+    def seg_end(self) -> np.ndarray:
+        return self.segments[1]
 
     def regions(self, times: np.ndarray, entering: bool = False) -> Regions:
         """The ZMP box at each time (s from now); at a phase boundary the box of the phase
@@ -75,15 +67,16 @@ class SupportPlan:
         placed keep the nominal box with a moving centre, which stays linear."""
         # Boundaries are sums of sample times: compare them with a rounding slack.
         lookup = times + _BOUNDARY_SLACK if entering else times - _BOUNDARY_SLACK
-        k = np.minimum(np.searchsorted(self.seg_end, lookup, side="left"), len(self.seg_end) - 1)
-        start, ramp, a0, slope = self._ramps[:, k]
+        k = np.minimum(np.searchsorted(self.seg_end, lookup, side="left"), self.segments.shape[1] - 1)
+        columns = self.segments[:, k]
+        ra, rb = columns[2].astype(np.int64), columns[3].astype(np.int64)
+        start, ramp, a0, slope = columns[6:10]
         alpha = a0 + slope * np.clip((times - start) * ramp, 0.0, 1.0)
-        ra, rb = self.seg_a[k], self.seg_b[k]
         coef_a, const_a, theta_a = self.coef[ra], self.const[ra], self.theta[ra]
         coef = coef_a + alpha[:, None] * (self.coef[rb] - coef_a)
         const = const_a + alpha[:, None] * (self.const[rb] - const_a)
         theta = theta_a + alpha * (self.theta[rb] - theta_a)
-        both_down = (rb == 1) & self._not_settled[k]
+        both_down = (rb == 1) & (columns[10] > 0.0)
         widen = np.zeros((len(times), 2))
         if np.any(both_down):
             prev, support = self.const[0], self.const[1]
@@ -101,9 +94,10 @@ class SupportPlan:
         only double supports move the centre."""
         coef = np.zeros(self.coef.shape[1])
         const = np.zeros(2)
-        for start, end, a, b, a0, a1 in zip(self.seg_start, self.seg_end, self.seg_a, self.seg_b, self.seg_alpha0, self.seg_alpha1):
+        for start, end, a, b, a0, a1 in self.segments[:6].T:
             if not math.isfinite(end) or end <= t0 or a0 == a1:
                 continue
+            a, b = int(a), int(b)
             s0 = max(start, t0)
             weight = (a1 - a0) / (end - start) * (math.exp(-eta * s0) - math.exp(-eta * end)) / eta
             coef += weight * (self.coef[b] - self.coef[a])
@@ -141,10 +135,17 @@ def plan_support(
         else:
             coef[j + 1] = coef[j]
             const[j + 1] = const[j] + step
-    segs = window.segments
-    return SupportPlan(
-        coef, const, theta, nominal,
-        np.array([s.start for s in segs]), np.array([s.end for s in segs]),
-        np.array([s.a + 1 for s in segs]), np.array([s.b + 1 for s in segs]),
-        np.array([s.alpha0 for s in segs]), np.array([s.alpha1 for s in segs]),
-    )
+    return SupportPlan(coef, const, theta, nominal, _segment_table(window))
+
+
+def _segment_table(window: GaitWindow) -> np.ndarray:
+    columns = []
+    for seg in window.segments:
+        ends = math.isfinite(seg.end)
+        ramps = ends and seg.end > seg.start
+        columns.append((
+            seg.start, seg.end, seg.a + 1, seg.b + 1, seg.alpha0, seg.alpha1,
+            seg.start, 1.0 / (seg.end - seg.start) if ramps else 0.0, seg.alpha0 if ends else seg.alpha1,
+            seg.alpha1 - seg.alpha0 if ramps else 0.0, 0.0 if seg.alpha0 == 1.0 and seg.alpha1 == 1.0 else 1.0,
+        ))
+    return np.array(columns).T
