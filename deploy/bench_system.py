@@ -10,13 +10,11 @@ loopback (router, world, one agent per robot and the recorder, as `pursuit run` 
   robot_agent.process). Beside it the bare transport: the same two messages echoed
   client → router → client → router → client with no controller in between
   (`transport_echo_ms`).
-- Real-time factor of lockstep runs with the recorder: two robots (unicycle and lip), and
-  four and eight robots (lip) on generated scenarios: roles alternate pursuer / evader,
-  positions evenly on a circle, each facing the centre.
-
-The `mujoco` fidelity (walking NAOs) is not plugged into the agents yet, so these runs use
-the `lip` fidelity (the agent runs the whole gait core; the world integrates the LIP and
-places the feet) and `unicycle`; every result says which in its `fidelity` field.
+- Real-time factor of lockstep runs with the recorder: two robots at every fidelity
+  (`unicycle`; `lip`, the agent running the whole gait core while the world integrates
+  the LIP and places the feet; `mujoco`, two walking NAOs), and four and eight robots
+  (lip) on generated scenarios: roles alternate pursuer / evader, positions evenly on a
+  circle, each facing the centre. Every result says its fidelity.
 """
 
 from __future__ import annotations
@@ -180,7 +178,7 @@ def bench_system(ticks: int) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="bench-system-") as tmp:
         tmp_path = Path(tmp)
         echo = transport_echo()
-        plan = [("unicycle", 2, OPEN_SCENARIO), ("lip", 2, OPEN_SCENARIO)]
+        plan = [("unicycle", 2, OPEN_SCENARIO), ("lip", 2, OPEN_SCENARIO), ("mujoco", 2, OPEN_SCENARIO)]
         for n in (4, 8):
             path = tmp_path / f"circle{n}.toml"
             path.write_text(circle_scenario(n, duration_s))
@@ -190,7 +188,7 @@ def bench_system(ticks: int) -> dict[str, Any]:
     two = next(r for r in runs if r["fidelity"] == "unicycle" and r["robots"] == 2)
     return {
         "benchmark": "system",
-        "fidelity": "lip and unicycle (mujoco walking agents are not plugged in yet)",
+        "fidelity": "unicycle, lip and mujoco (see each run)",
         "clock": "lockstep", "duration_s": duration_s, "recorder": True, "topology": "star: every process a client "
         "of one router on loopback",
         "tick_latency_ms": {**(two["tick_latency_ms"] or {}), "from": "world's lockstep round trip, unicycle, 2 robots",
@@ -198,7 +196,7 @@ def bench_system(ticks: int) -> dict[str, Any]:
         "transport_echo_ms": echo,
         "real_time_factor": {f"{r['fidelity']}_{r['robots']}_robots": r["real_time_factor"] for r in runs},
         "runs": runs,
-        "targets": {"tick_latency_p50_ms": 0.3, "two_robot_real_time_factor": 3.0},
+        "targets": {"tick_latency_p50_ms": 0.3, "two_robot_real_time_factor": 3.0, "for": "mujoco_2_robots"},
         "wall_s": round(time.monotonic() - started, 1),
         "load_average": {"start": [round(v, 2) for v in load_start], "end": [round(v, 2) for v in os.getloadavg()]},
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "processor": platform.machine()},
