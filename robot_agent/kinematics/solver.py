@@ -35,7 +35,7 @@ def solve_box_least_squares(
 ) -> np.ndarray:
     weighted = jacobian * weights[:, None]
     hessian = jacobian.T @ weighted
-    hessian[np.diag_indices_from(hessian)] += damping
+    hessian.flat[:: hessian.shape[0] + 1] += damping  # the diagonal, in place
     gradient = weighted.T @ rate
     n = hessian.shape[0]
     u = np.linalg.solve(hessian, gradient)
