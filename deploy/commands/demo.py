@@ -1,13 +1,15 @@
 """`pursuit demo`: the main job — a pursuit-evasion session between two NAOs walking in
 MuJoCo around the paper's cylinder, every robot its own process over Zenoh, recorded for
-Rerun; the session's files land in `runs/demo/`."""
+Rerun; the session's files land in `runs/demo/`, with its figures (`pursuit report`)."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
+from deploy.commands import report as report_command
 from deploy.commands import run as run_command
+from deploy.errors import UsageError
 
 DEMO_OUT = Path("runs") / "demo"
 
@@ -19,7 +21,13 @@ def run(args: argparse.Namespace) -> int:
         scenario="cylinder", fidelity="mujoco", duration=args.duration, out=args.out, clock="lockstep",
         seed=None, session=None, deadline_ms=100.0, sensor_rate=50.0, quiet=False,
     )
-    return run_command.run(session)
+    code = run_command.run(session)
+    if code == 0:
+        try:
+            report_command.run(argparse.Namespace(directory=args.out))
+        except UsageError as exc:  # e.g. matplotlib not installed: the session itself is fine
+            print(f"demo: no figures: {exc}", flush=True)
+    return code
 
 
 def register(sub: argparse._SubParsersAction) -> None:
