@@ -10,6 +10,9 @@ loopback (router, world, one agent per robot and the recorder, as `pursuit run` 
   robot_agent.process). Beside it the bare transport: the same two messages echoed
   client → router → client → router → client with no controller in between
   (`transport_echo_ms`).
+- The same two-robot unicycle and mujoco runs with every process a peer
+  (`--topology peer`: found through the router, then talking directly; faster, but the
+  router can no longer enforce access control), for the comparison.
 - Real-time factor of lockstep runs with the recorder: two robots at every fidelity
   (`unicycle`; `lip`, the agent running the whole gait core while the world integrates
   the LIP and places the feet; `mujoco`, two walking NAOs), and four and eight robots
@@ -69,14 +72,14 @@ def _pooled_round_trip(world_commands: dict[str, Any]) -> dict[str, float] | Non
             "p99": round(float(max(e["p99"] for e in entries)), 3)}
 
 
-def system_run(scenario_path: Path, fidelity: str, out: Path, duration_s: float) -> dict[str, Any]:
+def system_run(scenario_path: Path, fidelity: str, out: Path, duration_s: float, topology: str = "star") -> dict[str, Any]:
     """One lockstep `pursuit run` with the recorder; the figures of its summary."""
     from deploy.launcher import RunOptions, Launcher
     from world_sim.scenario import load_scenario
 
     scenario = load_scenario(scenario_path).with_duration(duration_s)
     options = RunOptions(scenario=scenario, scenario_path=scenario_path.resolve(), fidelity=fidelity, out=out,
-                         clock="lockstep", progress=None, record=True)
+                         clock="lockstep", progress=None, record=True, topology=topology)
     load_before = os.getloadavg()[0]
     started = time.monotonic()
     summary = Launcher(options).run()
@@ -85,6 +88,7 @@ def system_run(scenario_path: Path, fidelity: str, out: Path, duration_s: float)
     ticks = [robot["tick_ms"] for robot in robots.values() if robot.get("tick_ms")]
     return {
         "scenario": scenario.name, "robots": len(robots), "fidelity": fidelity, "clock": "lockstep", "recorder": True,
+        "topology": topology,
         "end": summary.get("end"), "failure": summary.get("failure"),
         "sim_time_s": summary.get("sim_time_s"), "wall_time_s": summary.get("wall_time_s"),
         "real_time_factor": summary.get("real_time_factor"),
@@ -178,14 +182,17 @@ def bench_system(ticks: int) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="bench-system-") as tmp:
         tmp_path = Path(tmp)
         echo = transport_echo()
-        plan = [("unicycle", 2, OPEN_SCENARIO), ("lip", 2, OPEN_SCENARIO), ("mujoco", 2, OPEN_SCENARIO)]
+        plan = [("unicycle", 2, OPEN_SCENARIO, "star"), ("unicycle", 2, OPEN_SCENARIO, "peer"),
+                ("lip", 2, OPEN_SCENARIO, "star"), ("mujoco", 2, OPEN_SCENARIO, "star"),
+                ("mujoco", 2, OPEN_SCENARIO, "peer")]
         for n in (4, 8):
             path = tmp_path / f"circle{n}.toml"
             path.write_text(circle_scenario(n, duration_s))
-            plan.append(("lip", n, path))
-        for fidelity, n, path in plan:
-            runs.append(system_run(path, fidelity, tmp_path / f"{fidelity}-{n}", duration_s))
-    two = next(r for r in runs if r["fidelity"] == "unicycle" and r["robots"] == 2)
+            plan.append(("lip", n, path, "star"))
+        for fidelity, n, path, topology in plan:
+            runs.append(system_run(path, fidelity, tmp_path / f"{fidelity}-{n}-{topology}", duration_s, topology))
+    two = next(r for r in runs if r["fidelity"] == "unicycle" and r["robots"] == 2 and r["topology"] == "star")
+    two_peer = next(r for r in runs if r["fidelity"] == "unicycle" and r["robots"] == 2 and r["topology"] == "peer")
     return {
         "benchmark": "system",
         "fidelity": "unicycle, lip and mujoco (see each run)",
@@ -193,8 +200,10 @@ def bench_system(ticks: int) -> dict[str, Any]:
         "of one router on loopback",
         "tick_latency_ms": {**(two["tick_latency_ms"] or {}), "from": "world's lockstep round trip, unicycle, 2 robots",
                             "fidelity": "unicycle"},
+        "tick_latency_ms_peer": {**(two_peer["tick_latency_ms"] or {}), "from": "the same, every process a peer"},
         "transport_echo_ms": echo,
-        "real_time_factor": {f"{r['fidelity']}_{r['robots']}_robots": r["real_time_factor"] for r in runs},
+        "real_time_factor": {f"{r['fidelity']}_{r['robots']}_robots" + ("_peer" if r["topology"] == "peer" else ""):
+                             r["real_time_factor"] for r in runs},
         "runs": runs,
         "targets": {"tick_latency_p50_ms": 0.3, "two_robot_real_time_factor": 3.0, "for": "mujoco_2_robots"},
         "wall_s": round(time.monotonic() - started, 1),

@@ -48,6 +48,12 @@ log = logging.getLogger("launcher")
 
 REPO = Path(__file__).resolve().parents[1]
 CLIENT_CONFIG = REPO / "deploy" / "zenoh" / "local-client.json5"
+# Per topology, the configs of the router and of the session's processes (the launcher's own
+# observer stays a client of the router).
+TOPOLOGY_CONFIGS = {
+    "star": (REPO / "deploy" / "zenoh" / "router.json5", CLIENT_CONFIG),
+    "peer": (REPO / "deploy" / "zenoh" / "peer-router.json5", REPO / "deploy" / "zenoh" / "local-peer.json5"),
+}
 STOP_GRACE_S = 5.0
 PROGRESS_EVERY_S = 0.5
 
@@ -92,6 +98,11 @@ class RunOptions:
     wait_agents_s: float = 60.0
     progress: TextIO | None = sys.stderr
     record: bool | None = None  # None: when deploy.commands.record exists
+    topology: str = "star"  # one of TOPOLOGY_CONFIGS
+
+    def __post_init__(self) -> None:
+        if self.topology not in TOPOLOGY_CONFIGS:
+            raise ValueError(f"topology must be one of {', '.join(TOPOLOGY_CONFIGS)}, got {self.topology!r}")
 
 
 class Child:
@@ -174,20 +185,22 @@ class Launcher:
         logs.mkdir(parents=True, exist_ok=True)
         params = o.out / "controller.toml"
         params.write_text(toml_text(dict(o.scenario.controller)))
-        self.children["router"] = Child("router", self._cli("router", "--listen", endpoint), logs)
-        world = ["world", "--scenario", str(o.scenario_path), "--session", self.session_name, "--connect", endpoint,
+        router_config, process_config = TOPOLOGY_CONFIGS[o.topology]
+        self.children["router"] = Child("router", self._cli("router", "--config", str(router_config), "--listen", endpoint), logs)
+        zenoh_config = ["--config", str(process_config)]
+        world = ["world", *zenoh_config, "--scenario", str(o.scenario_path), "--session", self.session_name, "--connect", endpoint,
                  "--fidelity", o.fidelity, f"--{o.clock}", "--seed", str(o.scenario.seed),
                  "--duration", repr(o.scenario.duration_s), "--deadline-ms", repr(o.deadline_ms),
                  "--wait-agents", repr(o.wait_agents_s)]
         record = o.record if o.record is not None else importlib.util.find_spec("deploy.commands.record") is not None
         if record:
             world.append("--wait-recorder")  # lossless: the first tick waits for the recorder too
-            recorder = ["record", "--session", self.session_name, "--connect", endpoint,
+            recorder = ["record", *zenoh_config, "--session", self.session_name, "--connect", endpoint,
                         "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
             self.children["recorder"] = Child("recorder", self._cli(*recorder), logs)
         self.children["world"] = Child("world", self._cli(*world), logs)
         for robot in o.scenario.robots:
-            agent = ["agent", "--name", robot.name, "--role", robot.role, "--session", self.session_name,
+            agent = ["agent", *zenoh_config, "--name", robot.name, "--role", robot.role, "--session", self.session_name,
                      "--connect", endpoint, "--fidelity", o.fidelity, "--params", str(params),
                      "--sensor-rate", repr(o.sensor_rate_hz), "--control-period", repr(o.scenario.control_period_s)]
             self.children[f"agent-{robot.name}"] = Child(f"agent-{robot.name}", self._cli(*agent), logs)
@@ -358,7 +371,7 @@ class Launcher:
             }
         min_distance = self.metrics.min_distance()
         return {
-            "scenario": o.scenario.name, "fidelity": o.fidelity, "seed": o.scenario.seed, "clock": o.clock,
+            "scenario": o.scenario.name, "fidelity": o.fidelity, "seed": o.scenario.seed, "clock": o.clock, "topology": o.topology,
             "session": self.session_name, "end": world.get("end"),
             "sim_time_s": sim_time, "wall_time_s": None if wall is None else round(wall, 3),
             "real_time_factor": None if not wall else round(sim_time / wall, 3),

@@ -40,6 +40,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--session", default=None, metavar="NAME", help="default: a fresh name")
     parser.add_argument("--deadline-ms", type=float, default=100.0, metavar="N", help="lockstep deadline per tick")
     parser.add_argument("--sensor-rate", type=float, default=50.0, metavar="HZ", help="agents' exteroception rate")
+    parser.add_argument("--topology", choices=("star", "peer"), default="star",
+                        help="star (default): every process a client of the router, which can then enforce access "
+                             "control; peer: processes find each other through the router and talk directly "
+                             "(faster, for trusted machines)")
     parser.add_argument("--quiet", action="store_true", help="no progress line, no summary on stdout")
     parser.set_defaults(run=run)
 
@@ -53,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     scenario = with_overrides(resolve_scenario(str(path)), args.seed, args.duration)
     options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
                          clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
-                         sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr)
+                         sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr,
+                         topology=args.topology)
     summary = run_session(options)
     if not args.quiet:
         print(json.dumps(summary, indent=2))

@@ -154,3 +154,26 @@ def test_a_failing_agent_ends_the_run_at_once(tmp_path):
     for pid in summary["pids"].values():
         with pytest.raises(ProcessLookupError):
             os.killpg(pid, 0)
+
+
+def test_the_peer_topology_runs_the_same_session(tmp_path):
+    """`--topology peer`: the processes find each other through the router and then talk
+    directly. Same lockstep session, so the same trajectories as the star, tick for tick,
+    and still recorded without loss."""
+    import numpy as np
+
+    tracks = {}
+    for topology in ("star", "peer"):
+        out = tmp_path / topology
+        summary = pursuit_run(out, "--scenario", "open", "--fidelity", "unicycle", "--duration", "3",
+                              "--deadline-ms", "5000", "--topology", topology)
+        assert summary["topology"] == topology and summary["end"] == "duration" and summary["failure"] is None
+        assert summary["recording"]["lossless"], summary["recording"]
+        for name, robot in summary["robots"].items():
+            assert robot["late_commands"] == robot["missed_commands"] == 0, (topology, name)
+        with np.load(out / "tracks.npz") as data:
+            tracks[topology] = {key: data[key] for key in data.files if key.endswith(("/torso_xy", "/yaw"))}
+    star, peer = tracks["star"], tracks["peer"]
+    assert sorted(star) == sorted(peer) and len(star) == 4
+    for key in star:
+        assert len(star[key]) == 301 and np.array_equal(star[key], peer[key]), key
