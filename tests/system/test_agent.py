@@ -27,6 +27,7 @@ from messages.schema import (
 from messages.robot import N_JOINTS
 from robot_agent.process import Agent, AgentOptions
 from loopback import client, router  # noqa: F401 - router is a fixture
+from track_compare import assert_same_tracks, load_tracks
 
 REPO = Path(__file__).resolve().parents[2]
 MSGPACK = zenoh.Encoding("application/msgpack")
@@ -310,11 +311,8 @@ def test_two_identical_lockstep_runs_give_identical_trajectories(tmp_path):
             # Every command on time: the precondition of a repeatable lockstep run.
             assert robot["late_commands"] == robot["missed_commands"] == 0, (run, name)
             assert robot["agent"]["queries"]["failed"] == 0 and robot["agent"]["dropped"] == {}, (run, name)
-        with np.load(out / "tracks.npz") as data:
-            tracks.append({key: data[key] for key in data.files if key.endswith(("/torso_xy", "/yaw", "/com_xy"))})
+        tracks.append(load_tracks(out))
     a, b = tracks
-    assert sorted(a) == sorted(b) and len(a) == 6
-    for key in a:
-        assert len(a[key]) == 301 and np.array_equal(a[key], b[key]), key
+    assert_same_tracks(a, b, ("red", "blue"), 301)
     moved = max(np.abs(a[f"{robot}/torso_xy"][-1] - a[f"{robot}/torso_xy"][0]).sum() for robot in ("red", "blue"))
     assert moved > 0.05  # not two standing starts

@@ -15,6 +15,7 @@ import pytest
 import zenoh
 
 from messages.keys import Keys
+from track_compare import assert_same_tracks, load_tracks
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -160,8 +161,6 @@ def test_the_peer_topology_runs_the_same_session(tmp_path):
     """`--topology peer`: the processes find each other through the router and then talk
     directly. Same lockstep session, so the same trajectories as the star, tick for tick,
     and still recorded without loss."""
-    import numpy as np
-
     tracks = {}
     for topology in ("star", "peer"):
         out = tmp_path / topology
@@ -171,9 +170,5 @@ def test_the_peer_topology_runs_the_same_session(tmp_path):
         assert summary["recording"]["lossless"], summary["recording"]
         for name, robot in summary["robots"].items():
             assert robot["late_commands"] == robot["missed_commands"] == 0, (topology, name)
-        with np.load(out / "tracks.npz") as data:
-            tracks[topology] = {key: data[key] for key in data.files if key.endswith(("/torso_xy", "/yaw"))}
-    star, peer = tracks["star"], tracks["peer"]
-    assert sorted(star) == sorted(peer) and len(star) == 4
-    for key in star:
-        assert len(star[key]) == 301 and np.array_equal(star[key], peer[key]), key
+        tracks[topology] = load_tracks(out)
+    assert_same_tracks(tracks["star"], tracks["peer"], ("red", "blue"), 301)

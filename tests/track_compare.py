@@ -1,0 +1,27 @@
+"""Comparing two runs' `tracks.npz` tick for tick (lockstep determinism tests)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+FIELDS = ("torso_xy", "yaw", "com_xy")
+
+
+def load_tracks(out: Path) -> dict[str, np.ndarray]:
+    with np.load(out / "tracks.npz") as data:
+        return {key: data[key] for key in data.files if key.endswith(("/time",) + tuple(f"/{f}" for f in FIELDS))}
+
+
+def assert_same_tracks(a: dict[str, np.ndarray], b: dict[str, np.ndarray], robots: tuple[str, ...], ticks: int) -> None:
+    """Equal at every tick both runs recorded. The tracks are the launcher's view of the
+    world states, which is telemetry: under load its subscriber may miss a few, so at
+    least 95 % of the ticks must be there in both."""
+    assert sorted(a) == sorted(b) and len(a) == len(robots) * (1 + len(FIELDS))
+    for robot in robots:
+        common, in_a, in_b = np.intersect1d(a[f"{robot}/time"], b[f"{robot}/time"], return_indices=True)
+        assert len(common) >= 0.95 * ticks, (robot, len(a[f"{robot}/time"]), len(b[f"{robot}/time"]))
+        for field in FIELDS:
+            key = f"{robot}/{field}"
+            assert np.array_equal(a[key][in_a], b[key][in_b]), key
