@@ -63,6 +63,10 @@ class ZmpKnots:
     def phase_at(self, first: int) -> KnotPhase:
         return self._phases[first]
 
+    def phases(self) -> list[KnotPhase]:
+        """Every grid phase's knots, first = 1..b."""
+        return list(self._phases.values())
+
     def _grid(self, first: int) -> list[int]:
         return list(range(first, self.n, self.block))
 

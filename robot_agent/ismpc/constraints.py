@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robot_agent.ismpc.blocking import KnotPhase
+from robot_agent.ismpc.blocking import KnotPhase, ZmpKnots
 from robot_agent.ismpc.layout import AXES, VariableLayout
 from robot_agent.ismpc.support import Regions, SupportPlan
 from robot_agent.lip import LipState
@@ -91,7 +91,7 @@ class Stability:
     the centre of the footsteps previewed beyond it), `none` (the constraint removed: the
     CoM is then free to diverge)."""
 
-    def __init__(self, lay: VariableLayout, params: MpcParams) -> None:
+    def __init__(self, lay: VariableLayout, params: MpcParams, knots: ZmpKnots) -> None:
         self.lay, self.tail = lay, params.tail
         eta, delta, n = params.eta, params.delta, params.n_samples
         self.eta, self.horizon = eta, n * delta
@@ -99,8 +99,9 @@ class Stability:
         k = (np.exp(-eta * (i - 1) * delta) - np.exp(-eta * i * delta)) / eta
         if self.tail == "periodic":
             k = k / (1.0 - math.exp(-eta * n * delta))
-        self.weights = k  # of the sample ZMP velocities ż_1..ż_N
-        self._phases: dict[int, tuple[np.ndarray, float]] = {}  # per grid phase: k · diff, k · start
+        # ż = diff · z_knots − start · z_0, so Σ k_i ż_i = (k · diff) z_knots − (k · start) z_0:
+        # per grid phase, the knots' coefficients and the current ZMP's.
+        self._phases = {ph.first: (k @ ph.diff, float(k @ ph.start)) for ph in knots.phases()}
         self.discount = math.exp(-eta * self.horizon)
         self.n_rows = 2
         rows, cols = [], []
@@ -113,17 +114,10 @@ class Stability:
     def pattern(self) -> tuple[np.ndarray, np.ndarray]:
         return self._pattern
 
-    def _of_phase(self, knots: KnotPhase) -> tuple[np.ndarray, float]:
-        cached = self._phases.get(knots.first)
-        if cached is None:
-            cached = self._phases[knots.first] = (self.weights @ knots.diff, float(self.weights @ knots.start))
-        return cached
-
     def fill(self, tick: MpcTick) -> Filled:
         n, m = self.lay.n, self.lay.m
         values = np.zeros((2, n + m + 1))
-        # ż = diff · z_knots − start · z_0, so Σ k_i ż_i = (k · diff) z_knots − (k · start) z_0
-        on_knots, on_z0 = self._of_phase(tick.knots)
+        on_knots, on_z0 = self._phases[tick.knots.first]
         values[:, :n] = on_knots
         if self.tail == "anticipative":
             values[:, n - 1] -= self.discount  # the jump from z_N (the last knot) to the previewed centre

@@ -87,7 +87,7 @@ class IsMpc:
         self.stats = MpcStats()
         self._families = [
             ZmpBalance(self.lay, params),
-            Stability(self.lay, params),
+            Stability(self.lay, params, self.knots),
             KinematicFeasibility(self.lay, params),
             ObstacleAvoidance(self.lay),
             Pins(self.lay),
@@ -114,16 +114,9 @@ class IsMpc:
             cols.append(c)
             offset += fam.n_rows
             entries += len(r)
-        rows_all, cols_all = np.concatenate(rows), np.concatenate(cols)
-        nnz = len(rows_all)
-        # CSC order of the COO entries: build with values 1..nnz and read the permutation.
-        order = sp.coo_matrix((np.arange(1, nnz + 1, dtype=float), (rows_all, cols_all)), shape=(offset, self.lay.size)).tocsc()
-        if order.nnz != nnz:
-            raise AssertionError("duplicate entries in the IS-MPC sparsity pattern")
-        self._csc_perm = order.data.astype(np.int64) - 1
-        self._a_template = order
+        self._a_template, self._csc_perm = _csc_pattern(np.concatenate(rows), np.concatenate(cols), (offset, self.lay.size))
         self._n_rows = offset
-        self._values = np.zeros(nnz)
+        self._values = np.zeros(len(self._csc_perm))
         self._lower = np.zeros(offset)
         self._upper = np.zeros(offset)
 
@@ -132,7 +125,7 @@ class IsMpc:
         # current ZMP's share; ẋc = Γ ż + (terms of the state) = Gₖ z + (the rest), Gₖ = Γ Dₖ.
         # Dₖ depends on where the block grid sits, so the Hessian has one value per phase.
         gamma = self.pred.from_inputs[1]
-        phases = [self.knots.phase_at(first) for first in range(1, self.knots.block + 1)]
+        phases = self.knots.phases()
         self._gains = {ph.first: gamma @ ph.diff for ph in phases}
         # How the current ZMP enters the linear cost, per phase: Dₖᵀ·start and Γ·start.
         self._z0_terms = {ph.first: (ph.diff.T @ ph.start, gamma @ ph.start) for ph in phases}
@@ -145,21 +138,20 @@ class IsMpc:
         p_cols = np.concatenate([upper[1] + axis * lay.n for axis in AXES] + [np.arange(2 * lay.n, lay.size)])
         # One fixed pattern (the full upper triangle of each axis' block) for every phase,
         # as OSQP's update needs; the values come in that pattern's CSC order.
-        order = sp.coo_matrix((np.arange(1, len(p_rows) + 1, dtype=float), (p_rows, p_cols)),
-                              shape=(lay.size, lay.size)).tocsc()
-        p_perm = order.data.astype(np.int64) - 1
+        p_template, p_perm = _csc_pattern(p_rows, p_cols, (lay.size, lay.size))
         self._p_values = {}
-        for first, gain in self._gains.items():
-            diff = self.knots.phase_at(first).diff
+        for ph in phases:
+            diff, gain = ph.diff, self._gains[ph.first]
             blocks = [2.0 * (diff.T @ diff + (p.k_vel_x if axis == 0 else p.k_vel_y) * gain.T @ gain) for axis in AXES]
             values = np.concatenate([block[upper] for block in blocks] + [tail])
-            self._p_values[first] = values[p_perm]
+            self._p_values[ph.first] = values[p_perm]
         first = self.knots.block
-        self._p_matrix = sp.csc_matrix((self._p_values[first], order.indices, order.indptr), shape=order.shape)
+        self._p_matrix = sp.csc_matrix((self._p_values[first], p_template.indices, p_template.indptr),
+                                       shape=p_template.shape)
         self._p_phase = first
         self._solver = osqp.OSQP()
         self._solver.setup(
-            P=self._p_matrix, q=np.zeros(lay.size), A=self._with_values(np.ones(nnz)),
+            P=self._p_matrix, q=np.zeros(lay.size), A=self._with_values(np.ones(len(self._csc_perm))),
             l=-np.ones(offset), u=np.ones(offset),
             verbose=False, eps_abs=p.solver_eps, eps_rel=p.solver_eps, max_iter=p.solver_max_iter,
             # A fixed ρ: adaptive ρ refactorises the KKT matrix (about 0.5 ms here) every few
@@ -313,3 +305,13 @@ class IsMpc:
         u = shift(prev.zmp_velocity)
         u[-1] = 0.0
         return MpcSolution(u, shift(prev.com), shift(prev.com_velocity), shift(prev.zmp), prev.footsteps.copy(), 2, 0, ms)
+
+
+def _csc_pattern(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> tuple[sp.csc_matrix, np.ndarray]:
+    """The CSC matrix of a fixed pattern given as COO entries, and the permutation that puts
+    per-entry values (in COO order) into its CSC order: built with values 1..nnz."""
+    nnz = len(rows)
+    template = sp.coo_matrix((np.arange(1, nnz + 1, dtype=float), (rows, cols)), shape=shape).tocsc()
+    if template.nnz != nnz:
+        raise AssertionError("duplicate entries in the IS-MPC sparsity pattern")
+    return template, template.data.astype(np.int64) - 1

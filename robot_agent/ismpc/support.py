@@ -46,10 +46,10 @@ class SupportPlan:
     theta: np.ndarray  # (K + 2,)
     nominal: np.ndarray  # (M, 2): nominal positions of footsteps 1..M (regularisation target)
     # The timeline's segments as columns, built by `plan_support` in one pass: rows 0-5
-    # start, end, a, b (table rows), α0, α1; rows 6-9 what `regions` evaluates: start,
-    # 1/duration (0 for a segment that never ends: α holds), α at its start, α1 − α0 (0
-    # when α holds); row 10 whether α has not settled on the new foot (both feet loaded).
-    segments: np.ndarray  # (11, S)
+    # start, end, a, b (table rows), α0, α1; rows 6-8 what `regions` evaluates besides the
+    # start: 1/duration (0 for a segment that never ends: α holds), α at its start, α1 − α0
+    # (0 when α holds); row 9 whether α has not settled on the new foot (both feet loaded).
+    segments: np.ndarray  # (10, S)
 
     @property
     def seg_end(self) -> np.ndarray:
@@ -70,13 +70,13 @@ class SupportPlan:
         k = np.minimum(np.searchsorted(self.seg_end, lookup, side="left"), self.segments.shape[1] - 1)
         columns = self.segments[:, k]
         ra, rb = columns[2].astype(np.int64), columns[3].astype(np.int64)
-        start, ramp, a0, slope = columns[6:10]
+        start, (ramp, a0, slope) = columns[0], columns[6:9]
         alpha = a0 + slope * np.clip((times - start) * ramp, 0.0, 1.0)
         coef_a, const_a, theta_a = self.coef[ra], self.const[ra], self.theta[ra]
         coef = coef_a + alpha[:, None] * (self.coef[rb] - coef_a)
         const = const_a + alpha[:, None] * (self.const[rb] - const_a)
         theta = theta_a + alpha * (self.theta[rb] - theta_a)
-        both_down = (rb == 1) & (columns[10] > 0.0)
+        both_down = (rb == 1) & (columns[9] > 0.0)
         widen = np.zeros((len(times), 2))
         if np.any(both_down):
             prev, support = self.const[0], self.const[1]
@@ -145,7 +145,7 @@ def _segment_table(window: GaitWindow) -> np.ndarray:
         ramps = ends and seg.end > seg.start
         columns.append((
             seg.start, seg.end, seg.a + 1, seg.b + 1, seg.alpha0, seg.alpha1,
-            seg.start, 1.0 / (seg.end - seg.start) if ramps else 0.0, seg.alpha0 if ends else seg.alpha1,
+            1.0 / (seg.end - seg.start) if ramps else 0.0, seg.alpha0 if ends else seg.alpha1,
             seg.alpha1 - seg.alpha0 if ramps else 0.0, 0.0 if seg.alpha0 == 1.0 and seg.alpha1 == 1.0 else 1.0,
         ))
     return np.array(columns).T
