@@ -38,7 +38,6 @@ class Configuration:
         if self.q.shape != (model.nq,):
             raise ValueError(f"q must have shape ({model.nq},), got {self.q.shape}")
         self.has_jacobians = jacobians
-        self._frame_poses: dict[int, pin.SE3] = {}
         if jacobians:
             pin.computeJointJacobians(model, data, self.q)
             pin.updateFramePlacements(model, data)
@@ -62,12 +61,7 @@ class Configuration:
         return self._com_jacobian
 
     def frame_pose(self, frame: int) -> pin.SE3:
-        """A copy of the frame's placement, made once per update: tasks ask for the same
-        soles several times a tick, and callers may keep what they get."""
-        pose = self._frame_poses.get(frame)
-        if pose is None:
-            pose = self._frame_poses[frame] = pin.SE3(self.data.oMf[frame])
-        return pin.SE3(pose)
+        return pin.SE3(self.data.oMf[frame])
 
     def frame_jacobian(self, frame: int) -> np.ndarray:
         self._need_jacobians()
