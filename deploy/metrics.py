@@ -35,6 +35,11 @@ CYCLE_MAX_RESIDUAL = 0.15
 CYCLE_MAX_RADIUS_M = 20.0
 CYCLE_MIN_SWEEP_RAD = math.pi / 2
 MAX_SAMPLES = 2_000_000
+# The per-robot arrays of `tracks.npz` (written here, read by `deploy.report.run_data`):
+# name → columns per sample (None: one value), on the world states' clock and on the
+# statuses' clock.
+TRACK_WORLD_ARRAYS = {"time": None, "torso_xy": 2, "yaw": None, "com_xy": 2, "left_sole": 3, "right_sole": 3}
+TRACK_STATUS_ARRAYS = {"status_time": None, "speed": None, "turn_rate": None, "evading": None}
 
 
 def yaw_of_quaternion(q: np.ndarray) -> float:
@@ -184,16 +189,13 @@ class RunMetrics:
             for name, role in self.roles.items():
                 track, log = self._tracks[name], self._status[name]
                 arrays[f"{name}/role"] = np.array(role)
-                arrays[f"{name}/time"] = np.array(track.time, dtype=float)
-                arrays[f"{name}/torso_xy"] = np.array(track.xy, dtype=float).reshape(-1, 2)
-                arrays[f"{name}/yaw"] = np.array(track.yaw, dtype=float)
-                arrays[f"{name}/com_xy"] = np.array(track.com_xy, dtype=float).reshape(-1, 2)
-                arrays[f"{name}/left_sole"] = np.array(track.left_sole, dtype=float).reshape(-1, 3)
-                arrays[f"{name}/right_sole"] = np.array(track.right_sole, dtype=float).reshape(-1, 3)
-                arrays[f"{name}/status_time"] = np.array(log.time, dtype=float)
-                arrays[f"{name}/speed"] = np.array(log.speed, dtype=float)
-                arrays[f"{name}/turn_rate"] = np.array(log.turn_rate, dtype=float)
-                arrays[f"{name}/evading"] = np.array(log.evading, dtype=bool)
+                samples = {"time": track.time, "torso_xy": track.xy, "yaw": track.yaw, "com_xy": track.com_xy,
+                           "left_sole": track.left_sole, "right_sole": track.right_sole,
+                           "status_time": log.time, "speed": log.speed, "turn_rate": log.turn_rate,
+                           "evading": log.evading}
+                for key, columns in (TRACK_WORLD_ARRAYS | TRACK_STATUS_ARRAYS).items():
+                    array = np.array(samples[key], dtype=bool if key == "evading" else float)
+                    arrays[f"{name}/{key}"] = array if columns is None else array.reshape(-1, columns)
         return arrays
 
     def save_tracks(self, path: Path) -> None:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from deploy.metrics import TRACK_STATUS_ARRAYS, TRACK_WORLD_ARRAYS
 from world_sim.scenario import Scenario, ScenarioError, load_scenario
 
 SUMMARY_FILE = "summary.json"
@@ -60,9 +61,6 @@ class RunData:
                 if p.role == "pursuer" and e.role == "evader"]
 
 
-# (per-sample columns, or None for a 1-D array) of every per-robot array, and which clock it follows
-_WORLD_ARRAYS = {"time": None, "torso_xy": 2, "yaw": None, "com_xy": 2, "left_sole": 3, "right_sole": 3}
-_STATUS_ARRAYS = {"status_time": None, "speed": None, "turn_rate": None, "evading": None}
 
 
 def load_run(directory: str | Path) -> RunData:
@@ -139,7 +137,7 @@ def _robot_track(path: Path, name: str, arrays: dict[str, np.ndarray]) -> RobotT
     time = take("time", None, None)
     if len(time) > 1 and not np.all(np.diff(time) > 0):
         raise ReportError(f"{path}: '{name}/time' is not increasing")
-    world = {field: take(field, columns, len(time)) for field, columns in _WORLD_ARRAYS.items()}
+    world = {field: take(field, columns, len(time)) for field, columns in TRACK_WORLD_ARRAYS.items()}
     status_time = take("status_time", None, None)
-    status = {field: take(field, columns, len(status_time)) for field, columns in _STATUS_ARRAYS.items()}
+    status = {field: take(field, columns, len(status_time)) for field, columns in TRACK_STATUS_ARRAYS.items()}
     return RobotTrack(name=name, role=str(arrays[role_key]), **world, **status)
