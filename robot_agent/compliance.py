@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from messages import nao
 from messages.robot import FOOT_NAMES, JOINT_NAMES
+from robot_agent.kinematics.configuration import Configuration
 from robot_agent.robot_model import BASE_DOF, RobotModel
 
 _LOCAL = pin.ReferenceFrame.LOCAL
@@ -59,20 +60,25 @@ class ComplianceCompensation:
         self._lhyp = JOINT_NAMES.index("LHipYawPitch")
         self._sole_frames = tuple(robot.sole_frame(foot) for foot in FOOT_NAMES)
 
-    def torques(self, q: np.ndarray, zmp: np.ndarray, com_acceleration: np.ndarray, left_share: float) -> np.ndarray:
-        """Wire-order joint torques (N·m) holding configuration q (pinocchio's, odometry
-        frame, floor at z = 0) with the CoM accelerating horizontally at `com_acceleration`
-        (2,) and the ground reaction through `zmp` (2,), `left_share` of it on the left sole."""
+    def torques(self, configuration: Configuration, zmp: np.ndarray, com_acceleration: np.ndarray,
+                left_share: float) -> np.ndarray:
+        """Wire-order joint torques (N·m) holding `configuration` (pinocchio's q, odometry
+        frame, floor at z = 0, evaluated with Jacobians) with the CoM accelerating
+        horizontally at `com_acceleration` (2,) and the ground reaction through `zmp` (2,),
+        `left_share` of it on the left sole."""
+        if not configuration.has_jacobians:
+            raise ValueError("ComplianceCompensation needs a Configuration evaluated with Jacobians")
         model, data = self._model, self._data
         ax, ay = float(com_acceleration[0]), float(com_acceleration[1])
         model.gravity.linear = np.array([-ax, -ay, -GRAVITY])
-        gravity = pin.computeGeneralizedGravity(model, data, q)
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
+        gravity = pin.computeGeneralizedGravity(model, data, configuration.q)
+        # The kinematics are the configuration's own (same joints and frames; only this
+        # model's gravity differs), already evaluated.
+        evaluated = configuration.data
         force = self.mass * np.array([ax, ay, GRAVITY])
         left = min(max(float(left_share), 0.0), 1.0)
         shares = (left, 1.0 - left)
-        soles = [data.oMf[frame] for frame in self._sole_frames]
+        soles = [evaluated.oMf[frame] for frame in self._sole_frames]
         p_left, p_right = soles[0].translation, soles[1].translation
         offset_x = float(zmp[0]) - (left * p_left[0] + shares[1] * p_right[0])
         offset_y = float(zmp[1]) - (left * p_left[1] + shares[1] * p_right[1])
@@ -88,12 +94,14 @@ class ComplianceCompensation:
             wrench = np.empty(6)
             wrench[:3] = rotation_t @ f
             wrench[3:] = rotation_t @ moment
-            jacobian = pin.getFrameJacobian(model, data, frame, _LOCAL)
+            jacobian = pin.getFrameJacobian(configuration.robot.model, evaluated, frame, _LOCAL)
             total -= wrench @ jacobian[:, BASE_DOF:]
         wire = total[self._joint_v]
         wire[self._lhyp] += total[self._coupled_v]  # one motor drives both hip yaw-pitch joints
         return wire
 
-    def offsets(self, q: np.ndarray, zmp: np.ndarray, com_acceleration: np.ndarray, left_share: float) -> np.ndarray:
-        """What to add to the joint targets so that the servos settle at q under that load."""
-        return self.torques(q, zmp, com_acceleration, left_share) / self.stiffness
+    def offsets(self, configuration: Configuration, zmp: np.ndarray, com_acceleration: np.ndarray,
+                left_share: float) -> np.ndarray:
+        """What to add to the joint targets so that the servos settle at `configuration`
+        under that load."""
+        return self.torques(configuration, zmp, com_acceleration, left_share) / self.stiffness

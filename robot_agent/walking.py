@@ -309,7 +309,7 @@ class WalkingController:
         share = left / total if total > 1e-6 else 0.5
         eta2 = self.params.mpc.eta ** 2
         acceleration = eta2 * (solution.com[0] - solution.zmp[0])
-        offsets = scale * self.compliance.offsets(self.kinematics.q, solution.zmp[0], acceleration, share)
+        offsets = scale * self.compliance.offsets(self.kinematics.configuration, solution.zmp[0], acceleration, share)
         low, high = self.settings.kinematics.limits.position_range(self.robot)
         return JointTargets(np.clip(joints.position + offsets, low, high), joints.velocity)
 

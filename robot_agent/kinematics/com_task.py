@@ -32,5 +32,8 @@ class ComTask:
     def feedforward(self, configuration: Configuration) -> np.ndarray:
         return self.velocity
 
+    def terms(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return configuration.com() - self.position, configuration.com_jacobian(), self.velocity
+
     def row_weights(self) -> np.ndarray:
         return self.weight

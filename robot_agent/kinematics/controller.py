@@ -108,12 +108,15 @@ class KinematicController:
         start = configuration.joints
         q = configuration.q
         for i in range(settings.substeps):
-            configuration.update(q, jacobians=True)
+            # The last tick left its command evaluated with Jacobians; a re-anchoring did not.
+            if i > 0 or not configuration.has_jacobians:
+                configuration.update(q, jacobians=True)
             jacobian, rate, weights = stack(self.tasks(targets, i * dt), configuration, settings.gain)
             lower, upper = settings.limits.velocity_bounds(self.robot, configuration.joints, dt)
             u = solve_box_least_squares(jacobian, rate, weights, settings.damping, lower, upper)
             q = configuration.integrate(u, dt)
-        configuration.update(q, jacobians=False)
+        # With Jacobians: the next tick starts here, and the servo compensation reads them.
+        configuration.update(q, jacobians=True)
         position, velocity = settings.limits.clamp(self.robot, configuration.joints, (configuration.joints - start) / settings.dt)
         return JointTargets(position, velocity)
 
@@ -146,6 +149,12 @@ class KinematicController:
     @property
     def joints(self) -> np.ndarray:
         return self._require_reset().joints
+
+    @property
+    def configuration(self) -> Configuration:
+        """The last command, evaluated with Jacobians after each `step`. Read it, do not
+        update it: the controller integrates from it."""
+        return self._require_reset()
 
     def com(self) -> np.ndarray:
         return self._require_reset().com()

@@ -3,12 +3,13 @@ trajectory. Rows are position (world axes) then orientation (world-axes rotation
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from robot_agent.kinematics.configuration import Configuration
-from robot_agent.kinematics.frames import rotation_error, rotation_error_jacobian, rotation_error_rate, yaw_rotation
+from robot_agent.kinematics.frames import rotation_error, rotation_error_terms, yaw_rotation
 from robot_agent.kinematics.task import finite, vector, weight
 
 _ZERO3 = np.zeros(3)
@@ -33,11 +34,7 @@ class FootTask:
         object.__setattr__(self, "rotation", rotation)
         object.__setattr__(self, "linear_velocity", vector(self.linear_velocity, 3, "FootTask.linear_velocity"))
         object.__setattr__(self, "angular_velocity", vector(self.angular_velocity, 3, "FootTask.angular_velocity"))
-        object.__setattr__(
-            self, "_weights",
-            np.concatenate([weight(self.position_weight, 3, "FootTask.position_weight"),
-                            weight(self.orientation_weight, 3, "FootTask.orientation_weight")]),
-        )
+        object.__setattr__(self, "_weights", _row_weights(self.position_weight, self.orientation_weight))
 
     @classmethod
     def flat(cls, frame: int, position, yaw: float, linear_velocity=_ZERO3, yaw_rate: float = 0.0,
@@ -51,14 +48,39 @@ class FootTask:
         return np.concatenate([pose.translation - self.position, rotation_error(pose.rotation, self.rotation)])
 
     def jacobian(self, configuration: Configuration) -> np.ndarray:
-        jacobian = configuration.frame_jacobian(self.frame)
-        rotation = configuration.frame_pose(self.frame).rotation
-        jacobian[3:] = rotation_error_jacobian(rotation, self.rotation) @ jacobian[3:]
-        return jacobian
+        return self.terms(configuration)[1]
 
     def feedforward(self, configuration: Configuration) -> np.ndarray:
-        rotation = configuration.frame_pose(self.frame).rotation
-        return np.concatenate([self.linear_velocity, rotation_error_rate(rotation, self.rotation, self.angular_velocity)])
+        return self.terms(configuration)[2]
+
+    def terms(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        pose = configuration.frame_pose(self.frame)
+        rotation_error, rotation_jacobian, rotation_rate = rotation_error_terms(
+            pose.rotation, self.rotation, self.angular_velocity)
+        jacobian = configuration.frame_jacobian(self.frame)
+        jacobian[3:] = rotation_jacobian @ jacobian[3:]
+        error = np.concatenate([pose.translation - self.position, rotation_error])
+        return error, jacobian, np.concatenate([self.linear_velocity, rotation_rate])
 
     def row_weights(self) -> np.ndarray:
         return self._weights  # type: ignore[attr-defined]
+
+
+def _row_weights(position_weight: object, orientation_weight: object) -> np.ndarray:
+    """Position rows then orientation rows; for plain numbers shared, since tasks are rebuilt
+    every tick with the same few weights."""
+    if all(isinstance(w, (int, float)) and not isinstance(w, bool) for w in (position_weight, orientation_weight)):
+        return _shared_row_weights(position_weight, orientation_weight)
+    return _new_row_weights(position_weight, orientation_weight)
+
+
+@functools.lru_cache(maxsize=16)
+def _shared_row_weights(position_weight: float, orientation_weight: float) -> np.ndarray:
+    return _new_row_weights(position_weight, orientation_weight)
+
+
+def _new_row_weights(position_weight: object, orientation_weight: object) -> np.ndarray:
+    array = np.concatenate([weight(position_weight, 3, "FootTask.position_weight"),
+                            weight(orientation_weight, 3, "FootTask.orientation_weight")])
+    array.flags.writeable = False
+    return array

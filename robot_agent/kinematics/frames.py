@@ -68,19 +68,20 @@ def rotation_error(rotation: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return pin.log3(rotation @ reference.T)
 
 
-def rotation_error_jacobian(rotation: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """d error / d omega for a world-axes angular velocity omega of the frame: the frame
-    turning by exp(omega dt) from the left is M exp(M^T omega dt) from the right, M = R R_ref^T,
-    and pinocchio's Jlog3 is the derivative under a right perturbation."""
+def rotation_error_terms(rotation: np.ndarray, reference: np.ndarray,
+                         reference_omega: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The error, its Jacobian d error / d omega and its feed-forward, from one M = R R_ref^T.
+
+    Jacobian, for a world-axes angular velocity omega of the frame: the frame turning by
+    exp(omega dt) from the left is M exp(M^T omega dt) from the right, and pinocchio's Jlog3
+    is the derivative under a right perturbation, so d error / d omega = Jlog3(M) M^T.
+
+    Feed-forward, -d error / dt when the reference turns at reference_omega (world axes) and
+    the frame stands still: R_ref^T gains exp(-omega dt) on the right, so the error moves by
+    -Jlog3(M) omega dt; returned with the sign the controller adds, Jlog3(M) omega."""
     m = rotation @ reference.T
-    return pin.Jlog3(m) @ m.T
-
-
-def rotation_error_rate(rotation: np.ndarray, reference: np.ndarray, reference_omega: np.ndarray) -> np.ndarray:
-    """-d error / dt when the reference turns at reference_omega (world axes) and the frame
-    stands still: R_ref^T gains exp(-omega dt) on the right, so the error moves by
-    -Jlog3(M) omega dt. Returned with the sign the controller adds (the feed-forward)."""
-    return pin.Jlog3(rotation @ reference.T) @ reference_omega
+    jlog = pin.Jlog3(m)
+    return pin.log3(m), jlog @ m.T, jlog @ reference_omega
 
 
 def rebase(base: pin.SE3, frame: pin.SE3, frame_target: pin.SE3) -> pin.SE3:

@@ -37,6 +37,9 @@ class PostureTask:
         jacobian.flags.writeable = False
         object.__setattr__(self, "_index", index)
         object.__setattr__(self, "_jacobian", jacobian)
+        zeros = np.zeros(n)
+        zeros.flags.writeable = False
+        object.__setattr__(self, "_zeros", zeros)
 
     @classmethod
     def from_pose(cls, joints: tuple[str, ...], pose: np.ndarray, weight: float = 1.0) -> PostureTask:
@@ -51,7 +54,10 @@ class PostureTask:
         return self._jacobian  # type: ignore[attr-defined]
 
     def feedforward(self, configuration: Configuration) -> np.ndarray:
-        return np.zeros(len(self.joints))
+        return self._zeros  # type: ignore[attr-defined]
+
+    def terms(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.error(configuration), self._jacobian, self._zeros  # type: ignore[attr-defined]
 
     def row_weights(self) -> np.ndarray:
         return self.weight

@@ -23,8 +23,9 @@ def stack(tasks: Sequence[Task], configuration: Configuration, gain: float) -> t
     """(J, target rate, row weights) of all tasks, one row per task row."""
     jacobians, rates, weights = [], [], []
     for task in tasks:
-        jacobians.append(task.jacobian(configuration))
-        rates.append(task.feedforward(configuration) - gain * task.error(configuration))
+        error, jacobian, feedforward = task.terms(configuration)
+        jacobians.append(jacobian)
+        rates.append(feedforward - gain * error)
         weights.append(task.row_weights())
     return np.vstack(jacobians), np.concatenate(rates), np.concatenate(weights)
 

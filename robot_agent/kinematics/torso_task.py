@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robot_agent.kinematics.configuration import Configuration
-from robot_agent.kinematics.frames import rotation_error, rotation_error_jacobian, rotation_error_rate, yaw_rotation
+from robot_agent.kinematics.frames import rotation_error, rotation_error_terms, yaw_rotation
 from robot_agent.kinematics.task import finite, weight
 
 
@@ -26,17 +26,19 @@ class TorsoTask:
         object.__setattr__(self, "yaw_rate", finite(self.yaw_rate, "TorsoTask.yaw_rate"))
         object.__setattr__(self, "weight", weight(self.weight, 3, "TorsoTask.weight"))
 
-    def _rotations(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
-        return configuration.torso_pose().rotation, yaw_rotation(self.yaw)
-
     def error(self, configuration: Configuration) -> np.ndarray:
-        return rotation_error(*self._rotations(configuration))
+        return rotation_error(configuration.torso_pose().rotation, yaw_rotation(self.yaw))
 
     def jacobian(self, configuration: Configuration) -> np.ndarray:
-        return rotation_error_jacobian(*self._rotations(configuration)) @ configuration.torso_angular_jacobian()
+        return self.terms(configuration)[1]
 
     def feedforward(self, configuration: Configuration) -> np.ndarray:
-        return rotation_error_rate(*self._rotations(configuration), np.array([0.0, 0.0, self.yaw_rate]))
+        return self.terms(configuration)[2]
+
+    def terms(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        error, rotation_jacobian, rate = rotation_error_terms(
+            configuration.torso_pose().rotation, yaw_rotation(self.yaw), np.array([0.0, 0.0, self.yaw_rate]))
+        return error, rotation_jacobian @ configuration.torso_angular_jacobian(), rate
 
     def row_weights(self) -> np.ndarray:
         return self.weight

@@ -102,6 +102,19 @@ def test_task_jacobians_match_finite_differences(robot):
             np.testing.assert_allclose(jacobian, numeric, atol=1e-6, err_msg=type(task).__name__)
 
 
+def test_terms_are_error_jacobian_and_feedforward_at_once(robot):
+    """The solver reads `terms`; the finite-difference tests above check each on its own."""
+    rng = np.random.default_rng(13)
+    configuration = Configuration(robot, random_configuration(robot, rng))
+    for task in tasks_at(robot, configuration, rng):
+        error, jacobian, feedforward = task.terms(configuration)
+        name = type(task).__name__
+        np.testing.assert_allclose(error, task.error(configuration), atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(jacobian, task.jacobian(configuration), atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(feedforward, task.feedforward(configuration), atol=1e-12, err_msg=name)
+        assert error.shape == feedforward.shape == task.row_weights().shape == (jacobian.shape[0],), name
+
+
 def advanced(task, dt):
     """The same task with its reference moved on by dt at its own rates."""
     if isinstance(task, ComTask):

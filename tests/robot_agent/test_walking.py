@@ -117,10 +117,11 @@ def test_static_loads_hold_the_robot_against_gravity(robot):
     torques of the chain from that sole, which do no work for any motion keeping the sole
     still (checked by a finite difference of potential energy along the stance knee)."""
     compliance = ComplianceCompensation(robot)
-    configuration = Configuration.standing(robot, robot.stand, "left", FlatPose(0.0, 0.0, 0.0))
-    q = configuration.q
+    configuration = Configuration.standing(robot, robot.stand, "left", FlatPose(0.0, 0.0, 0.0), jacobians=True)
     com = configuration.com()
-    torques = compliance.torques(q, com[:2], np.zeros(2), left_share=1.0)
+    with pytest.raises(ValueError, match="Jacobians"):
+        compliance.torques(Configuration(robot, configuration.q, jacobians=False), com[:2], np.zeros(2), 1.0)
+    torques = compliance.torques(configuration, com[:2], np.zeros(2), left_share=1.0)
     knee = JOINT_NAMES.index("LKneePitch")
     # Rotate the stance knee by ε with the sole held: the CoM rises by dh; τ·ε = m g dh.
     eps = 1e-5
@@ -131,6 +132,6 @@ def test_static_loads_hold_the_robot_against_gravity(robot):
     assert torques[knee] * eps == pytest.approx(work, rel=1e-3)
     assert abs(torques[knee]) > 1.0  # the stance knee carries the robot
     assert abs(torques[JOINT_NAMES.index("RKneePitch")]) < 0.2  # the other leg hangs
-    offsets = compliance.offsets(q, com[:2], np.zeros(2), 1.0)
+    offsets = compliance.offsets(configuration, com[:2], np.zeros(2), 1.0)
     assert offsets[knee] == pytest.approx(torques[knee] / 150.0)
     assert math.isfinite(float(np.sum(offsets)))
