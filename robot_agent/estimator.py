@@ -28,7 +28,6 @@ poses, when the feet carry any load.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -43,6 +42,8 @@ from robot_agent.robot_model import Foot, RobotModel, check_foot, load_robot_mod
 
 GRAVITY = 9.81
 _FSR_PER_FOOT = len(FSR_NAMES) // len(FOOT_NAMES)
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 _LIP_HEIGHT_RANGE = (0.1, 0.5)  # m, keeps eta sane when a bad reading puts the ZMP anywhere
 
 
@@ -107,48 +108,68 @@ class EstimatedState:
 class ComFilter:
     """Kalman filter of (position, velocity) per axis. Horizontal axes follow the LIP driven
     by the measured ZMP (or coast at constant velocity without one); the vertical axis
-    coasts. Covariances are shared by axes with the same model."""
+    coasts. Covariances are shared by axes with the same model.
+
+    The 2x2 algebra is written out on floats: with numpy it was a dozen array calls a tick
+    for a few dozen multiplications. Matrices are (a00, a01, a10, a11); covariances, which
+    stay symmetric, (p00, p01, p11)."""
 
     def __init__(self, dt: float, position_noise: float, acceleration_noise: float):
         self.dt = dt
         self._r = position_noise**2
-        g = np.array([0.5 * dt * dt, dt])
-        self._q = np.outer(g, g) * acceleration_noise**2
-        self._coast = np.array([[1.0, dt], [0.0, 1.0]])
+        g0, g1 = 0.5 * dt * dt, dt
+        w = acceleration_noise**2
+        self._q = (g0 * g0 * w, g0 * g1 * w, g1 * g1 * w)  # g g^T times the noise
+        self._coast = (1.0, dt, 0.0, 1.0)
         self.state = np.zeros((2, 3))  # rows: position, velocity; columns: x, y, z
-        self._p_horizontal = np.eye(2)
-        self._p_vertical = np.eye(2)
+        self._p_horizontal = (1.0, 0.0, 1.0)
+        self._p_vertical = (1.0, 0.0, 1.0)
 
     def reset(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
         self.state[0] = position
         self.state[1] = 0.0 if velocity is None else velocity
-        initial = np.diag([self._r, 0.05**2])  # at rest give or take 5 cm/s
-        self._p_horizontal, self._p_vertical = initial.copy(), initial.copy()
+        initial = (self._r, 0.0, 0.05**2)  # at rest give or take 5 cm/s
+        self._p_horizontal, self._p_vertical = initial, initial
 
     def shift(self, offset: np.ndarray) -> None:
         """The odometry frame moved under the CoM (a re-anchoring): move the state with it."""
         self.state[0] += offset
 
     def update(self, measured: np.ndarray, zmp: np.ndarray | None) -> None:
+        (x, y, z), (vx, vy, vz) = self.state.tolist()
         if zmp is None:
-            a_horizontal, drive = self._coast, np.zeros(2)
+            a, zx, zy, d0, d1 = self._coast, 0.0, 0.0, 0.0, 0.0
         else:
-            height = float(np.clip(self.state[0, 2] - zmp[2], *_LIP_HEIGHT_RANGE))
+            zx, zy, zz = float(zmp[0]), float(zmp[1]), float(zmp[2])
+            height = min(max(z - zz, _LIP_HEIGHT_RANGE[0]), _LIP_HEIGHT_RANGE[1])
             eta = math.sqrt(GRAVITY / height)
             ch, sh = math.cosh(eta * self.dt), math.sinh(eta * self.dt)
-            a_horizontal = np.array([[ch, sh / eta], [eta * sh, ch]])
-            drive = np.outer(np.array([1.0 - ch, -eta * sh]), zmp[:2])
-        self.state[:, :2] = a_horizontal @ self.state[:, :2] + drive
-        self.state[:, 2] = self._coast @ self.state[:, 2]
-        self._p_horizontal = self._correct(a_horizontal, self._p_horizontal, measured[:2], slice(0, 2))
-        self._p_vertical = self._correct(self._coast, self._p_vertical, measured[2:], slice(2, 3))
+            a, d0, d1 = (ch, sh / eta, eta * sh, ch), 1.0 - ch, -eta * sh
+        a00, a01, a10, a11 = a
+        x, vx = a00 * x + a01 * vx + d0 * zx, a10 * x + a11 * vx + d1 * zx
+        y, vy = a00 * y + a01 * vy + d0 * zy, a10 * y + a11 * vy + d1 * zy
+        z = z + self.dt * vz
+        self._p_horizontal, (g0, g1) = self._predicted_gain(a, self._p_horizontal)
+        mx, my, mz = float(measured[0]), float(measured[1]), float(measured[2])
+        x, vx = x + g0 * (mx - x), vx + g1 * (mx - x)
+        y, vy = y + g0 * (my - y), vy + g1 * (my - y)
+        self._p_vertical, (g0, g1) = self._predicted_gain(self._coast, self._p_vertical)
+        z, vz = z + g0 * (mz - z), vz + g1 * (mz - z)
+        self.state[:] = ((x, y, z), (vx, vy, vz))
 
-    def _correct(self, a: np.ndarray, p: np.ndarray, measured: np.ndarray, axes: slice) -> np.ndarray:
-        p = a @ p @ a.T + self._q
-        gain = p[:, 0] / (p[0, 0] + self._r)
-        innovation = measured - self.state[0, axes]
-        self.state[:, axes] += np.outer(gain, innovation)
-        return p - np.outer(gain, p[0])
+    def _predicted_gain(self, a: tuple, p: tuple) -> tuple[tuple, tuple[float, float]]:
+        """The covariance after predicting with a and correcting with a position
+        measurement, and the Kalman gain of that correction (position, velocity)."""
+        a00, a01, a10, a11 = a
+        p00, p01, p11 = p
+        q00, q01, q11 = self._q
+        m00, m01 = a00 * p00 + a01 * p01, a00 * p01 + a01 * p11  # a p
+        m10, m11 = a10 * p00 + a11 * p01, a10 * p01 + a11 * p11
+        n00 = m00 * a00 + m01 * a01 + q00  # a p a^T + q
+        n01 = m00 * a10 + m01 * a11 + q01
+        n11 = m10 * a10 + m11 * a11 + q11
+        g0, g1 = n00 / (n00 + self._r), n01 / (n00 + self._r)
+        return (n00 - g0 * n00, n01 - g0 * n01, n11 - g1 * n01), (g0, g1)
 
 
 def _fsr_points() -> dict[str, np.ndarray]:
@@ -160,6 +181,7 @@ class ProprioceptiveEstimator:
         self.robot = robot if robot is not None else load_robot_model()
         self.settings = settings if settings is not None else EstimatorSettings()
         self._kinematics = Configuration(self.robot, self.robot.configuration(self.robot.stand), jacobians=False)
+        self._soles_in_torso: dict[str, pin.SE3] = {}  # this tick's sole poses in the torso frame
         self._com_filter = ComFilter(self.settings.dt, self.settings.com_noise, self.settings.com_acceleration_noise)
         self._fsr_points = _fsr_points()
         self._support: Foot | None = None
@@ -200,12 +222,13 @@ class ProprioceptiveEstimator:
 
     def _evaluate_joints(self, reading: ProprioceptiveReading) -> None:
         self._kinematics.update(self.robot.configuration(reading.joint_position), jacobians=False)
+        self._soles_in_torso = {foot: self._kinematics.sole_pose(foot) for foot in FOOT_NAMES}
 
     def _measured_sole_tilt(self, reading: ProprioceptiveReading, support: Foot) -> np.ndarray:
         """The support sole's roll and pitch that the IMU angles imply: gravity's direction
         in the torso, carried into the sole frame by the joint chain."""
         gravity_in_torso = rotation_from_euler(reading.torso_angles[0], reading.torso_angles[1], 0.0)[2]
-        g = self._kinematics.sole_pose(support).rotation.T @ gravity_in_torso
+        g = self._soles_in_torso[support].rotation.T @ gravity_in_torso
         return np.array([math.atan2(g[1], g[2]), math.asin(max(-1.0, min(1.0, -g[0])))])
 
     def _filter_tilt(self, reading: ProprioceptiveReading) -> None:
@@ -214,30 +237,31 @@ class ProprioceptiveEstimator:
 
     def _estimate(self, reading: ProprioceptiveReading, support: Foot, anchor: FlatPose) -> EstimatedState:
         sole = rotation_from_euler(self._sole_tilt[0], self._sole_tilt[1], anchor.yaw)
-        sole_in_torso = self._kinematics.sole_pose(support)
+        sole_in_torso = self._soles_in_torso[support]
         rotation = sole @ sole_in_torso.rotation.T
         # The support sole's origin stays on the anchor whatever tilt the IMU adds.
-        torso = pin.SE3(rotation, anchor.se3().translation - rotation @ sole_in_torso.translation)
-        soles = {foot: torso * self._kinematics.sole_pose(foot) for foot in FOOT_NAMES}
+        torso = pin.SE3(rotation, np.array([anchor.x, anchor.y, 0.0]) - rotation @ sole_in_torso.translation)
+        soles = {foot: torso * pose for foot, pose in self._soles_in_torso.items()}
         forces = np.maximum(reading.foot_force, 0.0)
-        load = {foot: float(forces[i * _FSR_PER_FOOT:(i + 1) * _FSR_PER_FOOT].sum()) for i, foot in enumerate(FOOT_NAMES)}
+        per_foot = forces.reshape(len(FOOT_NAMES), _FSR_PER_FOOT)
+        load = dict(zip(FOOT_NAMES, per_foot.sum(axis=1).tolist()))
         contact = {foot: load[foot] >= self.settings.contact_force for foot in FOOT_NAMES}
         com = torso.act(self._kinematics.com())
         return EstimatedState(
             support=support, support_pose=anchor, torso=torso,
-            com=com, com_velocity=np.zeros(3), kinematic_com=com,
-            soles=soles, zmp=self._zmp(forces, soles), foot_load=load, contact=contact,
+            com=com, com_velocity=_ZERO3, kinematic_com=com,
+            soles=soles, zmp=self._zmp(per_foot, load, soles), foot_load=load, contact=contact,
         )
 
-    def _zmp(self, forces: np.ndarray, soles: dict[str, pin.SE3]) -> np.ndarray | None:
-        total = forces.sum()
+    def _zmp(self, per_foot: np.ndarray, load: dict[str, float], soles: dict[str, pin.SE3]) -> np.ndarray | None:
+        """Sum over FSR points of f (R p + t) = R (sum f p) + (sum f) t, per foot."""
+        total = sum(load.values())
         if total < self.settings.contact_force:
             return None
         moment = np.zeros(3)
-        for i, foot in enumerate(FOOT_NAMES):
-            f = forces[i * _FSR_PER_FOOT:(i + 1) * _FSR_PER_FOOT]
-            points = self._fsr_points[foot] @ soles[foot].rotation.T + soles[foot].translation
-            moment += f @ points
+        for foot, f in zip(FOOT_NAMES, per_foot):
+            sole = soles[foot]
+            moment += sole.rotation @ (f @ self._fsr_points[foot]) + load[foot] * sole.translation
         return moment / total
 
     def _next_support(self, state: EstimatedState, announced: Foot | None) -> Foot:
@@ -253,4 +277,8 @@ class ProprioceptiveEstimator:
 
     def _with_filtered_com(self, state: EstimatedState) -> EstimatedState:
         filtered = self._com_filter.state
-        return dataclasses.replace(state, com=filtered[0].copy(), com_velocity=filtered[1].copy())
+        return EstimatedState(
+            support=state.support, support_pose=state.support_pose, torso=state.torso,
+            com=filtered[0].copy(), com_velocity=filtered[1].copy(), kinematic_com=state.kinematic_com,
+            soles=state.soles, zmp=state.zmp, foot_load=state.foot_load, contact=state.contact,
+        )

@@ -11,7 +11,7 @@ import pytest
 
 from messages import nao
 from messages.robot import FOOT_NAMES, N_JOINTS
-from robot_agent.estimator import EstimatorSettings, ProprioceptiveEstimator, ProprioceptiveReading
+from robot_agent.estimator import GRAVITY, ComFilter, EstimatorSettings, ProprioceptiveEstimator, ProprioceptiveReading
 from robot_agent.kinematics import Configuration, FlatPose, KinematicController, KinematicTargets
 from robot_agent.kinematics.frames import rebase, roll_pitch_of, rotation_from_euler, yaw_of, yaw_rotation
 from robot_agent.robot_model import load_robot_model, other_foot
@@ -119,6 +119,45 @@ def test_support_is_detected_from_the_foot_forces(robot):
     quiet.reset(reading_of(truth, both), "right", FlatPose(0, 0, 0))
     assert quiet.update(reading_of(truth, mostly_left)).support == "right"
     assert quiet.update(reading_of(truth, both), support="left").support == "left"
+
+
+def test_com_filter_is_the_matrix_kalman_filter():
+    """The written-out 2x2 algebra against the textbook matrix form: x' = A x + B p,
+    P' = A P A^T + Q, K = P' H^T / (H P' H^T + R), x += K (z - H x'), P = (I - K H) P'."""
+    rng = np.random.default_rng(3)
+    dt, r, w = DT, 1e-3, 1.0
+    f = ComFilter(dt, r, w)
+    start = np.array([0.01, -0.02, 0.26])
+    f.reset(start)
+    x = np.array([start, np.zeros(3)])  # rows: position, velocity
+    g = np.array([0.5 * dt * dt, dt])
+    q = np.outer(g, g) * w**2
+    h = np.array([[1.0, 0.0]])
+    coast = np.array([[1.0, dt], [0.0, 1.0]])
+    p_h = p_v = np.diag([r**2, 0.05**2])
+    for k in range(400):
+        measured = start + rng.normal(scale=0.01, size=3)
+        zmp = None if k % 5 == 0 else np.array([*rng.normal(scale=0.03, size=2), 0.0])
+        f.update(measured, zmp)
+        if zmp is None:
+            a, b = coast, np.zeros((2, 1))
+        else:
+            eta = math.sqrt(GRAVITY / (x[0, 2] - zmp[2]))
+            ch, sh = math.cosh(eta * dt), math.sinh(eta * dt)
+            a, b = np.array([[ch, sh / eta], [eta * sh, ch]]), np.array([[1.0 - ch], [-eta * sh]])
+        for axes, model, drive, p in ((slice(0, 2), a, b, p_h), (slice(2, 3), coast, np.zeros((2, 1)), p_v)):
+            zmp_axes = np.zeros(x[:, axes].shape[1]) if zmp is None or axes.start == 2 else zmp[axes]
+            x[:, axes] = model @ x[:, axes] + drive @ zmp_axes[None, :]
+            p = model @ p @ model.T + q
+            gain = p @ h.T / (h @ p @ h.T + r**2)
+            x[:, axes] += gain @ (measured[axes] - x[0, axes])[None, :]
+            p = (np.eye(2) - gain @ h) @ p
+            if axes.start == 0:
+                p_h = p
+            else:
+                p_v = p
+        np.testing.assert_allclose(f.state, x, atol=1e-12, rtol=1e-9)
+    assert np.abs(f.state[1, :2]).max() > 1e-3  # the ZMP drove the velocities: not a trivial run
 
 
 def test_zmp_is_the_force_weighted_fsr_point(robot):
