@@ -41,6 +41,7 @@ from robot_agent.ismpc.constraints import (
     ZmpBalance,
 )
 from robot_agent.ismpc.layout import AXES, VariableLayout
+from robot_agent.ismpc.qp import Qp
 from robot_agent.ismpc.support import SupportPlan, plan_support
 from robot_agent.lip import LipState, Prediction, discrete_lip
 from robot_agent.params import MpcParams
@@ -149,8 +150,7 @@ class IsMpc:
         self._p_matrix = sp.csc_matrix((self._p_values[first], p_template.indices, p_template.indptr),
                                        shape=p_template.shape)
         self._p_phase = first
-        self._solver = osqp.OSQP()
-        self._solver.setup(
+        self._solver = Qp(
             P=self._p_matrix, q=np.zeros(lay.size), A=self._with_values(np.ones(len(self._csc_perm))),
             l=-np.ones(offset), u=np.ones(offset),
             verbose=False, eps_abs=p.solver_eps, eps_rel=p.solver_eps, max_iter=p.solver_max_iter,
@@ -233,31 +233,30 @@ class IsMpc:
             self._values[entries] = values
             self._lower[rows] = lower
             self._upper[rows] = upper
-        # One update call: OSQP refactorises once per call that changes a matrix.
-        matrices = {"Ax": self._values[self._csc_perm]}
+        p_values = None
         if tick.knots.first != self._p_phase:
-            matrices["Px"] = self._p_values[tick.knots.first]
+            p_values = self._p_values[tick.knots.first]
             self._p_phase = tick.knots.first
-        self._solver.update(q=q, l=self._lower, u=self._upper, **matrices)
+        self._solver.update(q, self._lower, self._upper, a_values=self._values[self._csc_perm], p_values=p_values)
         if self._last_x is not None:
             self._solver.warm_start(x=self._shifted_primal(tick), y=self._shifted_dual(tick.knots))
-        res = self._solver.solve(raise_error=False)
-        status = str(res.info.status)
+        res = self._solver.solve()
+        status = str(res.status)
         self.stats.statuses[status] = self.stats.statuses.get(status, 0) + 1
         if res.x is None or not np.all(np.isfinite(res.x)):
             return None
-        if res.info.status_val not in SOLVED:
+        if res.status_val not in SOLVED:
             # Out of iterations: the iterate is still usable if it nearly satisfies every
             # constraint (the ZMP box is ±10 mm; this admits a few mm).
-            if res.info.status_val != osqp.SolverStatus.OSQP_MAX_ITER_REACHED:
+            if res.status_val != osqp.SolverStatus.OSQP_MAX_ITER_REACHED:
                 return None
-            if not tick.relaxed and res.info.prim_res > self.p.solver_inexact_tolerance:
+            if not tick.relaxed and res.primal_residual > self.p.solver_inexact_tolerance:
                 return None
             self.stats.inexact += 1
         self._last_x, self._last_y = res.x.copy(), res.y.copy()
         self._last_support = tick.window.support
         self._last_phase, self._last_z0 = tick.knots, tick.state.zmp.copy()
-        return res.x, int(res.info.iter)
+        return res.x, int(res.iterations)
 
     def _shifted_primal(self, tick: MpcTick) -> np.ndarray:
         """Last solution moved one sample on: the best guess of this tick's (warm start).
