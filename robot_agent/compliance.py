@@ -34,7 +34,6 @@ from messages.robot import FOOT_NAMES, JOINT_NAMES
 from robot_agent.kinematics.configuration import Configuration
 from robot_agent.robot_model import BASE_DOF, RobotModel
 
-_LOCAL = pin.ReferenceFrame.LOCAL
 GRAVITY = 9.81
 
 
@@ -55,9 +54,6 @@ class ComplianceCompensation:
         self._model = pin.Model(robot.model)  # our own copy: its gravity changes per call
         self._data = self._model.createData()
         self.mass = float(sum(inertia.mass for inertia in robot.model.inertias))
-        self._joint_v = robot.v_index - BASE_DOF  # wire joint -> index among pinocchio's joint velocities
-        self._coupled_v = robot.coupled_v_index - BASE_DOF
-        self._lhyp = JOINT_NAMES.index("LHipYawPitch")
         self._sole_frames = tuple(robot.sole_frame(foot) for foot in FOOT_NAMES)
 
     def torques(self, configuration: Configuration, zmp: np.ndarray, com_acceleration: np.ndarray,
@@ -65,40 +61,33 @@ class ComplianceCompensation:
         """Wire-order joint torques (N·m) holding `configuration` (pinocchio's q, odometry
         frame, floor at z = 0, evaluated with Jacobians) with the CoM accelerating
         horizontally at `com_acceleration` (2,) and the ground reaction through `zmp` (2,),
-        `left_share` of it on the left sole."""
+        `left_share` of it on the left sole.
+
+        Generalised forces over the reduced velocity u (v = S u) are Sᵀ τ_v: the coupled
+        hip yaw-pitch's two torques add up on its one motor. Each sole's share of the ground
+        reaction is a wrench at the sole origin in world axes, which the world-aligned sole
+        Jacobian (the kinematic tasks' own) maps to joint torques."""
         if not configuration.has_jacobians:
             raise ValueError("ComplianceCompensation needs a Configuration evaluated with Jacobians")
-        model, data = self._model, self._data
+        model = self._model
         ax, ay = float(com_acceleration[0]), float(com_acceleration[1])
         model.gravity.linear = np.array([-ax, -ay, -GRAVITY])
-        gravity = pin.computeGeneralizedGravity(model, data, configuration.q)
-        # The kinematics are the configuration's own (same joints and frames; only this
-        # model's gravity differs), already evaluated.
-        evaluated = configuration.data
-        force = self.mass * np.array([ax, ay, GRAVITY])
+        total = self.robot.reduce(pin.computeGeneralizedGravity(model, self._data, configuration.q))
+        fx, fy, fz = self.mass * ax, self.mass * ay, self.mass * GRAVITY
         left = min(max(float(left_share), 0.0), 1.0)
         shares = (left, 1.0 - left)
-        soles = [evaluated.oMf[frame] for frame in self._sole_frames]
-        p_left, p_right = soles[0].translation, soles[1].translation
-        offset_x = float(zmp[0]) - (left * p_left[0] + shares[1] * p_right[0])
-        offset_y = float(zmp[1]) - (left * p_left[1] + shares[1] * p_right[1])
-        total = gravity[BASE_DOF:].copy()
+        soles = [configuration.data.oMf[frame].translation for frame in self._sole_frames]
+        # The offset from each sole origin that puts the combined centre of pressure at the ZMP.
+        offset_x = float(zmp[0]) - (shares[0] * soles[0][0] + shares[1] * soles[1][0])
+        offset_y = float(zmp[1]) - (shares[0] * soles[0][1] + shares[1] * soles[1][1])
         for frame, sole, share in zip(self._sole_frames, soles, shares):
             if share <= 0.0:
                 continue
-            f = share * force
-            # Moment about the sole origin of f applied at (origin + offset) on the floor.
-            r = np.array([offset_x, offset_y, -sole.translation[2]])
-            moment = np.array([r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]])
-            rotation_t = sole.rotation.T
-            wrench = np.empty(6)
-            wrench[:3] = rotation_t @ f
-            wrench[3:] = rotation_t @ moment
-            jacobian = pin.getFrameJacobian(configuration.robot.model, evaluated, frame, _LOCAL)
-            total -= wrench @ jacobian[:, BASE_DOF:]
-        wire = total[self._joint_v]
-        wire[self._lhyp] += total[self._coupled_v]  # one motor drives both hip yaw-pitch joints
-        return wire
+            f = (share * fx, share * fy, share * fz)
+            r = (offset_x, offset_y, -float(sole[2]))  # where f acts, from the sole origin
+            wrench = np.array([*f, r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]])
+            total -= wrench @ configuration.frame_jacobian(frame)
+        return total[BASE_DOF:]
 
     def offsets(self, configuration: Configuration, zmp: np.ndarray, com_acceleration: np.ndarray,
                 left_share: float) -> np.ndarray:

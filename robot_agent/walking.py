@@ -170,6 +170,8 @@ class WalkingController:
         self.estimator = ProprioceptiveEstimator(self.robot, self.settings.estimator)
         self.kinematics = KinematicController(self.robot, self.settings.kinematics)
         self.compliance = ComplianceCompensation(self.robot)
+        self._ankles = {foot: (JOINT_NAMES.index(prefix + "AnkleRoll"), JOINT_NAMES.index(prefix + "AnklePitch"))
+                        for foot, prefix in (("left", "L"), ("right", "R"))}
         self._foot_force: np.ndarray | None = None
         self.gait: GaitGenerator | None = None
         self._prediction: LipState | None = None
@@ -250,7 +252,7 @@ class WalkingController:
         )
         commanded = self.kinematics.step(targets)
         kinematic = time.perf_counter()
-        joints = self._damped(self._compensated(commanded, reading, solution), reading, window)
+        joints = self._joint_targets(commanded, reading, solution, window)
         done = time.perf_counter()
 
         # The MPC's prediction for the next tick: sample 1 of the plan it just made.
@@ -280,38 +282,42 @@ class WalkingController:
             return self._last_walk
         return command
 
-    def _damped(self, joints: JointTargets, reading: ProprioceptiveReading, window) -> JointTargets:
+    def _damping(self, reading: ProprioceptiveReading, window) -> np.ndarray | None:
         """Gyro damping at the ankles of the feet on the floor: the targets move with the
         torso's roll and pitch rates so that the servos resist the whole body rotating
-        about a sole edge."""
+        about a sole edge. None when off or without a gyroscope."""
         gains = self.settings.gyro_feedback
         if reading.gyroscope is None or not any(gains):
-            return joints
-        gyro = np.asarray(reading.gyroscope, dtype=float)
-        position = joints.position.copy()
-        feet = [window.support.side] if window.single_support else ["left", "right"]
-        for foot in feet:
-            prefix = "L" if foot == "left" else "R"
-            position[JOINT_NAMES.index(prefix + "AnkleRoll")] += gains[0] * gyro[0]
-            position[JOINT_NAMES.index(prefix + "AnklePitch")] += gains[1] * gyro[1]
-        low, high = self.settings.kinematics.limits.position_range(self.robot)
-        return JointTargets(np.clip(position, low, high), joints.velocity)
+            return None
+        roll_rate, pitch_rate = float(reading.gyroscope[0]), float(reading.gyroscope[1])
+        offsets = np.zeros(len(JOINT_NAMES))
+        for foot in ([window.support.side] if window.single_support else ["left", "right"]):
+            roll, pitch = self._ankles[foot]
+            offsets[roll] = gains[0] * roll_rate
+            offsets[pitch] = gains[1] * pitch_rate
+        return offsets
 
-    def _compensated(self, joints: JointTargets, reading: ProprioceptiveReading, solution) -> JointTargets:
-        """The kinematic controller's angles raised by the sag the planned load causes, the
-        load shared between the feet as the FSRs measure it."""
+    def _compensation(self, reading: ProprioceptiveReading, solution) -> np.ndarray | None:
+        """The sag the planned load causes (what to raise the kinematic controller's angles
+        by), the load shared between the feet as the FSRs measure it. None when off."""
         scale = self.settings.compliance
         if scale <= 0.0:
-            return joints
+            return None
         blend = self.params.mpc.delta / (self.settings.compliance_time_constant + self.params.mpc.delta)
         self._foot_force += blend * (reading.foot_force - self._foot_force)
         left, total = float(self._foot_force[:4].sum()), float(self._foot_force.sum())
         share = left / total if total > 1e-6 else 0.5
         eta2 = self.params.mpc.eta ** 2
         acceleration = eta2 * (solution.com[0] - solution.zmp[0])
-        offsets = scale * self.compliance.offsets(self.kinematics.configuration, solution.zmp[0], acceleration, share)
-        low, high = self.settings.kinematics.limits.position_range(self.robot)
-        return JointTargets(np.clip(joints.position + offsets, low, high), joints.velocity)
+        return scale * self.compliance.offsets(self.kinematics.configuration, solution.zmp[0], acceleration, share)
+
+    def _joint_targets(self, commanded: JointTargets, reading: ProprioceptiveReading, solution, window) -> JointTargets:
+        """The kinematic controller's angles, compensated and damped, within the joint ranges."""
+        position = commanded.position
+        for offsets in (self._compensation(reading, solution), self._damping(reading, window)):
+            if offsets is not None:
+                position = position + offsets
+        return JointTargets(self.kinematics.limits.clip(position), commanded.velocity)
 
     def _corrected_state(self, com: np.ndarray, com_velocity: np.ndarray) -> tuple[LipState, np.ndarray, np.ndarray]:
         """The MPC's prediction for now, its DCM moved a little towards the measured one."""

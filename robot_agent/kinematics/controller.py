@@ -86,6 +86,7 @@ class KinematicController:
         self._anchor: tuple[Foot, FlatPose] | None = None
         self._support_cache: tuple[tuple[Foot, FlatPose], FootTask] | None = None
         self._posture = PostureTask.from_pose(ARM_AND_HEAD_JOINTS, self.robot.stand, self.settings.weights.posture)
+        self.limits = self.settings.limits.of(self.robot)
 
     def reset(self, joints: np.ndarray, support: Foot, support_pose: FlatPose) -> JointTargets:
         """Start from measured joint angles (clipped into range), the support sole laid flat
@@ -93,8 +94,7 @@ class KinematicController:
         joints = np.array(joints, dtype=float)
         if joints.shape != (N_JOINTS,) or not np.all(np.isfinite(joints)):
             raise ValueError(f"joints must be {N_JOINTS} finite angles in wire order")
-        low, high = self.settings.limits.position_range(self.robot)
-        joints = np.clip(joints, low, high)
+        joints = self.limits.clip(joints)
         self._configuration = Configuration.standing(self.robot, joints, check_foot(support), support_pose)
         self._anchor = (support, support_pose)
         return JointTargets(joints, np.zeros(N_JOINTS))
@@ -112,12 +112,13 @@ class KinematicController:
             if i > 0 or not configuration.has_jacobians:
                 configuration.update(q, jacobians=True)
             jacobian, rate, weights = stack(self.tasks(targets, i * dt), configuration, settings.gain)
-            lower, upper = settings.limits.velocity_bounds(self.robot, configuration.joints, dt)
+            lower, upper = self.limits.velocity_bounds(configuration.joints, dt)
             u = solve_box_least_squares(jacobian, rate, weights, settings.damping, lower, upper)
             q = configuration.integrate(u, dt)
         # With Jacobians: the next tick starts here, and the servo compensation reads them.
         configuration.update(q, jacobians=True)
-        position, velocity = settings.limits.clamp(self.robot, configuration.joints, (configuration.joints - start) / settings.dt)
+        joints = configuration.joints
+        position, velocity = self.limits.clamp(joints, (joints - start) / settings.dt)
         return JointTargets(position, velocity)
 
     def tasks(self, targets: KinematicTargets, elapsed: float = 0.0) -> list[Task]:

@@ -32,18 +32,29 @@ class JointLimits:
     def speed(self, robot: RobotModel) -> np.ndarray:
         return self.speed_fraction * robot.speed
 
-    def velocity_bounds(self, robot: RobotModel, joints: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def of(self, robot: RobotModel) -> RobotLimits:
+        """These limits as arrays for one robot, computed once (the controller asks every tick)."""
+        low, high = self.position_range(robot)
+        return RobotLimits(low, high, self.speed(robot))
+
+
+class RobotLimits:
+    """`JointLimits` evaluated for one robot: wire-order ranges (margin included) and speeds."""
+
+    def __init__(self, low: np.ndarray, high: np.ndarray, speed: np.ndarray) -> None:
+        self.low, self.high, self.speed = low, high, speed
+        self._unbounded = (np.full(REDUCED_DOF, -np.inf), np.full(REDUCED_DOF, np.inf))
+
+    def velocity_bounds(self, joints: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) bounds on u for wire joint angles `joints` held over dt. A joint
         already outside its range may move back in but never further out."""
-        low, high = self.position_range(robot)
-        speed = self.speed(robot)
-        lower = np.full(REDUCED_DOF, -np.inf)
-        upper = np.full(REDUCED_DOF, np.inf)
-        lower[BASE_DOF:] = np.clip((low - joints) / dt, -speed, 0.0)
-        upper[BASE_DOF:] = np.clip((high - joints) / dt, 0.0, speed)
+        lower, upper = self._unbounded[0].copy(), self._unbounded[1].copy()
+        lower[BASE_DOF:] = np.minimum(np.maximum((self.low - joints) / dt, -self.speed), 0.0)
+        upper[BASE_DOF:] = np.maximum(np.minimum((self.high - joints) / dt, self.speed), 0.0)
         return lower, upper
 
-    def clamp(self, robot: RobotModel, position: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        low, high = self.position_range(robot)
-        speed = self.speed(robot)
-        return np.clip(position, low, high), np.clip(velocity, -speed, speed)
+    def clip(self, position: np.ndarray) -> np.ndarray:
+        return np.minimum(np.maximum(position, self.low), self.high)
+
+    def clamp(self, position: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.clip(position), np.minimum(np.maximum(velocity, -self.speed), self.speed)
