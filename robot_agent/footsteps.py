@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robot_agent.linalg import solve_spd
 from robot_agent.params import FootstepParams
 from robot_agent.velocity import Role, wrap_angle
 
@@ -104,7 +105,7 @@ class FootstepOrientationQP:
         return theta0 + np.cumsum(steps)
 
     def _box_qp(self, hessian: np.ndarray, linear: np.ndarray, bound: float) -> np.ndarray:
-        unconstrained = np.linalg.solve(hessian, -linear)
+        unconstrained = solve_spd(hessian, -linear)
         if np.all(np.abs(unconstrained) <= bound):
             return unconstrained
         best, best_cost = None, math.inf
@@ -114,7 +115,7 @@ class FootstepOrientationQP:
             d = fixed.copy()
             if free.any():
                 rhs = -(linear[free] + hessian[np.ix_(free, ~free)] @ fixed[~free])
-                d[free] = np.linalg.solve(hessian[np.ix_(free, free)], rhs)
+                d[free] = solve_spd(hessian[np.ix_(free, free)], rhs)
                 if np.any(np.abs(d[free]) > bound + 1e-12):
                     continue
             cost = 0.5 * d @ hessian @ d + linear @ d

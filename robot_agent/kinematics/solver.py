@@ -17,6 +17,7 @@ import numpy as np
 
 from robot_agent.kinematics.configuration import Configuration
 from robot_agent.kinematics.task import Task
+from robot_agent.linalg import solve_spd
 
 
 def stack(tasks: Sequence[Task], configuration: Configuration, gain: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -39,7 +40,7 @@ def solve_box_least_squares(
     hessian.flat[:: hessian.shape[0] + 1] += damping  # the diagonal, in place
     gradient = weighted.T @ rate
     n = hessian.shape[0]
-    u = np.linalg.solve(hessian, gradient)
+    u = solve_spd(hessian, gradient)
     pinned = (u < lower) | (u > upper)
     if not pinned.any():
         return u
@@ -47,7 +48,7 @@ def solve_box_least_squares(
     for _ in range(max_iterations):
         free = ~pinned
         rhs = gradient[free] - hessian[np.ix_(free, pinned)] @ u[pinned]
-        u[free] = np.linalg.solve(hessian[np.ix_(free, free)], rhs)
+        u[free] = solve_spd(hessian[np.ix_(free, free)], rhs)
         out = free & ((u < lower) | (u > upper))
         if out.any():
             u[out] = np.clip(u[out], lower[out], upper[out])

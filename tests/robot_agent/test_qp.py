@@ -1,4 +1,5 @@
-"""The MPC's direct OSQP driver against osqp's own Python wrapper on the same problems."""
+"""The MPC's direct OSQP driver against osqp's own Python wrapper on the same problems, and the
+core's positive definite solve against the general one."""
 
 import math
 
@@ -50,3 +51,15 @@ def test_infinite_bounds_are_clipped_in_place_to_osqps_infinity():
     qp.update(q, l, u)
     assert l[0] == -osqp.constant("OSQP_INFTY") and u[1] == osqp.constant("OSQP_INFTY")
     assert np.all(np.isfinite(qp.solve().x))
+
+
+def test_solve_spd_matches_the_general_solve_and_takes_what_is_not_positive_definite():
+    from robot_agent.linalg import solve_spd
+
+    rng = np.random.default_rng(6)
+    for n in (1, 3, 29):
+        g = rng.normal(size=(n + 4, n))
+        matrix, rhs = g.T @ g + 1e-3 * np.eye(n), rng.normal(size=n)
+        np.testing.assert_allclose(solve_spd(matrix, rhs), np.linalg.solve(matrix, rhs), rtol=1e-9, atol=1e-12)
+    indefinite = np.array([[1.0, 2.0], [2.0, 1.0]])  # eigenvalues 3 and -1: Cholesky fails
+    np.testing.assert_allclose(indefinite @ solve_spd(indefinite, np.array([1.0, 0.0])), [1.0, 0.0], atol=1e-12)
