@@ -65,7 +65,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from messages.robot import JOINT_NAMES
 from robot_agent.compliance import ComplianceCompensation
@@ -154,8 +153,24 @@ class WalkingOutput:
     tick_ms: float  # the whole controller tick
 
 
-def _flat(pose: FlatPose) -> pin.SE3:
-    return pose.se3()
+class _PlanarMap:
+    """The rigid map of the floor that takes one flat pose onto another (heights unchanged):
+    estimator frame to gait frame, on floats (it maps three vectors a tick)."""
+
+    def __init__(self, source: FlatPose, target: FlatPose) -> None:
+        turn = target.yaw - source.yaw
+        self._c, self._s = math.cos(turn), math.sin(turn)
+        self._source, self._target = (source.x, source.y), (target.x, target.y)
+
+    def vector(self, v: np.ndarray) -> np.ndarray:
+        x, y, z = float(v[0]), float(v[1]), float(v[2])
+        return np.array([self._c * x - self._s * y, self._s * x + self._c * y, z])
+
+    def point(self, p: np.ndarray) -> np.ndarray:
+        turned = self.vector(np.array([p[0] - self._source[0], p[1] - self._source[1], p[2]]))
+        turned[0] += self._target[0]
+        turned[1] += self._target[1]
+        return turned
 
 
 class WalkingController:
@@ -221,13 +236,13 @@ class WalkingController:
         if self.gait is None or self._prediction is None:
             raise RuntimeError("WalkingController.reset must be called before step")
         start = time.perf_counter()
-        gait, mp = self.gait, self.params.mpc
+        gait = self.gait
         support = gait.timeline.support
         estimate = self.estimator.update(reading, support=support.side)
-        to_gait = _flat(self._sole_of(support)) * _flat(estimate.support_pose).inverse()
-        com = to_gait.act(estimate.com)
-        com_velocity = to_gait.rotation @ estimate.com_velocity
-        zmp = None if estimate.zmp is None else to_gait.act(estimate.zmp)
+        to_gait = _PlanarMap(estimate.support_pose, self._sole_of(support))
+        com = to_gait.point(estimate.com)
+        com_velocity = to_gait.vector(estimate.com_velocity)
+        zmp = None if estimate.zmp is None else to_gait.point(estimate.zmp)
         estimated = time.perf_counter()
 
         state, error, shift = self._corrected_state(com[:2], com_velocity[:2])
@@ -328,8 +343,9 @@ class WalkingController:
         if self.ticks == 0:
             self._bias = error.copy()
         self._bias += mp.delta / correction.bias_time_constant * (error - self._bias)
-        residual = error - self._bias
-        beyond = self._beyond_deadband(residual)
+        beyond = self._beyond_deadband(error - self._bias)
+        if beyond is None or correction.gain == 0.0:
+            return LipState(predicted.com.copy(), predicted.com_velocity.copy(), predicted.zmp.copy()), error, np.zeros(2)
         delta = np.clip(beyond, -correction.max_correction, correction.max_correction)
         shift = correction.gain * delta  # of ξ; the stable component c − ċ/η stays
         state = LipState(predicted.com + 0.5 * shift, predicted.com_velocity + 0.5 * eta * shift, predicted.zmp.copy())
@@ -363,16 +379,16 @@ class WalkingController:
                 position = position + np.array([0.0, 0.0, self.settings.swing_clearance * min(1.0, end / 0.1)])
         return position
 
-    def _beyond_deadband(self, residual: np.ndarray) -> np.ndarray:
+    def _beyond_deadband(self, residual: np.ndarray) -> np.ndarray | None:
         """The part of a DCM error outside the deadband ellipse (semi-axes along and across
-        the robot's heading)."""
+        the robot's heading); None inside it."""
         heading = self.gait.heading()
         c, s = math.cos(heading), math.sin(heading)
-        local = np.array([c * residual[0] + s * residual[1], -s * residual[0] + c * residual[1]])
-        band = np.array(self.settings.correction.deadband, dtype=float) * np.ones(2)
-        size = float(np.linalg.norm(local / band))
+        rx, ry = float(residual[0]), float(residual[1])
+        along, across = self.settings.correction.deadband
+        size = math.hypot((c * rx + s * ry) / along, (-s * rx + c * ry) / across)
         if size <= 1.0:
-            return np.zeros(2)
+            return None
         return residual * (1.0 - 1.0 / size)
 
     def _ramp(self) -> float:

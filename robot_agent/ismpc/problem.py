@@ -22,7 +22,6 @@ raises on a bad tick and never returns non-finite numbers.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -214,7 +213,7 @@ class IsMpc:
 
     def _linear_cost(self, state: LipState, plan: SupportPlan, knots: KnotPhase, v: float, omega: float,
                      heading: float) -> np.ndarray:
-        p, lay = self.p, self.lay
+        p = self.p
         angles = heading + omega * self.sample_times
         free = self.pred.from_state[1]
         refs = v * np.column_stack([np.cos(angles), np.sin(angles)])  # (N, 2)

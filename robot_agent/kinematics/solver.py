@@ -39,7 +39,6 @@ def solve_box_least_squares(
     hessian = jacobian.T @ weighted
     hessian.flat[:: hessian.shape[0] + 1] += damping  # the diagonal, in place
     gradient = weighted.T @ rate
-    n = hessian.shape[0]
     u = solve_spd(hessian, gradient)
     pinned = (u < lower) | (u > upper)
     if not pinned.any():
