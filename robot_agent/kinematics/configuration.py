@@ -38,6 +38,7 @@ class Configuration:
         if self.q.shape != (model.nq,):
             raise ValueError(f"q must have shape ({model.nq},), got {self.q.shape}")
         self.has_jacobians = jacobians
+        self._joints: np.ndarray | None = None
         if jacobians:
             pin.computeJointJacobians(model, data, self.q)
             pin.updateFramePlacements(model, data)
@@ -50,8 +51,11 @@ class Configuration:
 
     @property
     def joints(self) -> np.ndarray:
-        """Wire-order joint angles."""
-        return self.robot.wire_positions(self.q)
+        """Wire-order joint angles (read-only: read several times a tick, taken once per update)."""
+        if self._joints is None:
+            self._joints = self.robot.wire_positions(self.q)
+            self._joints.flags.writeable = False
+        return self._joints
 
     def com(self) -> np.ndarray:
         return self.data.com[0].copy()
