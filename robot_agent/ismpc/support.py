@@ -41,15 +41,32 @@ class Regions:
 
 @dataclass(frozen=True)
 class SupportPlan:
-    coef: np.ndarray  # (K + 2, M): footsteps −1..K
-    const: np.ndarray  # (K + 2, 2)
-    theta: np.ndarray  # (K + 2,)
+    # Footsteps −1..K as rows of one table, [coef (M) | const (2) | theta], so that a blend
+    # of two footsteps is one row operation; coef, const and theta are views of it.
+    table: np.ndarray  # (K + 2, M + 3)
     nominal: np.ndarray  # (M, 2): nominal positions of footsteps 1..M (regularisation target)
     # The timeline's segments as columns, built by `plan_support` in one pass: rows 0-5
     # start, end, a, b (table rows), α0, α1; rows 6-8 what `regions` evaluates besides the
     # start: 1/duration (0 for a segment that never ends: α holds), α at its start, α1 − α0
     # (0 when α holds); row 9 whether α has not settled on the new foot (both feet loaded).
     segments: np.ndarray  # (10, S)
+    segment_rows: np.ndarray  # (2, S) int: rows 2 and 3 of `segments` (a, b) as indices
+
+    @property
+    def m(self) -> int:
+        return self.table.shape[1] - 3
+
+    @property
+    def coef(self) -> np.ndarray:  # (K + 2, M)
+        return self.table[:, : self.m]
+
+    @property
+    def const(self) -> np.ndarray:  # (K + 2, 2)
+        return self.table[:, self.m: self.m + 2]
+
+    @property
+    def theta(self) -> np.ndarray:  # (K + 2,)
+        return self.table[:, -1]
 
     @property
     def seg_end(self) -> np.ndarray:
@@ -68,17 +85,16 @@ class SupportPlan:
         # Boundaries are sums of sample times: compare them with a rounding slack.
         lookup = times + _BOUNDARY_SLACK if entering else times - _BOUNDARY_SLACK
         k = np.minimum(np.searchsorted(self.seg_end, lookup, side="left"), self.segments.shape[1] - 1)
-        columns = self.segments[:, k]
-        ra, rb = columns[2].astype(np.int64), columns[3].astype(np.int64)
-        start, (ramp, a0, slope) = columns[0], columns[6:9]
-        alpha = a0 + slope * np.clip((times - start) * ramp, 0.0, 1.0)
-        coef_a, const_a, theta_a = self.coef[ra], self.const[ra], self.theta[ra]
-        coef = coef_a + alpha[:, None] * (self.coef[rb] - coef_a)
-        const = const_a + alpha[:, None] * (self.const[rb] - const_a)
-        theta = theta_a + alpha * (self.theta[rb] - theta_a)
-        both_down = (rb == 1) & (columns[9] > 0.0)
+        start, ramp, a0, slope, settling = self.segments[[0, 6, 7, 8, 9]][:, k]
+        ra, rb = self.segment_rows[:, k]
+        alpha = a0 + slope * np.minimum(np.maximum((times - start) * ramp, 0.0), 1.0)
+        row_a = self.table[ra]
+        blended = row_a + alpha[:, None] * (self.table[rb] - row_a)
+        m = self.m
+        coef, const, theta = blended[:, :m], blended[:, m: m + 2], blended[:, -1]
+        both_down = (rb == 1) & (settling > 0.0)
         widen = np.zeros((len(times), 2))
-        if np.any(both_down):
+        if both_down.any():
             prev, support = self.const[0], self.const[1]
             mid_theta = 0.5 * (self.theta[0] + self.theta[1])
             c, s_ = math.cos(mid_theta), math.sin(mid_theta)
@@ -117,9 +133,8 @@ def plan_support(
     keep turning by `turn_per_step`; `forward_step` is the nominal advance per step
     (zero for the final footstep, which lands beside the previous one)."""
     m, k = n_variables, len(window.sides)
-    coef = np.zeros((k + 2, m))
-    const = np.zeros((k + 2, 2))
-    theta = np.zeros(k + 2)
+    table = np.zeros((k + 2, m + 3))
+    coef, const, theta = table[:, :m], table[:, m: m + 2], table[:, -1]
     const[0], theta[0] = window.previous.xy, window.previous.theta
     const[1], theta[1] = window.support.xy, window.support.theta
     nominal = np.zeros((m, 2))
@@ -135,7 +150,8 @@ def plan_support(
         else:
             coef[j + 1] = coef[j]
             const[j + 1] = const[j] + step
-    return SupportPlan(coef, const, theta, nominal, _segment_table(window))
+    segments = _segment_table(window)
+    return SupportPlan(table, nominal, segments, segments[2:4].astype(np.int64))
 
 
 def _segment_table(window: GaitWindow) -> np.ndarray:
