@@ -96,9 +96,18 @@ def sole_boxes(poses: np.ndarray, sides: np.ndarray, z: float = 0.002) -> tuple[
     return centers, quats
 
 
-def circle(cx: float, cy: float, radius: float, z: float = 0.003, n: int = 64) -> np.ndarray:
+@lru_cache(maxsize=8)
+def _unit_circle(n: int) -> np.ndarray:
+    """(n + 1, 3): cos, sin, 0 around the full turn (the ring closes on itself)."""
     a = np.linspace(0.0, 2 * math.pi, n + 1)
-    return np.column_stack([cx + radius * np.cos(a), cy + radius * np.sin(a), np.full(n + 1, z)])
+    unit = np.column_stack([np.cos(a), np.sin(a), np.zeros(n + 1)])
+    unit.flags.writeable = False  # shared by every call
+    return unit
+
+
+def circle(cx: float, cy: float, radius: float, z: float = 0.003, n: int = 64) -> np.ndarray:
+    # Scaled and moved from a cached ring: the trigonometry once, not per drawing.
+    return _unit_circle(n) * (radius, radius, 0.0) + (cx, cy, z)
 
 
 def wedge(x: float, y: float, heading: float, field_of_view: float, radius: float,
@@ -124,10 +133,11 @@ class LinkShapes:
     sizes: np.ndarray  # box: half sizes (G, 3); capsule/cylinder: [radius, half length]; sphere: [radius]
 
     def place(self, link_poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World positions (G, 3) and orientations (G, 4 wxyz) of these geoms."""
-        links = link_poses[self.link_rows]
-        q = quat_mul(links[:, 3:], self.quaternions)
-        return links[:, :3] + quat_rotate(links[:, 3:], self.positions), q
+        """World positions (..., G, 3) and orientations (..., G, 4 wxyz) of these geoms
+        from link poses (..., L, 7): one tick, or many stacked (..., the ticks)."""
+        links = link_poses[..., self.link_rows, :]
+        q = quat_mul(links[..., 3:], self.quaternions)
+        return links[..., :3] + quat_rotate(links[..., 3:], self.positions), q
 
 
 @dataclass(frozen=True)

@@ -4,22 +4,28 @@ refused."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import rerun as rr
 
 from messages.telemetry import Status
 from messages.world import EpisodeEvent
 
+if TYPE_CHECKING:
+    from deploy.recording.columns import Sink
+
 _EVENT_LEVELS = {"capture": "WARN", "fall": "ERROR", "deadline_miss": "WARN", "robot_lost": "WARN"}
 
 
 class LogsView:
-    def __init__(self, rec: rr.RecordingStream) -> None:
-        self.rec = rec
+    def __init__(self, sink: Sink) -> None:
+        # Text entries are rare: logged directly, at the current time (`Sink.log`).
+        self.log = sink.log
         self.last: dict[str, Status] = {}
 
     def event(self, e: EpisodeEvent) -> None:
         who = f" [{e.robot}]" if e.robot else ""
-        self.rec.log("log/events", rr.TextLog(f"{e.kind}{who} at tick {e.tick}: {e.detail}",
+        self.log("log/events", rr.TextLog(f"{e.kind}{who} at tick {e.tick}: {e.detail}",
                                               level=_EVENT_LEVELS.get(e.kind, "INFO")))
 
     def status(self, s: Status) -> list[str]:
@@ -40,16 +46,16 @@ class LogsView:
             if s.state != before.state:
                 lines.append((f"{s.robot}: {before.state} → {s.state}", "DEBUG"))
         for text, level in lines:
-            self.rec.log("log/agents", rr.TextLog(text, level=level))
+            self.log("log/agents", rr.TextLog(text, level=level))
         return [text for text, _ in lines]
 
     def presence(self, participant: str, name: str, alive: bool) -> None:
-        self.rec.log("log/liveliness", rr.TextLog(f"{participant} {name} {'joined' if alive else 'left'}",
+        self.log("log/liveliness", rr.TextLog(f"{participant} {name} {'joined' if alive else 'left'}",
                                                   level="INFO" if alive else "WARN"))
 
     def refused(self, key: str, reason: str, count: int) -> None:
-        self.rec.log("log/recorder", rr.TextLog(f"refused a payload on {key} ({count} so far): {reason}",
+        self.log("log/recorder", rr.TextLog(f"refused a payload on {key} ({count} so far): {reason}",
                                                 level="WARN"))
 
     def note(self, text: str, level: str = "INFO") -> None:
-        self.rec.log("log/recorder", rr.TextLog(text, level=level))
+        self.log("log/recorder", rr.TextLog(text, level=level))

@@ -17,14 +17,20 @@ import logging
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import partial
+from typing import TYPE_CHECKING, Callable, Iterable
 
 import numpy as np
 import rerun as rr
 
-from deploy.recording.geometry import SOLE_HALF, Planar, alternating, sole_boxes
+from deploy.recording.columns import Entity, Fields, strips_array
+from deploy.recording.geometry import SOLE_HALF, Planar, sole_boxes
 from deploy.recording.style import Styles, rgba
 from messages.telemetry import Plan
 from messages.world import WorldState
+
+if TYPE_CHECKING:
+    from deploy.recording.columns import Sink
 
 log = logging.getLogger("recorder")
 
@@ -53,13 +59,14 @@ class _Anchor:
 
 
 class PlansView:
-    def __init__(self, rec: rr.RecordingStream) -> None:
-        self.rec = rec
+    def __init__(self, sink: Sink) -> None:
+        self.sink = sink
         self.soles: dict[str, OrderedDict[int, tuple[np.ndarray, np.ndarray]]] = {}
         self.anchors: dict[str, _Anchor] = {}
         self.unanchored: dict[str, int] = {}
-        self.styles = Styles(rec)
+        self.styles = Styles(sink)
         self.styled: set[str] = set()
+        self._expansions: dict[str, Callable[[list[Plan]], Iterable[Entity]]] = {}
 
     def note_world(self, state: WorldState) -> None:
         for r in state.robots:
@@ -82,7 +89,7 @@ class PlansView:
         transform = world_sole.compose(Planar.of(plan.support_foot).inverse())
         anchor = _Anchor(plan.frame, transform)
         self.anchors[plan.robot] = anchor
-        self.rec.log(f"world/robots/{plan.robot}/plan", rr.Transform3D(
+        self.sink.log(f"world/robots/{plan.robot}/plan", rr.Transform3D(
             translation=[transform.x, transform.y, 0.0], quaternion=transform.quaternion_xyzw()))
         log.info("recorder: %s's odometry frame %r anchored at world (%.3f, %.3f, %.3f) from tick %d",
                  plan.robot, plan.frame, transform.x, transform.y, transform.theta, tick)
@@ -93,7 +100,7 @@ class PlansView:
         if self.anchor(plan) is None:
             self.unanchored[plan.robot] = self.unanchored.get(plan.robot, 0) + 1
             return False
-        rec, base, styles = self.rec, f"world/robots/{plan.robot}/plan", self.styles
+        sink, base, styles = self.sink, f"world/robots/{plan.robot}/plan", self.styles
         if base not in self.styled:
             self.styled.add(base)
             for name, archetype in (
@@ -105,31 +112,76 @@ class PlansView:
                     ("com_estimate", rr.Points3D.from_fields(radii=[0.01], colors=[rgba(COM_PREDICTED)])),
                     ("zmp_measured", rr.Points3D.from_fields(radii=[0.008], colors=[rgba(ZMP_MEASURED)]))):
                 styles.once(f"{base}/{name}", lambda: archetype)
-        swing = "right" if plan.support_side == "left" else "left"
-        centers, quats = sole_boxes(plan.footsteps, alternating(swing, len(plan.footsteps)), z=0.002)
-        rec.log(f"{base}/footsteps", rr.Boxes3D.from_fields(centers=centers, quaternions=quats))
-        centers, quats = sole_boxes(plan.support_foot[None, :], alternating(plan.support_side, 1), z=0.003)
-        rec.log(f"{base}/support_foot", rr.Boxes3D.from_fields(centers=centers, quaternions=quats))
-        com_z = float(plan.com_estimate[2])
-        if len(plan.zmp_prediction):
-            rec.log(f"{base}/zmp_planned", rr.LineStrips3D.from_fields(
-                strips=[np.column_stack([plan.zmp_prediction, np.full(len(plan.zmp_prediction), ZMP_Z)])]))
-        if len(plan.com_prediction):
-            rec.log(f"{base}/com_predicted", rr.LineStrips3D.from_fields(
-                strips=[np.column_stack([plan.com_prediction, np.full(len(plan.com_prediction), com_z)])]))
-        rec.log(f"{base}/com_estimate", rr.Points3D.from_fields(positions=[plan.com_estimate]))
-        if plan.measured_zmp is not None:
-            rec.log(f"{base}/zmp_measured", rr.Points3D.from_fields(positions=[[*plan.measured_zmp, ZMP_Z]]))
-        if plan.support_region is not None:
-            ring = np.vstack([plan.support_region, plan.support_region[:1]])
-            rec.log(f"{base}/support_region", rr.LineStrips3D(
-                [np.column_stack([ring, np.full(len(ring), ZMP_Z)])], colors=[rgba(SUPPORT)], radii=[0.003]))
-        if plan.forbidden_half_plane is not None:
-            rec.log(f"{base}/forbidden_half_plane", rr.LineStrips3D(
-                [half_plane_edge(plan.forbidden_half_plane)], colors=[rgba(FORBIDDEN)], radii=[0.004]))
-        else:
-            rec.log(f"{base}/forbidden_half_plane", rr.Clear(recursive=False))
-        if len(plan.footsteps):
-            turn = math.remainder(float(plan.footsteps[0, 2] - plan.support_foot[2]), 2 * math.pi)
-            rec.log(f"plots/heading/{plan.robot}/next_step_turn", rr.Scalars([turn]))
+        sink.defer(f"{base}/*", plan, self._expand(plan.robot))
         return True
+
+    def _expand(self, robot: str) -> Callable[[list[Plan]], Iterable[Entity]]:
+        expand = self._expansions.get(robot)
+        if expand is None:  # one object per robot: the buffer's key stays the same
+            expand = self._expansions[robot] = partial(plan_rows, f"world/robots/{robot}/plan", f"plots/heading/{robot}")
+        return expand
+
+
+def plan_rows(base: str, plots: str, plans: list[Plan]) -> Iterable[Entity]:
+    """The rows of every buffered plan at once, entity by entity (what was one rr.log per
+    entity and plan): each entity has a row for every plan that has what it draws."""
+    n = len(plans)
+    ones = np.ones(n, dtype=int)
+    # Footsteps alternate from the swing foot: +1 left, -1 right (`alternating`, for all at once).
+    counts = np.array([len(p.footsteps) for p in plans])
+    first = np.array([-1.0 if p.support_side == "left" else 1.0 for p in plans])
+    within = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    sides = np.repeat(first, counts) * np.where(within % 2 == 0, 1.0, -1.0)
+    centers, quats = sole_boxes(np.concatenate([p.footsteps for p in plans]), sides, z=0.002)
+    yield f"{base}/footsteps", rr.Boxes3D, {"centers": (centers, counts), "quaternions": (quats, counts)}, None
+    centers, quats = sole_boxes(np.stack([p.support_foot for p in plans]), -first, z=0.003)
+    yield f"{base}/support_foot", rr.Boxes3D, {"centers": (centers, ones), "quaternions": (quats, ones)}, None
+    for name, of, height in (("zmp_planned", lambda p: p.zmp_prediction, lambda p: ZMP_Z),
+                             ("com_predicted", lambda p: p.com_prediction, lambda p: float(p.com_estimate[2]))):
+        rows = [i for i, p in enumerate(plans) if len(of(p))]
+        if rows:
+            strips = [of(plans[i]) for i in rows]
+            lengths = [len(strip) for strip in strips]
+            points = _lifted(np.concatenate(strips), np.repeat([height(plans[i]) for i in rows], lengths))
+            yield f"{base}/{name}", rr.LineStrips3D, {"strips": (strips_array(points, lengths), np.ones(len(rows), dtype=int))}, \
+                np.array(rows)
+    yield f"{base}/com_estimate", rr.Points3D, {"positions": (np.stack([p.com_estimate for p in plans]), ones)}, None
+    rows = [i for i, p in enumerate(plans) if p.measured_zmp is not None]
+    if rows:
+        zmp = _lifted(np.stack([plans[i].measured_zmp for i in rows]), ZMP_Z)
+        yield f"{base}/zmp_measured", rr.Points3D, {"positions": (zmp, np.ones(len(rows), dtype=int))}, np.array(rows)
+    rows = [i for i, p in enumerate(plans) if p.support_region is not None]
+    if rows:
+        rings = [np.vstack([plans[i].support_region, plans[i].support_region[:1]]) for i in rows]
+        lengths = [len(ring) for ring in rings]
+        yield f"{base}/support_region", rr.LineStrips3D, _strip_rows(_lifted(np.concatenate(rings), ZMP_Z), lengths,
+                                                                     SUPPORT, 0.003), np.array(rows)
+    rows = [i for i, p in enumerate(plans) if p.forbidden_half_plane is not None]
+    if rows:
+        edges = np.concatenate([half_plane_edge(plans[i].forbidden_half_plane) for i in rows])
+        yield f"{base}/forbidden_half_plane", rr.LineStrips3D, _strip_rows(edges, [2] * len(rows), FORBIDDEN, 0.004), \
+            np.array(rows)
+    rows = [i for i, p in enumerate(plans) if p.forbidden_half_plane is None]
+    if rows:  # what rr.Clear(recursive=False) logs
+        yield f"{base}/forbidden_half_plane", rr.Clear, {"is_recursive": (np.zeros(len(rows), dtype=bool),
+                                                                          np.ones(len(rows), dtype=int))}, np.array(rows)
+    rows = [i for i, p in enumerate(plans) if len(p.footsteps)]
+    if rows:
+        turns = np.array([math.remainder(float(plans[i].footsteps[0, 2] - plans[i].support_foot[2]), 2 * math.pi)
+                          for i in rows])
+        yield f"{plots}/next_step_turn", rr.Scalars, {"scalars": (turns, np.ones(len(rows), dtype=int))}, np.array(rows)
+
+
+def _strip_rows(points: np.ndarray, lengths: list[int], color: tuple[int, int, int], radius: float) -> Fields:
+    """One strip per row, with its colour and radius in the row (as they were logged)."""
+    k = np.ones(len(lengths), dtype=int)
+    return {"strips": (strips_array(points, lengths), k), "colors": (np.full(len(lengths), rgba(color), dtype=np.uint32), k),
+            "radii": (np.full(len(lengths), radius), k)}
+
+
+def _lifted(xy: np.ndarray, z: float | np.ndarray) -> np.ndarray:
+    """Planar points (N, 2) at height ``z`` (one, or one per point), as (N, 3)."""
+    out = np.empty((len(xy), 3))
+    out[:, :2] = xy
+    out[:, 2] = z
+    return out

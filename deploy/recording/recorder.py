@@ -1,16 +1,18 @@
 """The recorder process: every key of a session into one Rerun recording.
 
     subscriber callback (zenoh thread) ──► unbounded FIFO ──► logging loop (main thread)
-    liveliness callback, episode query ──┘                    decode ─► draw ─► .rrd
+    liveliness callback, episode query ──┘            decode ─► draw ─► rows ─► columns ─► .rrd
 
 The callbacks only copy the payload into the FIFO, so Zenoh never waits on us and no
 sample is dropped here (in lockstep the world waits for the agents anyway); Rerun's time
 is per thread, so one thread sets the time and logs. Every payload is counted under its
 key as it arrives (``received``) and again once logged (``logged``); one that does not decode, is of the wrong type for its key, or names
 another robot than its key is counted as malformed, logged, and skipped. On SIGINT or
-SIGTERM the loop stops, the session is closed, what is queued is still logged, the counts
-are written (``FILE.counts.json`` next to the recording, and as a text log entry), and
-the recording is flushed and closed so that it verifies.
+SIGTERM the loop stops, the session is closed, what is queued is still logged, the
+buffered rows are sent (drawings are rows buffered per entity and sent as columns, see
+columns.py; also whenever the queue is idle), the counts are written (``FILE.counts.json``
+next to the recording, and as a text log entry), and the recording is flushed and closed
+so that it verifies.
 
 Timelines: ``sim_time`` (a duration, the message's own simulation time) and ``tick`` (a
 sequence). Messages without a time of their own (commands, liveliness) take the last
@@ -32,6 +34,7 @@ from typing import Any
 import rerun as rr
 import zenoh
 
+from deploy.recording.columns import Sink
 from deploy.recording.logs import LogsView
 from deploy.recording.plans import PlansView
 from deploy.recording.robots import RobotsView, Sensing
@@ -79,10 +82,11 @@ class SessionLog:
     def __init__(self, rec: rr.RecordingStream, keys: Keys, sensing: Sensing = Sensing()) -> None:
         self.rec = rec
         self.keys = keys
-        self.robots = RobotsView(rec, sensing)
-        self.plans = PlansView(rec)
-        self.series = SeriesView(rec)
-        self.logs = LogsView(rec)
+        self.sink = Sink(rec)
+        self.robots = RobotsView(self.sink, sensing)
+        self.plans = PlansView(self.sink)
+        self.series = SeriesView(self.sink)
+        self.logs = LogsView(self.sink)
         self.received: dict[str, int] = {}
         self.malformed: dict[str, int] = {}
         self.info: EpisodeInfo | None = None
@@ -147,8 +151,11 @@ class SessionLog:
     # --- drawing -----------------------------------------------------------------------
 
     def _at(self, sim_time: float, tick: int) -> None:
-        self.rec.set_time("sim_time", duration=sim_time)
-        self.rec.set_time("tick", sequence=tick)
+        self.sink.at(sim_time, tick)
+
+    def flush(self) -> None:
+        """Send every buffered row to the recording (before reading it, or stopping)."""
+        self.sink.flush()
 
     def _draw(self, kind: Kind, m: Any) -> None:
         if kind is Kind.EPISODE:
@@ -260,6 +267,7 @@ class Recorder:
                 try:
                     item = self.inbox.get(timeout=0.1)
                 except queue.Empty:
+                    book.flush()  # idle: nothing waits in the buffer for long
                     continue
                 self._handle(book, item)
         finally:
@@ -272,6 +280,7 @@ class Recorder:
                 self._handle(book, item)
             else:
                 unlogged += 1
+        book.flush()  # every row drawn, before the counts say so
         with self._arrived_lock:
             arrived = dict(sorted(self._arrived.items()))
         summary = book.summary()
@@ -280,7 +289,7 @@ class Recorder:
         if unlogged:
             log.warning("recorder: %d queued message(s) not logged: no time left after the stop", unlogged)
         counts_path(o.out).write_text(json.dumps(summary, indent=2) + "\n")
-        book.logs.note("counts: " + json.dumps(summary))
+        book.logs.note("counts: " + json.dumps(summary))  # a direct log: nothing left buffered
         rec.flush()
         rec.disconnect()
         return summary

@@ -10,7 +10,8 @@ when the recorder is given one, else from the scenario defaults (full turn, 2 m)
 
 Links, CoM and distances are drawn every tick; the overlays that change slowly (CoM
 trail, field of view, closest obstacle, safety area, line of sight) every
-`OVERLAY_EVERY`-th tick, which keeps a world state near 1 ms to log.
+`OVERLAY_EVERY`-th tick. Every drawing is a row buffered in the `Sink` (see columns.py);
+the links' link poses are buffered as they came and placed for all buffered ticks at once.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from functools import partial
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 import rerun as rr
@@ -29,6 +32,9 @@ from messages.world import EpisodeInfo, RobotState, WorldState
 from world_sim.oracle import Pose, SensingOracle
 from world_sim.scene import Obstacle as SceneObstacle
 
+if TYPE_CHECKING:
+    from deploy.recording.columns import Sink
+
 COM_TRAIL = 400  # samples of the CoM trail (4 s at 100 Hz)
 PLACED_KEPT = 60  # placed footsteps drawn per robot
 STILL_M = 1e-3  # a sole that moved less than this in a tick stands
@@ -39,6 +45,7 @@ OTHER_COLOR = (120, 120, 120)
 OVERLAY_EVERY = 5  # ticks between redraws of trail, field of view, closest obstacle, safety area, sight
 TORSO_HALF = (0.045, 0.06, 0.09)
 TORSO_OFFSET = (-0.008, 0.0, 0.03)
+_NO_POINTS = np.zeros((0, 3))
 
 
 @dataclass(frozen=True)
@@ -54,31 +61,55 @@ class Sensing:
         return self.field_of_view.get(robot, self.default_field_of_view)
 
 
+class Trail:
+    """The last `COM_TRAIL` CoM samples in one array (no per-draw list → array copy)."""
+
+    def __init__(self, kept: int = COM_TRAIL) -> None:
+        self.points = np.empty((kept, 3))
+        self.count = 0
+
+    def append(self, point: np.ndarray) -> None:
+        if self.count == len(self.points):
+            self.points[:-1] = self.points[1:]  # numpy copies overlapping slices safely
+            self.count -= 1
+        self.points[self.count] = point
+        self.count += 1
+
+    def __len__(self) -> int:
+        return self.count
+
+    def strip(self) -> np.ndarray:
+        """A copy: the buffered row must not change with later samples."""
+        return self.points[:self.count].copy()
+
+
 @dataclass
 class _Robot:
     role: str
     color: tuple[int, int, int]
-    trail: deque = field(default_factory=lambda: deque(maxlen=COM_TRAIL))
+    trail: Trail = field(default_factory=Trail)
     last_soles: list[np.ndarray | None] = field(default_factory=lambda: [None, None])
     last_placed: list[np.ndarray | None] = field(default_factory=lambda: [None, None])
     placed: deque = field(default_factory=lambda: deque(maxlen=PLACED_KEPT))
     evading: bool = False
+    links: Any = None  # this robot's `Sink.defer` expansion of its link poses (one object: a stable key)
 
 
 class RobotsView:
     """Draws every WorldState; keeps the little history the drawings need."""
 
-    def __init__(self, rec: rr.RecordingStream, sensing: Sensing, overlay_every: int = OVERLAY_EVERY) -> None:
-        self.rec = rec
+    def __init__(self, sink: Sink, sensing: Sensing, overlay_every: int = OVERLAY_EVERY) -> None:
+        self.sink = sink
         self.sensing = sensing
         self.info: EpisodeInfo | None = None
         self.shapes = AllShapes.of(())
         self.oracle = SensingOracle(())
         self.robots: dict[str, _Robot] = {}
-        self.styles = Styles(rec)
+        self.styles = Styles(sink)
         self.overlay_every = max(1, overlay_every)
 
     def set_episode(self, info: EpisodeInfo) -> None:
+        self.sink.flush()  # buffered link poses are placed with the shapes they came with
         self.info = info
         self.shapes = AllShapes.of(nao_link_shapes(tuple(info.link_names)) if info.link_names else ())
         obstacles = []
@@ -100,7 +131,8 @@ class RobotsView:
 
     def _robot(self, name: str) -> _Robot:
         if name not in self.robots:
-            self.robots[name] = _Robot(role="unknown", color=OTHER_COLOR)
+            robot = self.robots[name] = _Robot(role="unknown", color=OTHER_COLOR)
+            robot.links = partial(self._link_rows, f"world/robots/{name}")
         return self.robots[name]
 
     def log(self, state: WorldState) -> None:
@@ -114,67 +146,82 @@ class RobotsView:
         self._log_pairs(poses, {r.name: float(r.base_pose[2]) for r in state.robots}, overlays)
 
     def _log_robot(self, s: RobotState, pose: Pose, overlays: bool) -> None:
-        rec, robot, styles = self.rec, self._robot(s.name), self.styles
+        sink, robot, styles = self.sink, self._robot(s.name), self.styles
         base = f"world/robots/{s.name}"
         color = rgba(robot.color)
         if s.link_poses is not None and self.shapes.groups and self.info is not None \
                 and len(s.link_poses) == len(self.info.link_names):
-            all_centers, all_quats, all_xyzw = self.shapes.place(s.link_poses)
-            for shape, rows in self.shapes.groups:
-                centers, quats, xyzw = all_centers[rows], all_quats[rows], all_xyzw[rows]
-                path = f"{base}/links/{shape.kind}{'es' if shape.kind == 'box' else 's'}"
-                if shape.kind == "box":
-                    styles.once(path, lambda: rr.Boxes3D.from_fields(half_sizes=shape.sizes, colors=[color], fill_mode="solid"))
-                    rec.log(path, rr.Boxes3D.from_fields(centers=centers, quaternions=xyzw))
-                elif shape.kind == "sphere":
-                    styles.once(path, lambda: rr.Ellipsoids3D.from_fields(half_sizes=np.repeat(shape.sizes[:, :1], 3, axis=1),
-                                                                  colors=[color], fill_mode="solid"))
-                    rec.log(path, rr.Ellipsoids3D.from_fields(centers=centers, quaternions=xyzw))
-                elif shape.kind == "cylinder":
-                    styles.once(path, lambda: rr.Cylinders3D.from_fields(lengths=2 * shape.sizes[:, 1], radii=shape.sizes[:, 0],
-                                                                 colors=[color], fill_mode="solid"))
-                    rec.log(path, rr.Cylinders3D.from_fields(centers=centers, quaternions=xyzw))
-                else:  # capsule: Rerun's starts at one cap's centre and extends along +z
-                    half = shape.sizes[:, 1]
-                    axis = quat_rotate(quats, np.array([0.0, 0.0, 1.0]))
-                    styles.once(path, lambda: rr.Capsules3D.from_fields(lengths=2 * half, radii=shape.sizes[:, 0],
-                                                                colors=[color], fill_mode="solid"))
-                    rec.log(path, rr.Capsules3D.from_fields(translations=centers - axis * half[:, None],
-                                                            quaternions=xyzw))
+            self._style_links(base, color)
+            sink.defer(f"{base}/links", s.link_poses, robot.links)
         else:  # no links on the wire: the torso as a box at the base pose
             q = s.base_pose[3:][None, :]
             center = s.base_pose[:3] + quat_rotate(q, np.array(TORSO_OFFSET))[0]
             styles.once(f"{base}/base", lambda: rr.Boxes3D.from_fields(half_sizes=[TORSO_HALF], colors=[color],
                                                                fill_mode="solid", labels=[s.name]))
-            rec.log(f"{base}/base", rr.Boxes3D.from_fields(centers=[center], quaternions=wxyz_to_xyzw(q)))
+            sink.row(f"{base}/base", rr.Boxes3D, centers=center[None, :], quaternions=wxyz_to_xyzw(q))
         com = np.asarray(s.com, dtype=float)
         robot.trail.append(com)
         styles.once(f"{base}/com", lambda: rr.Points3D.from_fields(radii=[0.012], colors=[color]))
-        rec.log(f"{base}/com", rr.Points3D.from_fields(positions=[com]))
+        sink.row(f"{base}/com", rr.Points3D, positions=com[None, :])
         self._log_soles(s, robot, base)
         if not overlays:
             return
         if len(robot.trail) > 1:
             styles.once(f"{base}/com_trail", lambda: rr.LineStrips3D.from_fields(radii=[0.003], colors=[color]))
-            rec.log(f"{base}/com_trail", rr.LineStrips3D.from_fields(strips=[np.array(robot.trail)]))
+            sink.row(f"{base}/com_trail", rr.LineStrips3D, strips=[robot.trail.strip()])
         fov = self.sensing.of(s.name)
         styles.once(f"{base}/field_of_view", lambda: rr.LineStrips3D.from_fields(radii=[0.002], colors=[rgba(robot.color, 120)]))
-        rec.log(f"{base}/field_of_view", rr.LineStrips3D.from_fields(
-            strips=[wedge(pose.x, pose.y, pose.yaw, fov, self.sensing.max_range)]))
+        sink.row(f"{base}/field_of_view", rr.LineStrips3D,
+                 strips=[wedge(pose.x, pose.y, pose.yaw, fov, self.sensing.max_range)])
         sighting = self.oracle.closest_obstacle(pose, fov, self.sensing.max_range)
         styles.once(f"{base}/closest_obstacle", lambda: rr.Points3D.from_fields(radii=[0.025], colors=[rgba((240, 160, 20))]))
         if sighting.found:
             angle = pose.yaw + sighting.bearing
             point = [pose.x + sighting.range * math.cos(angle), pose.y + sighting.range * math.sin(angle), 0.01]
-            rec.log(f"{base}/closest_obstacle", rr.Points3D.from_fields(positions=[point],
-                                                                        labels=[f"{sighting.range:.2f} m"]))
+            sink.row(f"{base}/closest_obstacle", rr.Points3D, positions=[point], labels=[f"{sighting.range:.2f} m"])
         else:
-            rec.log(f"{base}/closest_obstacle", rr.Points3D.from_fields(positions=np.zeros((0, 3)), labels=[]))
+            sink.row(f"{base}/closest_obstacle", rr.Points3D, positions=_NO_POINTS, labels=[])
         if robot.role == "evader":
             ring = (250, 140, 0) if robot.evading else (150, 150, 150)
             styles.once(f"{base}/safety_area", lambda: rr.LineStrips3D.from_fields(radii=[0.004]))
-            rec.log(f"{base}/safety_area", rr.LineStrips3D.from_fields(
-                strips=[circle(pose.x, pose.y, self.sensing.safety_radius)], colors=[rgba(ring)]))
+            sink.row(f"{base}/safety_area", rr.LineStrips3D,
+                     strips=[circle(pose.x, pose.y, self.sensing.safety_radius)], colors=[rgba(ring)])
+
+    def _style_links(self, base: str, color: int) -> None:
+        styles = self.styles
+        for shape, _ in self.shapes.groups:
+            path = f"{base}/links/{_link_entity(shape.kind)}"
+            if path in styles.done:
+                continue
+            if shape.kind == "box":
+                styles.once(path, lambda: rr.Boxes3D.from_fields(half_sizes=shape.sizes, colors=[color], fill_mode="solid"))
+            elif shape.kind == "sphere":
+                styles.once(path, lambda: rr.Ellipsoids3D.from_fields(half_sizes=np.repeat(shape.sizes[:, :1], 3, axis=1),
+                                                              colors=[color], fill_mode="solid"))
+            elif shape.kind == "cylinder":
+                styles.once(path, lambda: rr.Cylinders3D.from_fields(lengths=2 * shape.sizes[:, 1], radii=shape.sizes[:, 0],
+                                                             colors=[color], fill_mode="solid"))
+            else:
+                styles.once(path, lambda: rr.Capsules3D.from_fields(lengths=2 * shape.sizes[:, 1], radii=shape.sizes[:, 0],
+                                                            colors=[color], fill_mode="solid"))
+
+    def _link_rows(self, base: str, link_poses: list[np.ndarray]) -> Iterable[Any]:
+        """Every buffered tick's geoms placed at once, then one entity per shape kind
+        (Rerun's archetypes), one row per tick."""
+        n = len(link_poses)
+        all_centers, all_quats, all_xyzw = self.shapes.place(np.stack(link_poses))  # (ticks, geoms, ...)
+        for shape, rows in self.shapes.groups:
+            centers, xyzw = all_centers[:, rows], all_xyzw[:, rows].reshape(-1, 4)
+            lengths = np.full(n, centers.shape[1])
+            path = f"{base}/links/{_link_entity(shape.kind)}"
+            if shape.kind == "capsule":  # Rerun's starts at one cap's centre and extends along +z
+                half = shape.sizes[:, 1]
+                axis = quat_rotate(all_quats[:, rows], np.array([0.0, 0.0, 1.0]))
+                yield path, rr.Capsules3D, {"translations": ((centers - axis * half[:, None]).reshape(-1, 3), lengths),
+                                            "quaternions": (xyzw, lengths)}, None
+            else:
+                archetype = {"box": rr.Boxes3D, "sphere": rr.Ellipsoids3D, "cylinder": rr.Cylinders3D}[shape.kind]
+                yield path, archetype, {"centers": (centers.reshape(-1, 3), lengths), "quaternions": (xyzw, lengths)}, None
 
     def _log_soles(self, s: RobotState, robot: _Robot, base: str) -> None:
         """Placed footsteps: a sole that stands (moved < 1 mm since the last tick) away
@@ -184,11 +231,11 @@ class RobotsView:
             sole = np.asarray(sole, dtype=float)
             last = robot.last_soles[side]
             robot.last_soles[side] = sole
-            if last is None or np.hypot(*(sole[:2] - last[:2])) >= STILL_M:
+            if last is None or math.hypot(sole[0] - last[0], sole[1] - last[1]) >= STILL_M:
                 continue
             placed = robot.last_placed[side]
             sole = np.array([*sole, side])
-            if placed is None or np.hypot(*(sole[:2] - placed[:2])) > NEW_STEP_M \
+            if placed is None or math.hypot(sole[0] - placed[0], sole[1] - placed[1]) > NEW_STEP_M \
                     or abs(math.remainder(sole[2] - placed[2], 2 * math.pi)) > NEW_STEP_RAD:
                 robot.last_placed[side] = sole
                 robot.placed.append(sole)
@@ -198,7 +245,7 @@ class RobotsView:
             centers, quats = sole_boxes(placed[:, :3], np.where(placed[:, 3] == 0, 1.0, -1.0))
             self.styles.once(f"{base}/footsteps_placed", lambda: rr.Boxes3D.from_fields(
                 half_sizes=[SOLE_HALF], colors=[rgba(robot.color)], radii=[0.002]))
-            self.rec.log(f"{base}/footsteps_placed", rr.Boxes3D.from_fields(centers=centers, quaternions=quats))
+            self.sink.row(f"{base}/footsteps_placed", rr.Boxes3D, centers=centers, quaternions=quats)
 
     def _log_pairs(self, poses: dict[str, Pose], heights: dict[str, float], overlays: bool) -> None:
         for p_name, p_pose in poses.items():
@@ -207,7 +254,7 @@ class RobotsView:
                     continue
                 pair = f"{p_name}-{e_name}"
                 distance = math.hypot(p_pose.x - e_pose.x, p_pose.y - e_pose.y)
-                self.rec.log(f"plots/distance/{pair}", rr.Scalars([distance]))
+                self.sink.row(f"plots/distance/{pair}", rr.Scalars, scalars=(distance,))
                 if not overlays:
                     continue
                 pursuer_sees = self.oracle.line_of_sight(p_pose, e_pose, self.sensing.of(p_name), False).visible
@@ -217,6 +264,10 @@ class RobotsView:
                 label = ("both see" if pursuer_sees and evader_sees else f"{p_name} sees" if pursuer_sees
                          else f"{e_name} sees" if evader_sees else "no sight")
                 self.styles.once(f"world/sight/{pair}", lambda: rr.LineStrips3D.from_fields(radii=[0.004]))
-                self.rec.log(f"world/sight/{pair}", rr.LineStrips3D.from_fields(
-                    strips=[[[p_pose.x, p_pose.y, heights.get(p_name, 0.3)], [e_pose.x, e_pose.y, heights.get(e_name, 0.3)]]],
-                    colors=[rgba(color)], labels=[f"{distance:.2f} m, {label}"]))
+                self.sink.row(f"world/sight/{pair}", rr.LineStrips3D, strips=[
+                    [[p_pose.x, p_pose.y, heights.get(p_name, 0.3)], [e_pose.x, e_pose.y, heights.get(e_name, 0.3)]]],
+                    colors=[rgba(color)], labels=[f"{distance:.2f} m, {label}"])
+
+
+def _link_entity(kind: str) -> str:
+    return f"{kind}{'es' if kind == 'box' else 's'}"

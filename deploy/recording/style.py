@@ -1,11 +1,12 @@
 """Colours and sizes are logged once per entity, static; each tick then logs only what
-moves (Rerun combines the two per component). This halves the cost of a log call."""
+moves (Rerun combines the two per component), which keeps the buffered rows small."""
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
-import rerun as rr
+if TYPE_CHECKING:
+    from deploy.recording.columns import Sink
 
 
 def rgba(color: tuple[int, ...], alpha: int = 255) -> int:
@@ -15,12 +16,12 @@ def rgba(color: tuple[int, ...], alpha: int = 255) -> int:
 
 
 class Styles:
-    def __init__(self, rec: rr.RecordingStream) -> None:
-        self.rec = rec
+    def __init__(self, sink: Sink) -> None:
+        self.sink = sink
         self.done: set[str] = set()
 
     def once(self, path: str, make: Callable[[], object]) -> None:
         """Log ``make()`` at ``path``, static, the first time only (built only then)."""
         if path not in self.done:
             self.done.add(path)
-            self.rec.log(path, make(), static=True)
+            self.sink.static(path, make())

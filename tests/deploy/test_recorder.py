@@ -372,6 +372,7 @@ def test_a_plan_is_anchored_where_the_world_has_its_support_sole(tmp_path):
     # A plan that names another robot than its key is refused.
     book.sample(keys.plan("green"), plan.encode())
     assert book.malformed == {keys.plan("green"): 1}
+    book.flush()  # the drawings are buffered rows until then
     rec.flush()
     rec.disconnect()
 
@@ -383,6 +384,7 @@ def test_malformed_payloads_are_counted_never_fatal(tmp_path):
                          ("pursuit/@v1/other/plan/red", b"x"), (keys.episode(), b"\xff" * 300_000)]:
         book.sample(key, payload)
     assert sum(book.malformed.values()) == 5 and sum(book.received.values()) == 5
+    book.flush()  # the drawings are buffered rows until then
     rec.flush()
     rec.disconnect()
 
@@ -429,6 +431,7 @@ def test_without_link_poses_the_torso_is_drawn_and_early_plans_wait_for_the_worl
                    link_poses=None) for r in state.robots))
     book.sample(keys.world_state(), bare.encode())
     book.sample(keys.plan("red"), plan)
+    book.flush()  # the drawings are buffered rows until then
     rec.flush()
     rec.disconnect()
     assert book.summary()["plans_not_anchored"] == {"red": 1} and not book.malformed
