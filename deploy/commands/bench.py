@@ -66,7 +66,11 @@ def bench_record(ticks: int) -> dict:
     """The recorder's cost per message at the full rate of two robots: every tick one world
     state (with link poses) and per robot one proprioception, command, plan and status,
     decoded and logged into a .rrd file exactly as `pursuit record` does (without Zenoh,
-    whose share is a queue put per sample)."""
+    whose share is a queue put per sample). The drawings are buffered rows sent in batches
+    (deploy.recording.columns), so a message's time is its decode and drawing, plus, for
+    the one that fills the buffer, the send; the CPU per tick counts every thread of the
+    process (Rerun encodes and writes in its own) from the first timed message through the
+    last row sent and the file flushed."""
     import tempfile
     from collections import defaultdict
     from pathlib import Path
@@ -90,21 +94,28 @@ def bench_record(ticks: int) -> dict:
         per_message = []
         states = [i for i, (key, _) in enumerate(messages) if key == keys.world_state()]
         first_timed = states[warmup]  # after the episode, the styles and the first ticks
-        start = None
+        start = cpu_start = main_start = None
         for i, (key, payload) in enumerate(messages):
             if i == first_timed:
-                start = time.perf_counter()
+                book.flush()
+                rec.flush()
+                start, cpu_start, main_start = time.perf_counter(), time.process_time(), time.thread_time()
             t0 = time.perf_counter()
             book.sample(key, payload)
             dt = time.perf_counter() - t0
             if start is not None:
                 per_message.append(dt)
                 by_kind[keys.parse(key).kind.value].append(dt)
+        t0 = time.perf_counter()
+        book.flush()  # the rows still buffered: part of the work of the timed ticks
+        last_send_s = time.perf_counter() - t0
         wall = time.perf_counter() - start
+        main_cpu = time.thread_time() - main_start
         t0 = time.perf_counter()
         rec.flush()
-        rec.disconnect()
         flush_s = time.perf_counter() - t0
+        cpu = time.process_time() - cpu_start
+        rec.disconnect()
         size = out.stat().st_size
     n = len(per_message)
     us = lambda values: {k: round(v * 1e6, 1) for k, v in percentiles(values).items()}  # noqa: E731
@@ -118,6 +129,10 @@ def bench_record(ticks: int) -> dict:
         "realtime_factor": round(n / wall / 9 * synthetic.PERIOD, 2),
         "per_message_us": us(per_message),
         "per_kind_us": {kind: us(values) for kind, values in sorted(by_kind.items())},
+        "mean_message_us": round(1e6 * sum(per_message) / n, 1),
+        "cpu_per_tick_us": round(1e6 * cpu / ticks, 1),
+        "main_thread_cpu_per_tick_us": round(1e6 * main_cpu / ticks, 1),
+        "last_send_s": round(last_send_s, 3),
         "final_flush_s": round(flush_s, 3),
         "rrd_bytes_per_tick": round(size / (ticks + warmup)),
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "processor": platform.machine()},
