@@ -83,6 +83,7 @@ FIDELITIES = ("unicycle", "lip", "mujoco")
 SENSORS_TYPES: dict[str, type[Message]] = {"unicycle": TemplateSensors, "lip": TemplateSensors, "mujoco": Proprioception}
 READ_TIMEOUT_S = 0.2
 QUERY_GRACE_S = 0.1  # beyond the query timeout, for Zenoh to deliver its time-out reply
+REPLIES_HELD = 64  # per query
 FLUSH_GRACE_S = 0.1
 TIMING_SAMPLES = 100_000
 
@@ -167,33 +168,18 @@ class _PlanSource:
 
 
 class _Questions:
-    """One sensor tick's queries in flight. Replies are checked and decoded as they come, on
-    Zenoh's threads; `done` is set when every query is over (answered, refused or timed out)."""
+    """One sensor tick's queries in flight. Zenoh queues each query's replies in a channel
+    of its own, closed when the query is over (answered, refused or timed out); the agent
+    reads, checks and decodes them on its own thread when it uses them (`Agent._use`), so
+    no Python callback runs for them on Zenoh's threads."""
 
-    def __init__(self, tick: int, kinds: tuple[str, ...], issued_at: float) -> None:
+    def __init__(self, tick: int, issued_at: float) -> None:
         self.tick = tick
         self.issued_at = issued_at
-        self.answers: dict[str, Message | None] = dict.fromkeys(kinds)
-        self.done = threading.Event()
-        self._open = set(kinds)
-        self._closed = False  # set once the agent has used the answers: late ones are ignored
-        self._lock = threading.Lock()
-
-    def answer(self, kind: str, reply: Message) -> None:
-        with self._lock:
-            if not self._closed:
-                self.answers[kind] = reply  # several valid replies: the last one, as they come
-
-    def finish(self, kind: str) -> None:
-        with self._lock:
-            self._open.discard(kind)
-            if not self._open:
-                self.done.set()
-
-    def close(self) -> dict[str, Message | None]:
-        with self._lock:
-            self._closed = True
-            return dict(self.answers)
+        # kind -> (the reply channel, None once it is closed or if the query could not be
+        # sent; key; reply type)
+        self.asked: dict[str, tuple[object | None, str, type[Message]]] = {}
+        self.answers: dict[str, Message | None] = {}  # the last valid reply so far, per kind
 
 
 class Agent:
@@ -215,6 +201,7 @@ class Agent:
         self._sighted = False  # a valid line-of-sight answer has come at least once
         self._pending: _Questions | None = None  # the last sensor tick's questions, in flight
         self._queriers: dict[str, tuple[zenoh.Querier, type[Message], type[Message]]] = {}
+        self._query_keys: dict[str, str] = {}
         self.sensing_tick = -1  # the tick of the answers in use (the one-tick delay, see above)
         self.ticks = 0
         self.last_tick = -1
@@ -233,8 +220,9 @@ class Agent:
 
     # --- wiring --------------------------------------------------------------------------------
 
-    def subscribe(self, key: str, callback: Callable[[zenoh.Sample], None]) -> object:
-        """The only way this agent subscribes to anything: recorded in `subscriptions`. Only
+    def subscribe(self, key: str, handler: object) -> object:
+        """The only way this agent subscribes to anything (``handler``: a callback or a
+        Zenoh channel): recorded in `subscriptions`. Only
         keys inside `allowed_subscriptions` (its own sensors, the world's presence) pass:
         anything reaching the ground truth, the events or another robot's keys is refused
         with a ValueError before it is declared."""
@@ -243,7 +231,7 @@ class Agent:
             raise ValueError(f"agent {self.name} may not subscribe to {key!r}: only to "
                              f"{', '.join(self.allowed_subscriptions())}")
         self.subscriptions.append(key)
-        subscriber = self.session.declare_subscriber(key, callback)
+        subscriber = self.session.declare_subscriber(key, handler)
         self._declared.append(subscriber)
         return subscriber
 
@@ -264,6 +252,7 @@ class Agent:
         self._queriers["los"] = (s.declare_querier(k.los_query(name), **questions), LineOfSightRequest, LineOfSightReply)
         self._queriers["obstacle"] = (s.declare_querier(k.obstacle_query(name), **questions), ObstacleRequest,
                                       ObstacleReply)
+        self._query_keys = {kind: str(querier.key_expr) for kind, (querier, _, _) in self._queriers.items()}
         world_tokens = self.allowed_subscriptions()[1]  # the world's presence: a liveliness subscriber
         self.subscriptions.append(world_tokens)
         self._declared.append(s.liveliness().declare_subscriber(world_tokens, self._on_world_token, history=True))
@@ -289,6 +278,7 @@ class Agent:
                 break
             sensed = self.body.read(READ_TIMEOUT_S)
             if sensed is None:
+                self.drain_replies()
                 continue
             try:
                 self.tick(sensed)
@@ -334,55 +324,83 @@ class Agent:
     # --- exteroception -----------------------------------------------------------------------
 
     def _ask(self, tick: int) -> _Questions:
-        """Send this tick's questions (line of sight, closest obstacle) without waiting: the
-        replies are checked as they come, on Zenoh's threads (see `_use`)."""
-        questions = _Questions(tick, tuple(self._queriers), time.monotonic())
+        """Send this tick's questions (line of sight, closest obstacle) without waiting:
+        their replies wait in Zenoh's channels until `_use` reads them."""
+        questions = _Questions(tick, time.monotonic())
         for kind, (querier, request_type, reply_type) in self._queriers.items():
             self.queries[kind] += 1
-            key = str(querier.key_expr)
-            handler = zenoh.handlers.Callback(self._reply_handler(questions, kind, key, reply_type),
-                                              lambda kind=kind: questions.finish(kind), indirect=False)
+            key = self._query_keys[kind]
             try:
-                querier.get(handler, payload=request_type(robot=self.name, tick=tick).encode())
+                # A FIFO (a ring channel loses what it holds once the query is over); the world
+                # sends one reply, and `drain_replies` empties a channel a flood filled.
+                replies = querier.get(zenoh.handlers.FifoChannel(REPLIES_HELD),
+                                      payload=request_type(robot=self.name, tick=tick).encode())
             except zenoh.ZError as exc:
                 self.drops.drop("reply", key, f"query failed: {exc}")
-                questions.finish(kind)
+                replies = None
+            questions.asked[kind] = (replies, key, reply_type)
         return questions
 
-    def _reply_handler(self, questions: _Questions, kind: str, key: str,
-                       reply_type: type[Message]) -> Callable[[zenoh.Reply], None]:
-        """Zenoh's thread: keep a reply only if it is valid, for us, and about a tick we
-        asked or earlier (a camera's measurement may precede the question)."""
+    def _check_reply(self, reply: zenoh.Reply, questions: _Questions, key: str,
+                     reply_type: type[Message]) -> Message | None:
+        """A reply, if it is valid, for us, and about a tick we asked or earlier (a camera's
+        measurement may precede the question); else None, counted."""
+        try:
+            if reply.ok is None:
+                self.drops.drop("reply", key, f"error: {reply.err.payload.to_string()[:200]}")
+                return None
+            decoded = reply_type.decode(reply.ok.payload.to_bytes())
+        except WireError as exc:
+            self.drops.drop("reply", key, str(exc))
+            return None
+        except Exception as exc:  # noqa: BLE001 - whatever the bytes, a counted drop
+            self.drops.drop("reply", key, f"unreadable: {exc!r}"[:200])
+            return None
+        if decoded.robot != self.name:
+            self.drops.drop("reply", key, f"answers {decoded.robot!r}")
+        elif decoded.tick > questions.tick:
+            self.drops.drop("reply", key, f"describes tick {decoded.tick}, asked about tick {questions.tick}")
+        else:
+            return decoded
+        return None
 
-        def on_reply(reply: zenoh.Reply) -> None:
-            try:
-                if reply.ok is None:
-                    self.drops.drop("reply", key, f"error: {reply.err.payload.to_string()[:200]}")
-                    return
-                decoded = reply_type.decode(reply.ok.payload.to_bytes())
-            except WireError as exc:
-                self.drops.drop("reply", key, str(exc))
-                return
-            except Exception as exc:  # noqa: BLE001 - never raise into Zenoh's thread
-                self.drops.drop("reply", key, f"unreadable: {exc!r}"[:200])
-                return
-            if decoded.robot != self.name:
-                self.drops.drop("reply", key, f"answers {decoded.robot!r}")
-            elif decoded.tick > questions.tick:
-                self.drops.drop("reply", key, f"describes tick {decoded.tick}, asked about tick {questions.tick}")
-            else:
-                questions.answer(kind, decoded)
+    def _read_replies(self, questions: _Questions, wait: bool) -> None:
+        """Check and keep the replies that came (``wait``: until Zenoh closes each query's
+        channel: at once when all its replies are in, else when they come or at the query's
+        timeout, Zenoh's `query_timeout_s`)."""
+        for kind, (replies, key, reply_type) in questions.asked.items():
+            while replies is not None:
+                try:
+                    reply = replies.recv() if wait else replies.try_recv()  # type: ignore[attr-defined]
+                except zenoh.ZError:  # closed: the query is over
+                    questions.asked[kind] = (None, key, reply_type)
+                    break
+                if reply is None:  # (not waiting) nothing more yet
+                    break
+                checked = self._check_reply(reply, questions, key, reply_type)
+                if checked is not None:
+                    questions.answers[kind] = checked  # several valid replies: the last one, as they came
 
-        return on_reply
+    def drain_replies(self) -> None:
+        """Read the replies already there for the questions in flight, without waiting. The
+        loop calls it when no sensors came for a while: a reply channel holds REPLIES_HELD,
+        and a full one holds up Zenoh's receiving thread, hence the sensors too."""
+        if self._pending is not None:
+            self._read_replies(self._pending, wait=False)
+
+    def _answers(self, questions: _Questions) -> dict[str, Message | None]:
+        """Every kind's answer: the last valid reply, or None."""
+        self._read_replies(questions, wait=True)
+        waited = time.monotonic() - questions.issued_at
+        if waited > self.options.query_timeout_s + QUERY_GRACE_S:
+            log.warning("agent %s: the questions of tick %d were over only after %.2f s", self.name,
+                        questions.tick, waited)
+        return {kind: questions.answers.get(kind) for kind in questions.asked}
 
     def _use(self, questions: _Questions) -> None:
         """Take in a sensor tick's answers, waiting for them if they are still on their way
-        (at most until the query timeout, plus a margin for Zenoh to say so)."""
-        remaining = questions.issued_at + self.options.query_timeout_s + QUERY_GRACE_S - time.monotonic()
-        if not questions.done.wait(max(0.0, remaining)):
-            log.warning("agent %s: the questions of tick %d were not over after %.2f s", self.name,
-                        questions.tick, self.options.query_timeout_s + QUERY_GRACE_S)
-        answers = questions.close()
+        (at most until the query timeout)."""
+        answers = self._answers(questions)
         self.queries["failed"] += sum(answer is None for answer in answers.values())
         self.sensing_tick = questions.tick
         los, obstacle = answers["los"], answers["obstacle"]

@@ -8,8 +8,11 @@ The world loop drives a clock the same way in both modes, once per tick:
     outcome = clock.close()       # the command to apply per robot, and who missed
     ... apply outcome.commands, step the physics ...
 
-while the network threads call ``clock.offer(command)`` for every command that arrives.
-The clocks hold no sockets, so their bookkeeping is tested by feeding them events.
+and ``clock.offer(command)`` is called for every command that arrives. The world's loop
+does not use ``wait``: it takes the commands from its inbox itself, offering each, for as
+long as ``complete()`` is false and ``remaining()`` is left (world_sim.process); ``wait``
+serves callers whose commands arrive on other threads. The clocks hold no sockets, so
+their bookkeeping is tested by feeding them events.
 
 Lockstep: a command answering the open tick is on time. One answering an older tick is
 late: it arrived after its tick was stepped, so it is counted and, being the agent's

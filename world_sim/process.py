@@ -21,6 +21,11 @@ so that tick 0 does not go unheard. The episode ends when its duration is reache
 pursuer comes within the capture radius of an evader, a robot falls, or on SIGINT/SIGTERM;
 the session is closed in every case.
 
+The commands of every robot come into one `Inbox` (Zenoh's channel, `command/*`), taken by
+the world's own loop while it waits for them: no Python callback thread and no second
+wake-up between a command's arrival and the loop (see world_sim.zenoh_session.Inbox). The
+sensing requests are answered on Zenoh's threads (queryables) as before.
+
 Nothing from the wire is trusted: commands and requests are decoded with the schema's
 validation; a malformed one is dropped (a request gets `reply_err` with the reason) and
 counted, with a log line for the first few of each kind, and the world keeps running.
@@ -44,7 +49,7 @@ import numpy as np
 import zenoh
 
 from messages.errors import WireError
-from messages.keys import Keys
+from messages.keys import Keys, Kind
 from messages.sensing import LineOfSightRequest, ObstacleRequest
 from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry
 from world_sim.clock import LockstepClock, RealtimeClock
@@ -52,7 +57,7 @@ from world_sim.oracle import Pose
 from world_sim.templates import make_physics
 from world_sim.scenario import Scenario
 from world_sim.sensing import SensingError, SensingService, TickNotHeld
-from world_sim.zenoh_session import load_config, open_session
+from world_sim.zenoh_session import Inbox, load_config, open_session
 
 log = logging.getLogger("world")
 
@@ -62,6 +67,7 @@ WORLD_NAME = "world"
 FLUSH_GRACE_S = 0.2
 DROPS_LOGGED_FIRST = 5
 DROPS_LOGGED_EVERY = 100
+STOP_POLL_S = 0.05  # while waiting for commands, how often the world looks at its stop flag
 
 
 @dataclass(frozen=True)
@@ -215,9 +221,10 @@ class World:
         # Rare and meaningful: wait for room rather than lose them.
         sure = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK,
                     reliability=zenoh.Reliability.RELIABLE)
+        self._command_robots = {k.command(robot): robot for robot in self.physics.robots}
+        self._commands = Inbox(s, k.every(Kind.COMMAND), k.command(self.physics.robots[0]))
         for robot in self.physics.robots:
             self._publishers[f"sensors/{robot}"] = s.declare_publisher(k.sensors(robot), **fast)
-            s.declare_subscriber(k.command(robot), self._command_handler(robot))
             s.declare_queryable(k.los_query(robot), self._query_handler(robot, "los"))
             s.declare_queryable(k.obstacle_query(robot), self._query_handler(robot, "obstacle"))
         self._publishers["state"] = s.declare_publisher(k.world_state(), encoding=MSGPACK, congestion_control=congestion)
@@ -228,24 +235,41 @@ class World:
         # Held: a token is undeclared when its object goes, and agents leave when it does.
         self._token = s.liveliness().declare_token(k.liveliness("world", self.options.name))
 
-    def _command_handler(self, robot: str):
-        key = self.keys.command(robot)
+    def _take_command(self, sample: zenoh.Sample) -> None:
+        """One sample of `command/*`: to the clock if it is a valid command of the robot
+        whose key it came on; else dropped, counted."""
+        key = str(sample.key_expr)
+        robot = self._command_robots.get(key)
+        if robot is None:
+            self.drops.drop("command", key, "no robot of this episode has this key")
+            return
+        if sample.kind != zenoh.SampleKind.PUT:
+            self.drops.drop("command", key, "a DELETE, not a command")
+            return
+        try:
+            command = self.command_type.decode(sample.payload.to_bytes())
+        except WireError as exc:
+            self.drops.drop("command", key, str(exc))
+            return
+        if command.robot != robot:
+            self.drops.drop("command", key, f"names robot {command.robot!r}")
+            return
+        self.clock.offer(command)
 
-        def on_command(sample: zenoh.Sample) -> None:
-            if sample.kind != zenoh.SampleKind.PUT:
-                self.drops.drop("command", key, "a DELETE, not a command")
-                return
-            try:
-                command = self.command_type.decode(sample.payload.to_bytes())
-            except WireError as exc:
-                self.drops.drop("command", key, str(exc))
-                return
-            if command.robot != robot:
-                self.drops.drop("command", key, f"names robot {command.robot!r}")
-                return
-            self.clock.offer(command)
-
-        return on_command
+    def _collect_commands(self) -> None:
+        """Take the commands as they come until the tick may close (lockstep: every robot
+        answered, or the deadline; real time: the end of its slot) or the world stops; then
+        whatever else is already there."""
+        clock, inbox, stop = self.clock, self._commands, self.stop
+        while not clock.complete():
+            remaining = clock.remaining()
+            if remaining <= 0.0 or stop.is_set():
+                break
+            sample = inbox.take(min(remaining, STOP_POLL_S))
+            if sample is not None:
+                self._take_command(sample)
+        while (sample := inbox.take_ready()) is not None:
+            self._take_command(sample)
 
     def _query_handler(self, robot: str, kind: str):
         key = self.keys.los_query(robot) if kind == "los" else self.keys.obstacle_query(robot)
@@ -358,7 +382,7 @@ class World:
         for robot in self.physics.robots:
             self._put(f"sensors/{robot}", self.physics.proprioception(robot, tick).encode())
         busy = time.perf_counter() - started
-        self.clock.wait(self.stop)
+        self._collect_commands()
         outcome = self.clock.close()
         resumed = time.perf_counter()
         for robot in outcome.started_missing:

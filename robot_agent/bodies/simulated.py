@@ -4,11 +4,14 @@ It subscribes to its own robot's `sensors/<robot>` and nothing else, and publish
 own `command/<robot>`. The sensors' type depends on the fidelity (`Proprioception` for
 MuJoCo, `TemplateSensors` for the unicycle and LIP templates); anything else on the key,
 a payload for another robot, or one that does not decode, is dropped and counted.
+
+The sensors are taken by the agent's own loop from an `Inbox` (Zenoh's channel, read on
+the loop's thread): no Python callback thread stands between the network and the loop.
 """
 
 from __future__ import annotations
 
-import threading
+import time
 from typing import Callable
 
 import zenoh
@@ -17,12 +20,13 @@ from messages.codec import Message
 from messages.errors import WireError
 from messages.keys import Keys
 from robot_agent.bodies.base import WireDrops
+from world_sim.zenoh_session import Inbox
 
 MSGPACK = zenoh.Encoding("application/msgpack")
 
-# subscribe(key, callback): the agent's one way to declare a subscriber, so that what it
-# listens to is recorded and can be checked.
-Subscribe = Callable[[str, Callable[[zenoh.Sample], None]], object]
+# subscribe(key, handler): the agent's one way to declare a subscriber (a callback or a
+# Zenoh channel), so that what it listens to is recorded and can be checked.
+Subscribe = Callable[[str, object], object]
 
 
 class SimulatedBody:
@@ -32,8 +36,6 @@ class SimulatedBody:
         self.sensors_type = sensors_type
         self.drops = drops
         self._key = keys.sensors(robot)
-        self._condition = threading.Condition()
-        self._latest: Message | None = None
         self._skipped = 0
         self._newest_tick = -1
         self._command_key = keys.command(robot)
@@ -42,40 +44,49 @@ class SimulatedBody:
         self._publisher = session.declare_publisher(
             keys.command(robot), encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK,
             priority=zenoh.Priority.REAL_TIME, express=True)
-        subscribe(self._key, self._on_sensors)
+        self._inbox = Inbox(session, self._key, self._key, subscribe=subscribe)
 
     @property
     def skipped(self) -> int:
         return self._skipped
 
-    def _on_sensors(self, sample: zenoh.Sample) -> None:
+    def _accept(self, sample: zenoh.Sample) -> Message | None:
+        """The sample's measurement if it is a valid one for this robot, newer than any
+        before; else None, counted."""
         if sample.kind != zenoh.SampleKind.PUT:
             self.drops.drop("sensors", self._key, "a DELETE, not a measurement")
-            return
+            return None
         try:
             sensed = self.sensors_type.decode(sample.payload.to_bytes())
         except WireError as exc:
             self.drops.drop("sensors", self._key, str(exc))
-            return
+            return None
         if sensed.robot != self.robot:
             self.drops.drop("sensors", self._key, f"names robot {sensed.robot!r}")
-            return
-        with self._condition:
-            if sensed.tick <= self._newest_tick:
-                self.drops.drop("sensors", self._key, f"tick {sensed.tick} after tick {self._newest_tick}")
-                return
-            if self._latest is not None:
-                self._skipped += 1
-            self._newest_tick = sensed.tick
-            self._latest = sensed
-            self._condition.notify_all()
+            return None
+        if sensed.tick <= self._newest_tick:
+            self.drops.drop("sensors", self._key, f"tick {sensed.tick} after tick {self._newest_tick}")
+            return None
+        self._newest_tick = sensed.tick
+        return sensed
 
     def read(self, timeout: float) -> Message | None:
-        with self._condition:
-            if self._latest is None:
-                self._condition.wait(timeout)
-            sensed, self._latest = self._latest, None
-            return sensed
+        """The newest valid measurement that came since the last read, waiting up to
+        ``timeout`` s for one; the older ones that came with it are skipped (counted)."""
+        give_up = time.monotonic() + timeout
+        newest = None
+        while newest is None:
+            sample = self._inbox.take(max(0.0, give_up - time.monotonic()))
+            if sample is None:
+                return None
+            while sample is not None:
+                sensed = self._accept(sample)
+                if sensed is not None:
+                    if newest is not None:
+                        self._skipped += 1
+                    newest = sensed
+                sample = self._inbox.take_ready()
+        return newest
 
     def send(self, command: Message) -> None:
         self._publisher.put(command.encode())
