@@ -14,7 +14,10 @@ Children's stdout and stderr go to `DIR/logs/<name>.out|.log`.
 The launcher is a client of the router too. It subscribes to the world state, the events
 and the agents' status (it is not an agent) to show a progress line and to compute
 `DIR/summary.json` (see `deploy.metrics`); for `pursuit report` it also keeps the tracks
-(`DIR/tracks.npz`) and a copy of the scenario file (`DIR/scenario.toml`).
+(`DIR/tracks.npz`) and a copy of the scenario file (`DIR/scenario.toml`). The world states
+and the statuses (several per tick) wait in Zenoh's channels and the launcher's loop reads
+them in batches every `DRAIN_EVERY_S`, instead of a Python callback thread waking for
+each; the events (a few per run) come on a callback.
 """
 
 from __future__ import annotations
@@ -56,6 +59,10 @@ TOPOLOGY_CONFIGS = {
 }
 STOP_GRACE_S = 5.0
 PROGRESS_EVERY_S = 0.5
+DRAIN_EVERY_S = 0.05
+# Per channel: room for many seconds of a fast lockstep run between two drains. A full
+# channel would make Zenoh wait (it does not drop), so the loop must keep draining.
+TELEMETRY_CAPACITY = 8192
 
 
 def free_port() -> int:
@@ -167,7 +174,7 @@ class Launcher:
         self.metrics = RunMetrics(self.roles)
         self.events: list[EpisodeEvent] = []
         self.ended = threading.Event()
-        self.started_at: float | None = None  # wall clock of the first world state
+        self.started_at: float | None = None  # wall clock of the start event (or the first world state)
         self.ended_at: float | None = None
         self.bad_payloads = 0
         self.children: dict[str, Child] = {}
@@ -243,6 +250,12 @@ class Launcher:
             self.started_at = time.monotonic()
         self.metrics.on_state(state)
 
+    def _drain(self, channels: list[tuple[object, Any]]) -> None:
+        """Everything the telemetry channels hold now, each to its handler."""
+        for channel, handle in channels:
+            while (sample := channel.try_recv()) is not None:  # type: ignore[attr-defined]
+                handle(sample)
+
     def _on_event(self, sample: zenoh.Sample) -> None:
         try:
             event = EpisodeEvent.decode(sample.payload.to_bytes())
@@ -251,6 +264,8 @@ class Launcher:
             return
         with self._lock:
             self.events.append(event)
+        if event.kind == "start" and self.started_at is None:
+            self.started_at = time.monotonic()  # put just before the first world state
         if event.kind == "end":
             self.ended_at = time.monotonic()
             self.ended.set()
@@ -293,14 +308,17 @@ class Launcher:
             config = load_config(CLIENT_CONFIG, connect=[endpoint])
             session = open_session(config, retry_s=20.0, stop=self.stop)
             k = self.keys
-            held = [session.declare_subscriber(k.world_state(), self._on_state),  # noqa: F841 (held until close)
-                    session.declare_subscriber(k.world_events(), self._on_event),
-                    session.declare_subscriber(k.every(Kind.STATUS), self._on_status),
+            channel = zenoh.handlers.FifoChannel
+            telemetry = [(session.declare_subscriber(k.world_state(), channel(TELEMETRY_CAPACITY)), self._on_state),
+                         (session.declare_subscriber(k.every(Kind.STATUS), channel(TELEMETRY_CAPACITY)), self._on_status)]
+            held = [session.declare_subscriber(k.world_events(), self._on_event),  # noqa: F841 (held until close)
                     session.liveliness().declare_token(k.liveliness("launcher", "launcher"))]
             world = self.children["world"]
             next_progress = 0.0
             while world.running() and not self.stop.is_set():
-                if self.ended.wait(0.05):
+                ended = self.ended.wait(DRAIN_EVERY_S)
+                self._drain(telemetry)
+                if ended:
                     break
                 failed = self._failed_child()
                 if failed is not None:
@@ -320,6 +338,7 @@ class Launcher:
             except subprocess.TimeoutExpired:
                 log.warning("launcher: the world did not exit in time")
             self.ended.wait(1.0)
+            self._drain(telemetry)
             self._progress(final=True)
         finally:
             if session is not None:
