@@ -252,13 +252,14 @@ class WalkingController:
 
         solution, window, swing = out.solution, out.window, out.swing
         offset = self._start_offset * (1.0 - self._ramp())
+        sole_velocity = self._sole_velocity(swing)
         targets = KinematicTargets(
             support=window.support.side,
             support_pose=self._sole_of(window.support),
             com_position=np.array([*solution.com[0], self.params.mpc.com_height]) + offset,
             com_velocity=np.array([*solution.com_velocity[0], 0.0]),
-            swing_position=self._swing_position(window, swing),
-            swing_velocity=self._sole_velocity(swing),
+            swing_position=self._swing_position(window, swing, sole_velocity),
+            swing_velocity=sole_velocity,
             swing_yaw=swing.yaw,
             swing_yaw_rate=swing.yaw_rate,
             torso_yaw=gait.heading(),
@@ -366,13 +367,13 @@ class WalkingController:
         o = self.settings.sole_offset
         return swing.velocity + o * swing.yaw_rate * np.array([math.sin(swing.yaw), -math.cos(swing.yaw), 0.0])
 
-    def _swing_position(self, window, swing) -> np.ndarray:
+    def _swing_position(self, window, swing, sole_velocity: np.ndarray) -> np.ndarray:
         """The swing sole's reference at the start of this tick (see `swing_lead`), lifted
         by the clearance while the foot is in the air."""
         mp = self.params.mpc
         o = self.settings.sole_offset
         sole = swing.position - o * np.array([math.cos(swing.yaw), math.sin(swing.yaw), 0.0])
-        position = sole - (1.0 - self.settings.swing_lead) * mp.delta * self._sole_velocity(swing)
+        position = sole - (1.0 - self.settings.swing_lead) * mp.delta * sole_velocity
         if window.single_support:
             end = window.swing_progress + mp.delta / mp.single_support  # progress at the end of the tick
             if end < 1.0 - 1e-9:

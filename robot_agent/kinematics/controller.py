@@ -87,6 +87,8 @@ class KinematicController:
         self._support_cache: tuple[tuple[Foot, FlatPose], FootTask] | None = None
         self._posture = PostureTask.from_pose(ARM_AND_HEAD_JOINTS, self.robot.stand, self.settings.weights.posture)
         self.limits = self.settings.limits.of(self.robot)
+        w = self.settings.weights
+        self._torso_weights = np.array([w.torso_tilt, w.torso_tilt, w.torso_yaw])
 
     def reset(self, joints: np.ndarray, support: Foot, support_pose: FlatPose) -> JointTargets:
         """Start from measured joint angles (clipped into range), the support sole laid flat
@@ -135,8 +137,7 @@ class KinematicController:
                           targets.swing_yaw + swing_yaw_rate * elapsed,
                           swing_velocity, swing_yaw_rate, swing_weight, swing_weight),
             ComTask(targets.com_position + targets.com_velocity * elapsed, targets.com_velocity, weights.com),
-            TorsoTask(targets.torso_yaw + targets.torso_yaw_rate * elapsed, targets.torso_yaw_rate,
-                      np.array([weights.torso_tilt, weights.torso_tilt, weights.torso_yaw])),
+            TorsoTask(targets.torso_yaw + targets.torso_yaw_rate * elapsed, targets.torso_yaw_rate, self._torso_weights),
             self._posture,
         ]
 
