@@ -24,7 +24,8 @@ the session is closed in every case.
 The commands of every robot come into one `Inbox` (Zenoh's channel, `command/*`), taken by
 the world's own loop while it waits for them: no Python callback thread and no second
 wake-up between a command's arrival and the loop (see world_sim.zenoh_session.Inbox). The
-sensing requests are answered on Zenoh's threads (queryables) as before.
+sensing requests are answered on Zenoh's threads (queryables), from answers the loop has
+mostly computed already, right after publishing the tick's sensors (`_prepare_answers`).
 
 Nothing from the wire is trusted: commands and requests are decoded with the schema's
 validation; a malformed one is dropped (a request gets `reply_err` with the reason) and
@@ -209,6 +210,7 @@ class World:
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
         self._publishers: dict[str, zenoh.Publisher] = {}
         self.published: dict[str, int] = {}  # per key, so a recording can be checked for losses
+        self._asked: dict[tuple[str, str], tuple[int, int]] = {}  # (kind, robot) -> last two ticks asked
 
     # --- wiring ----------------------------------------------------------------------------
 
@@ -282,8 +284,8 @@ class World:
                 request = request_type.decode(query.payload.to_bytes())
                 if request.robot != robot:
                     raise SensingError(f"{request.robot!r} asked on the key of {robot!r}: ask on your own")
-                reply = (self.sensing.line_of_sight(request) if kind == "los"
-                         else self.sensing.closest_obstacle(request))
+                _, payload = self.sensing.answer(request)
+                self._note_question(kind, robot, request.tick)
             except (WireError, SensingError) as exc:
                 with self._queries_lock:
                     self.queries["refused"] += 1
@@ -295,11 +297,30 @@ class World:
             with self._queries_lock:
                 self.queries[kind] += 1
             try:
-                query.reply(key, reply.encode(), encoding=MSGPACK)
+                query.reply(key, payload, encoding=MSGPACK)
             except zenoh.ZError as exc:  # the asker gave up (timeout) or went away
                 log.info("world: could not reply on %s: %s", key, exc)
 
         return on_query
+
+    def _note_question(self, kind: str, robot: str, tick: int) -> None:
+        """The last two ticks ``robot`` asked about (``kind``), for `_prepare_answers`."""
+        last = self._asked.get((kind, robot))
+        if last is None or tick > last[1]:
+            self._asked[(kind, robot)] = (-1 if last is None else last[1], tick)
+
+    def _prepare_answers(self, tick: int) -> None:
+        """Compute now the answers about ``tick`` that the agents are expected to ask for
+        (each asks at a steady rate: its last question's tick plus the gap between its last
+        two), while they work on this tick, so that the query handlers on Zenoh's threads
+        only look them up. A wrong guess costs nothing but the computing: an unexpected
+        question is answered by its handler, as always."""
+        expected: dict[str, list[str]] = {"los": [], "obstacle": []}
+        for (kind, robot), (before, last) in list(self._asked.items()):
+            if before >= 0 and tick == 2 * last - before:
+                expected[kind].append(robot)
+        if expected["los"] or expected["obstacle"]:
+            self.sensing.prepare(tick, tuple(expected["los"]), tuple(expected["obstacle"]))
 
     def _on_episode_query(self, query: zenoh.Query) -> None:
         with self._queries_lock:
@@ -381,6 +402,7 @@ class World:
         self.clock.open(tick)
         for robot in self.physics.robots:
             self._put(f"sensors/{robot}", self.physics.proprioception(robot, tick).encode())
+        self._prepare_answers(tick)
         busy = time.perf_counter() - started
         self._collect_commands()
         outcome = self.clock.close()

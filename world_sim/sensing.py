@@ -3,8 +3,14 @@ give at the tick the request names, from that tick's ground-truth snapshot, usin
 oracle's geometry.
 
 The world loop calls `update` once per tick with every robot's pose; the query handlers
-(Zenoh threads) call `line_of_sight` / `closest_obstacle` concurrently, so the history is
-changed under a lock and a snapshot is never mutated.
+(Zenoh threads) call `line_of_sight` / `closest_obstacle` (or `answer`, which also gives the
+encoded reply) concurrently, so the history is changed under a lock and a snapshot is never
+mutated. Every reply is computed once per tick and asker and then held with its tick
+(a camera's line of sight once per measurement): the world loop may compute the answers it
+expects to be asked for ahead of the question (`prepare`), off the question's way, and the
+handler then only looks them up. Whoever computes a reply first, it is the same reply: a
+reply depends only on the snapshot and the seeded noise, so when it is computed changes
+nothing (lockstep runs stay repeatable).
 
 Decisions:
 - Whom a robot looks for: the nearest robot of the other role that it sees; when it sees
@@ -65,6 +71,10 @@ class _Held:
     now: _Snapshot
     camera: _Snapshot
     sightings: dict[str, LineOfSightReply] = field(default_factory=dict)  # shared by a camera's ticks
+    obstacles: dict[str, ObstacleReply] = field(default_factory=dict)  # this tick's, per asker
+    # The encoded replies, per (kind, asker); line of sight shared by a camera's ticks.
+    sighting_payloads: dict[str, bytes] = field(default_factory=dict)
+    obstacle_payloads: dict[str, bytes] = field(default_factory=dict)
 
 
 class SensingService:
@@ -99,7 +109,7 @@ class SensingService:
             if last is None or tick % self.hold_ticks == 0 or tick - last.camera.tick >= self.hold_ticks:
                 held = _Held(snapshot, snapshot)
             else:  # the camera's measurement (and its replies) are held from the tick it was taken
-                held = _Held(snapshot, last.camera, last.sightings)
+                held = _Held(snapshot, last.camera, last.sightings, sighting_payloads=last.sighting_payloads)
             self._history[tick] = self._last = held
             while len(self._history) > self.history_ticks:
                 self._history.popitem(last=False)
@@ -112,25 +122,60 @@ class SensingService:
             return next(iter(self._history)), self._last.now.tick  # type: ignore[union-attr]
 
     def line_of_sight(self, request: LineOfSightRequest) -> LineOfSightReply:
-        asker = self._known(request.robot)
-        held = self._held(request.tick)
-        with self._lock:
-            cached = held.sightings.get(asker)
-        if cached is not None:
-            return cached
-        reply = self._measure_line_of_sight(asker, held.camera)
-        with self._lock:
-            held.sightings.setdefault(asker, reply)
-        return reply
+        return self._line_of_sight(self._known(request.robot), self._held(request.tick))[0]
 
     def closest_obstacle(self, request: ObstacleRequest) -> ObstacleReply:
-        asker = self._known(request.robot)
-        now = self._held(request.tick).now
+        return self._closest_obstacle(self._known(request.robot), self._held(request.tick))[0]
+
+    def answer(self, request: LineOfSightRequest | ObstacleRequest) -> tuple[LineOfSightReply | ObstacleReply, bytes]:
+        """The reply to a request (of either kind) and its encoding, computed once."""
+        asker, held = self._known(request.robot), self._held(request.tick)
+        if isinstance(request, LineOfSightRequest):
+            return self._line_of_sight(asker, held)
+        return self._closest_obstacle(asker, held)
+
+    def prepare(self, tick: int, line_of_sight: tuple[str, ...] = (), obstacle: tuple[str, ...] = ()) -> None:
+        """Compute the replies of ``tick`` for these askers now, ahead of their questions
+        (a tick not held, or an unknown robot, is left for the question to be refused)."""
+        with self._lock:
+            held = self._history.get(tick)
+        if held is None:
+            return
+        for asker in line_of_sight:
+            if asker in self._roles:
+                self._line_of_sight(asker, held)
+        for asker in obstacle:
+            if asker in self._roles:
+                self._closest_obstacle(asker, held)
+
+    def _line_of_sight(self, asker: str, held: _Held) -> tuple[LineOfSightReply, bytes]:
+        with self._lock:
+            cached = held.sightings.get(asker)
+            if cached is not None:
+                return cached, held.sighting_payloads[asker]
+        reply = self._measure_line_of_sight(asker, held.camera)
+        payload = reply.encode()
+        with self._lock:
+            if held.sightings.setdefault(asker, reply) is reply:  # the first one computed is kept
+                held.sighting_payloads[asker] = payload
+            return held.sightings[asker], held.sighting_payloads[asker]
+
+    def _closest_obstacle(self, asker: str, held: _Held) -> tuple[ObstacleReply, bytes]:
+        with self._lock:
+            cached = held.obstacles.get(asker)
+            if cached is not None:
+                return cached, held.obstacle_payloads[asker]
+        now = held.now
         rng = self._rng(asker, now.tick, _OBSTACLE)
         seen = self.oracle.closest_obstacle(now.poses[asker], self._fov[asker], self._max_range, rng)
-        return ObstacleReply(robot=asker, tick=now.tick, time=now.time, found=seen.found,
-                             field_of_view=self._fov[asker], max_range=self._max_range,
-                             range=seen.range, bearing=seen.bearing)
+        reply = ObstacleReply(robot=asker, tick=now.tick, time=now.time, found=seen.found,
+                              field_of_view=self._fov[asker], max_range=self._max_range,
+                              range=seen.range, bearing=seen.bearing)
+        payload = reply.encode()
+        with self._lock:
+            if held.obstacles.setdefault(asker, reply) is reply:
+                held.obstacle_payloads[asker] = payload
+            return held.obstacles[asker], held.obstacle_payloads[asker]
 
     def _measure_line_of_sight(self, asker: str, camera: _Snapshot) -> LineOfSightReply:
         role = self._roles[asker]

@@ -85,3 +85,33 @@ def test_ticks_must_increase_and_the_history_must_hold_a_tick():
         service.update(2, 0.02, poses_at(2))
     with pytest.raises(ValueError, match="history_ticks"):
         SensingService(scenario, history_ticks=0)
+
+
+def test_answers_computed_ahead_are_the_answers_asked_for_and_are_computed_once():
+    """`prepare` (the world loop, before the questions come) and `answer` (the query
+    handler) give the same replies as asking cold, noise included, and the same bytes as
+    encoding them; a prepared reply is looked up, not measured again."""
+    noisy = dict(SCENARIO, sensing=dict(SCENARIO["sensing"], bearing_noise_std_rad=0.05, range_noise_std_m=0.02))
+    scenario = scenario_from_mapping(noisy)
+    cold = stepped(SensingService(scenario), range(12))
+    ahead = SensingService(scenario)
+    measured = []
+    original = ahead._measure_line_of_sight
+    ahead._measure_line_of_sight = lambda *args: measured.append(args[0]) or original(*args)
+    for tick in range(12):
+        ahead.update(tick, tick * 0.01, poses_at(tick))
+        if tick % 2 == 0:
+            ahead.prepare(tick, line_of_sight=("red", "blue", "nobody"), obstacle=("red", "blue"))
+    ahead.prepare(99, line_of_sight=("red",))  # a tick not held: nothing to do
+    for tick in range(2, 12):
+        for robot in ("red", "blue"):
+            for request in (LineOfSightRequest(robot=robot, tick=tick), ObstacleRequest(robot=robot, tick=tick)):
+                reply, payload = ahead.answer(request)
+                expected = (cold.line_of_sight(request) if isinstance(request, LineOfSightRequest)
+                            else cold.closest_obstacle(request))
+                assert reply == expected and payload == expected.encode()
+                assert ahead.answer(request)[1] is payload  # held, not encoded again
+    # Once per camera measurement and asker, whether prepared or asked for.
+    assert sorted(measured) == sorted(["red", "blue"] * 6)
+    with pytest.raises(SensingError, match="no robot"):
+        ahead.answer(ObstacleRequest(robot="nobody", tick=5))
