@@ -53,11 +53,23 @@ class Record:
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
+        fixed = self._fixed_arrays
+        batch: list[tuple[str, np.ndarray]] | None = [] if len(fixed.arrays) >= _BATCH_FROM else None
         for name, spec in self._specs:
             value = getattr(self, name)
+            if batch is not None and fixed.takes(name, value):
+                batch.append((name, value))  # the common case: float64 arrays of the right shape
+                continue
             checked = spec.check(value, owner, name)
             if checked is not value:
                 object.__setattr__(self, name, checked)
+        if batch is not None:
+            if len(batch) >= _BATCH_FROM:
+                for name, array in fixed.check(batch, owner):
+                    object.__setattr__(self, name, array)
+            else:
+                for name, value in batch:
+                    object.__setattr__(self, name, self._specs_by_name[name].check(value, owner, name))
         self._check_invariants()
 
     def _check_invariants(self) -> None:

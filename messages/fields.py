@@ -280,7 +280,8 @@ class Array(Spec):
 
 
 class FixedArrays:
-    """Decodes every fixed-shape array field of one record type in a single numpy pass.
+    """Decodes (and, for a constructor, checks) every fixed-shape array field of one record
+    type in a single numpy pass.
 
     Checking arrays one by one costs about 2 µs each, mostly interpreter overhead, which
     put a full Proprioception (eleven arrays) near 45 µs per round trip. Joining their
@@ -316,6 +317,33 @@ class FixedArrays:
             for name, array in decoded:
                 self.arrays[name].find_bad_value(array, owner, name)
         return decoded
+
+    def check(self, given: list[tuple[str, np.ndarray]], owner: str) -> list[tuple[str, np.ndarray]]:
+        """A constructor's arrays of ``given`` (field name, float64 array of the field's
+        shape), in that order: copied together into one read-only buffer (the message's own,
+        so that the caller's arrays can change afterwards) and checked in one pass."""
+        names = tuple(name for name, _ in given)
+        lo, hi = self._bounds.get(names) or self._make_bounds(names)
+        values = np.concatenate([array.ravel() for _, array in given])
+        values.flags.writeable = False
+        checked = []
+        start = 0
+        for name in names:
+            shape = self.arrays[name].shape
+            size = self._sizes[name]
+            array = values[start:start + size]
+            start += size
+            checked.append((name, array.reshape(shape) if len(shape) > 1 else array))
+        if not (np.less_equal(lo, values).all() and np.less_equal(values, hi).all()):
+            for name, array in checked:
+                self.arrays[name].find_bad_value(array, owner, name)
+        return checked
+
+    def takes(self, name: str, value: Any) -> bool:
+        """Whether ``value`` is the common case `check` handles for field ``name``."""
+        spec = self.arrays.get(name)
+        return (spec is not None and type(value) is np.ndarray and value.dtype == _F64
+                and value.shape == spec._fixed_shape)
 
     def _make_bounds(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
         lo = np.concatenate([np.full(self._sizes[name], self.arrays[name].lo) for name in names])

@@ -10,8 +10,16 @@ MAX_NAME_LEN = 64
 _NAME = re.compile(r"[A-Za-z0-9_-]+")
 
 
+# Names already found valid: a session uses a handful (its robots, frames), checked in
+# every message; bounded so that a peer sending ever new names cannot grow it.
+_VALID: set[str] = set()
+_VALID_HELD = 1024
+
+
 def name_problem(name: object) -> str | None:
     """Why ``name`` is not a valid name, or None when it is."""
+    if type(name) is str and name in _VALID:
+        return None
     if not isinstance(name, str):
         return f"must be a string, not {type(name).__name__}"
     if not name:
@@ -20,4 +28,6 @@ def name_problem(name: object) -> str | None:
         return f"longer than {MAX_NAME_LEN} characters"
     if _NAME.fullmatch(name) is None:
         return f"{name!r} may only contain A-Z a-z 0-9 _ -"
+    if type(name) is str and len(_VALID) < _VALID_HELD:
+        _VALID.add(name)
     return None

@@ -163,6 +163,32 @@ def test_built_messages_are_frozen_copies() -> None:
         command.tick = 1  # type: ignore[misc]
 
 
+def test_arrays_checked_together_are_still_frozen_copies_and_name_the_bad_value() -> None:
+    """A constructor checks a record's many float64 arrays in one pass (Proprioception's):
+    the message still owns read-only copies, and a bad value is still named exactly."""
+    sources = {name: np.asarray(getattr(proprioception(), name), dtype=np.float64).copy()
+               for name in ("joint_position", "joint_velocity", "accelerometer", "gyroscope", "torso_angles",
+                            "foot_force", "center_of_pressure")}
+    built = proprioception(**sources)
+    originals = {name: source.copy() for name, source in sources.items()}
+    for name, source in sources.items():
+        original = source.copy()
+        source[(0,) * source.ndim] += 1.0  # the caller's array changes afterwards
+        held = getattr(built, name)
+        assert held.shape == source.shape and np.array_equal(held, original), name
+        assert not held.flags.writeable, name
+    with pytest.raises(ValueError):
+        built.center_of_pressure[1, 1] = 0.0
+    for name, index, value, shown in (("foot_force", 3, 2000.0, "foot_force[3]"),
+                                      ("center_of_pressure", (1, 0), math.nan, "center_of_pressure[1][0]"),
+                                      ("gyroscope", 2, math.inf, "gyroscope[2]")):
+        bad = {key: array.copy() for key, array in originals.items()}
+        bad[name][index] = value
+        with pytest.raises(WireError) as caught:
+            proprioception(**bad)
+        assert str(caught.value).startswith(f"Proprioception.{shown}"), str(caught.value)
+
+
 def test_decode_as_rejects_another_valid_type() -> None:
     with pytest.raises(WireError, match=r"^JointCommand\.type: got a 'Proprioception'"):
         decode_as(JointCommand, proprioception().encode())
