@@ -214,6 +214,7 @@ class Agent:
         self.body: Body | None = None
         self._publishers: dict[str, zenoh.Publisher] = {}
         self.published: dict[str, int] = {}  # per key, so a recording can be checked for losses
+        self._published_keys: dict[str, str] = {}  # publisher name -> its key
         self._last_mpc_ms = 0.0
         self._token = None
         self._declared: list[object] = []  # held: a dropped declaration may end early
@@ -504,7 +505,9 @@ class Agent:
     def _put(self, name: str, payload: bytes) -> None:
         publisher = self._publishers[name]
         publisher.put(payload)
-        key = str(publisher.key_expr)
+        key = self._published_keys.get(name)
+        if key is None:
+            key = self._published_keys[name] = str(publisher.key_expr)
         self.published[key] = self.published.get(key, 0) + 1
 
     def summary(self) -> dict[str, object]:

@@ -210,6 +210,7 @@ class World:
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
         self._publishers: dict[str, zenoh.Publisher] = {}
         self.published: dict[str, int] = {}  # per key, so a recording can be checked for losses
+        self._published_keys: dict[str, str] = {}  # publisher name -> its key
         self._asked: dict[tuple[str, str], tuple[int, int]] = {}  # (kind, robot) -> last two ticks asked
 
     # --- wiring ----------------------------------------------------------------------------
@@ -443,7 +444,9 @@ class World:
     def _put(self, name: str, payload: bytes) -> None:
         publisher = self._publishers[name]
         publisher.put(payload)
-        key = str(publisher.key_expr)
+        key = self._published_keys.get(name)
+        if key is None:
+            key = self._published_keys[name] = str(publisher.key_expr)
         self.published[key] = self.published.get(key, 0) + 1
 
     def summary(self, tick: int, reason: str) -> dict[str, object]:
