@@ -36,7 +36,9 @@ from rerun.components import LineStrip3DBatch
 
 log = logging.getLogger("recorder")
 
-FLUSH_TICKS = 50  # 0.5 s of simulation: a few ms of work per send, little lost to a SIGKILL
+# 1 s of simulation: each send has a fixed cost (~100 µs per entity, ~50 entities for two
+# robots) that this spreads thin; a send takes ~15 ms, and a SIGKILL loses at most this much.
+FLUSH_TICKS = 100
 MAX_BUFFERED = 5000  # values, whatever the ticks say (a stuck or wild tick)
 
 _STRIPS_TYPE = LineStrip3DBatch._ARROW_DATATYPE  # list<fixed_size_list<float32, 3>>

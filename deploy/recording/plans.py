@@ -45,11 +45,15 @@ FORBIDDEN = (240, 200, 0)
 HALF_PLANE_EDGE_M = 0.6  # length of the drawn boundary of (9)
 
 
-def half_plane_edge(half_plane: np.ndarray) -> np.ndarray:
-    """The boundary line of constraint (9) through B, drawn on the floor: [n, B] → 2 points."""
-    normal, point = half_plane[:2], half_plane[2:]
-    along = np.array([-normal[1], normal[0]]) * HALF_PLANE_EDGE_M / 2
-    return np.array([[*(point - along), ZMP_Z], [*(point + along), ZMP_Z]])
+def half_plane_edges(half_planes: np.ndarray) -> np.ndarray:
+    """The boundary lines of constraint (9) through B, drawn on the floor: [n, B] (K, 4) →
+    2 points each, (2K, 3)."""
+    normal, point = half_planes[:, :2], half_planes[:, 2:]
+    along = np.column_stack([-normal[:, 1], normal[:, 0]]) * HALF_PLANE_EDGE_M / 2
+    out = np.full((2 * len(half_planes), 3), ZMP_Z)
+    out[0::2, :2] = point - along
+    out[1::2, :2] = point + along
+    return out
 
 
 @dataclass
@@ -152,13 +156,12 @@ def plan_rows(base: str, plots: str, plans: list[Plan]) -> Iterable[Entity]:
         yield f"{base}/zmp_measured", rr.Points3D, {"positions": (zmp, np.ones(len(rows), dtype=int))}, np.array(rows)
     rows = [i for i, p in enumerate(plans) if p.support_region is not None]
     if rows:
-        rings = [np.vstack([plans[i].support_region, plans[i].support_region[:1]]) for i in rows]
-        lengths = [len(ring) for ring in rings]
-        yield f"{base}/support_region", rr.LineStrips3D, _strip_rows(_lifted(np.concatenate(rings), ZMP_Z), lengths,
-                                                                     SUPPORT, 0.003), np.array(rows)
+        points, lengths = _closed([plans[i].support_region for i in rows])
+        yield f"{base}/support_region", rr.LineStrips3D, _strip_rows(_lifted(points, ZMP_Z), lengths, SUPPORT, 0.003), \
+            np.array(rows)
     rows = [i for i, p in enumerate(plans) if p.forbidden_half_plane is not None]
     if rows:
-        edges = np.concatenate([half_plane_edge(plans[i].forbidden_half_plane) for i in rows])
+        edges = half_plane_edges(np.stack([plans[i].forbidden_half_plane for i in rows]))
         yield f"{base}/forbidden_half_plane", rr.LineStrips3D, _strip_rows(edges, [2] * len(rows), FORBIDDEN, 0.004), \
             np.array(rows)
     rows = [i for i, p in enumerate(plans) if p.forbidden_half_plane is None]
@@ -167,9 +170,21 @@ def plan_rows(base: str, plots: str, plans: list[Plan]) -> Iterable[Entity]:
                                                                           np.ones(len(rows), dtype=int))}, np.array(rows)
     rows = [i for i, p in enumerate(plans) if len(p.footsteps)]
     if rows:
-        turns = np.array([math.remainder(float(plans[i].footsteps[0, 2] - plans[i].support_foot[2]), 2 * math.pi)
-                          for i in rows])
+        turn = np.array([plans[i].footsteps[0, 2] for i in rows]) - np.array([plans[i].support_foot[2] for i in rows])
+        # math.remainder (IEEE, exact) has no numpy twin: one call per plan.
+        turns = np.array([math.remainder(t, 2 * math.pi) for t in turn.tolist()])
         yield f"{plots}/next_step_turn", rr.Scalars, {"scalars": (turns, np.ones(len(rows), dtype=int))}, np.array(rows)
+
+
+def _closed(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Each (n, 2) ring followed by its first point (an empty one stays empty), joined, and
+    the closed rings' lengths: one index gather, not a stack per ring."""
+    lengths = np.array([len(r) for r in rings])
+    starts = np.cumsum(lengths) - lengths
+    closed = lengths + (lengths > 0)
+    within = np.arange(closed.sum()) - np.repeat(np.cumsum(closed) - closed, closed)
+    source = np.repeat(starts, closed) + np.where(within == np.repeat(lengths, closed), 0, within)
+    return np.concatenate(rings)[source], closed
 
 
 def _strip_rows(points: np.ndarray, lengths: list[int], color: tuple[int, int, int], radius: float) -> Fields:

@@ -67,6 +67,7 @@ EPISODE_RETRY_S = 1.0
 # After a stop, what is queued is still logged for at most this long (a launcher waits
 # 5 s before SIGKILL); the rest is counted as received but not logged.
 DRAIN_S = 3.0
+PARSED_KEPT = 1024  # keys whose parse is remembered (a flood of made-up keys is parsed each time)
 _STOP = object()
 
 
@@ -95,6 +96,7 @@ class SessionLog:
         self.tick = 0
         self.liveliness = {"joined": 0, "left": 0}
         self.handle_s: list[float] = []
+        self._parsed: dict[str, tuple[Kind, str | None]] = {}  # a session has a few keys, each parsed once
 
     # --- input -------------------------------------------------------------------------
 
@@ -102,11 +104,16 @@ class SessionLog:
         """One sample of a data key (None: a DELETE)."""
         started = time.perf_counter()
         self.received[key] = self.received.get(key, 0) + 1
-        try:
-            kind, robot = self.keys.parse(key)
-        except ValueError as exc:
-            self._refuse(key, str(exc))
-            return
+        parsed = self._parsed.get(key)
+        if parsed is None:
+            try:
+                parsed = self.keys.parse(key)
+            except ValueError as exc:
+                self._refuse(key, str(exc))
+                return
+            if len(self._parsed) < PARSED_KEPT:
+                self._parsed[key] = parsed
+        kind, robot = parsed
         if payload is None:
             self._refuse(key, "a DELETE, not a message")
             return

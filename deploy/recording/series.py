@@ -1,9 +1,12 @@
 """Time series of the agents' Status: v and ω commands, heading error, MPC solve and tick
-times, late and missed ticks, QP fallbacks; the foot forces from the sensors."""
+times, late and missed ticks, QP fallbacks; the foot forces from the sensors. Each
+message's values are buffered as they came and turned into rows for all buffered ticks
+at once (`Sink.defer`)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from functools import partial
+from typing import TYPE_CHECKING, Callable, Iterable
 
 import numpy as np
 import rerun as rr
@@ -13,7 +16,7 @@ from messages.robot import FSR_NAMES
 from messages.telemetry import Status
 
 if TYPE_CHECKING:
-    from deploy.recording.columns import Sink
+    from deploy.recording.columns import Entity, Sink
 
 _LEFT = np.array([name.startswith("left") for name in FSR_NAMES])
 
@@ -22,6 +25,7 @@ class SeriesView:
     def __init__(self, sink: Sink) -> None:
         self.sink = sink
         self.styled: set[str] = set()
+        self._expansions: dict[tuple[str, Callable], Callable[[list], Iterable[Entity]]] = {}
 
     def _style(self, robot: str) -> None:
         if robot in self.styled:
@@ -40,15 +44,34 @@ class SeriesView:
 
     def log_status(self, s: Status) -> None:
         self._style(s.robot)
-        row = self.sink.row
-        # Floats as rr.Scalars would store them (the counts are ints on the wire).
-        row(f"plots/commands/{s.robot}", rr.Scalars, scalars=(float(s.commanded_speed), float(s.commanded_turn_rate)))
-        row(f"plots/heading/{s.robot}/error", rr.Scalars, scalars=(float(s.heading_error),))
-        row(f"plots/timing/{s.robot}", rr.Scalars, scalars=(float(s.mpc_solve_ms), float(s.tick_ms)))
-        row(f"plots/late/{s.robot}", rr.Scalars,
-            scalars=(float(s.late_ticks), float(s.missed_ticks), float(s.qp_fallbacks)))
+        # The values as they came; the four plots' rows are built when sent (`status_rows`).
+        self.sink.defer(f"plots/*/{s.robot}", (s.commanded_speed, s.commanded_turn_rate, s.heading_error, s.mpc_solve_ms,
+                                               s.tick_ms, s.late_ticks, s.missed_ticks, s.qp_fallbacks),
+                        self._expansion(s.robot, status_rows))
 
     def log_sensors(self, p: Proprioception) -> None:
         self._style(p.robot)
-        force = np.asarray(p.foot_force, dtype=float)
-        self.sink.row(f"plots/feet/{p.robot}", rr.Scalars, scalars=(float(force[_LEFT].sum()), float(force[~_LEFT].sum())))
+        self.sink.defer(f"plots/feet/{p.robot}", p.foot_force, self._expansion(p.robot, feet_rows))
+
+    def _expansion(self, robot: str, rows: Callable[..., Iterable[Entity]]) -> Callable[[list], Iterable[Entity]]:
+        expand = self._expansions.get((robot, rows))
+        if expand is None:  # one object per robot and kind: the buffer's key stays the same
+            expand = self._expansions[(robot, rows)] = partial(rows, robot)
+        return expand
+
+
+def status_rows(robot: str, values: list[tuple]) -> Iterable[Entity]:
+    """v and ω, heading error, MPC solve and tick times, late and missed ticks and QP
+    fallbacks of every buffered status: one row each per status."""
+    table = np.array(values, dtype=float)  # (n, 8); the counts are ints on the wire, plotted as floats
+    n = len(table)
+    for path, columns in ((f"plots/commands/{robot}", [0, 1]), (f"plots/heading/{robot}/error", [2]),
+                          (f"plots/timing/{robot}", [3, 4]), (f"plots/late/{robot}", [5, 6, 7])):
+        yield path, rr.Scalars, {"scalars": (table[:, columns].reshape(-1), np.full(n, len(columns)))}, None
+
+
+def feet_rows(robot: str, forces: list[np.ndarray]) -> Iterable[Entity]:
+    """The left and right foot's summed force of every buffered proprioception."""
+    force = np.stack([np.asarray(f, dtype=float) for f in forces])
+    sums = np.column_stack([force[:, _LEFT].sum(axis=1), force[:, ~_LEFT].sum(axis=1)])
+    yield f"plots/feet/{robot}", rr.Scalars, {"scalars": (sums.reshape(-1), np.full(len(force), 2))}, None
