@@ -10,6 +10,11 @@ loopback (router, world, one agent per robot and the recorder, as `pursuit run` 
   robot_agent.process). Beside it the bare transport: the same two messages echoed
   client → router → client → router → client with no controller in between
   (`transport_echo_ms`).
+- CPU per tick of every process of a run (`cpu_ms_per_tick`: user + system time of the
+  whole process, all its threads, between the first and the last world state, divided by
+  the ticks stepped; read from /proc while the run goes on, so Linux only; null elsewhere):
+  what the world, the agents, the router, the recorder and the launcher cost beside the
+  controller and the physics.
 - The same two-robot unicycle and mujoco runs with every process a peer
   (`--topology peer`: found through the router, then talking directly; faster, but the
   router can no longer enforce access control), for the comparison.
@@ -72,22 +77,78 @@ def _pooled_round_trip(world_commands: dict[str, Any]) -> dict[str, float] | Non
             "p99": round(float(max(e["p99"] for e in entries)), 3)}
 
 
-def system_run(scenario_path: Path, fidelity: str, out: Path, duration_s: float, topology: str = "star") -> dict[str, Any]:
-    """One lockstep `pursuit run` with the recorder; the figures of its summary."""
+CPU_SAMPLE_S = 0.02
+
+
+def _process_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of a live process (all its threads), from /proc."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            fields = stat.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class _CpuMeter:
+    """Samples every child's CPU (and the launcher's own) while a run goes on: the figures
+    at the start event and the last ones before the end event (a process's CPU cannot be
+    read once it has exited)."""
+
+    def __init__(self, launcher: Any) -> None:
+        self.launcher = launcher
+        self.first: dict[str, float] = {}
+        self.last: dict[str, float] = {}
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+
+    def __enter__(self) -> _CpuMeter:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._done.set()
+        self._thread.join(5.0)
+
+    def _sample(self) -> None:
+        launcher = self.launcher
+        while not self._done.is_set() and not launcher.ended.is_set():
+            snapshot = {name: _process_cpu_s(child.pid) for name, child in list(launcher.children.items())}
+            snapshot["launcher"] = time.process_time()
+            snapshot = {name: value for name, value in snapshot.items() if value is not None}
+            if launcher.started_at is not None:
+                if not self.first:
+                    self.first = snapshot
+                self.last = snapshot
+            time.sleep(CPU_SAMPLE_S)
+
+    def per_tick_ms(self, ticks: float) -> dict[str, float] | None:
+        if not ticks or not self.first or not os.path.exists("/proc/self/stat"):
+            return None
+        return {name: round(1e3 * (value - self.first[name]) / ticks, 3)
+                for name, value in self.last.items() if name in self.first}
+
+
+def system_run(scenario_path: Path, fidelity: str, out: Path, duration_s: float, topology: str = "star",
+               record: bool = True) -> dict[str, Any]:
+    """One lockstep `pursuit run` (with the recorder unless ``record`` is false); the
+    figures of its summary, and the CPU per tick of each of its processes."""
     from deploy.launcher import RunOptions, Launcher
     from world_sim.scenario import load_scenario
 
     scenario = load_scenario(scenario_path).with_duration(duration_s)
     options = RunOptions(scenario=scenario, scenario_path=scenario_path.resolve(), fidelity=fidelity, out=out,
-                         clock="lockstep", progress=None, record=True, topology=topology)
+                         clock="lockstep", progress=None, record=record, topology=topology)
     load_before = os.getloadavg()[0]
     started = time.monotonic()
-    summary = Launcher(options).run()
+    launcher = Launcher(options)
+    with _CpuMeter(launcher) as meter:
+        summary = launcher.run()
     robots = summary["robots"]
     commands = {name: {"round_trip_ms": robot.get("round_trip_ms")} for name, robot in robots.items()}
     ticks = [robot["tick_ms"] for robot in robots.values() if robot.get("tick_ms")]
     return {
-        "scenario": scenario.name, "robots": len(robots), "fidelity": fidelity, "clock": "lockstep", "recorder": True,
+        "scenario": scenario.name, "robots": len(robots), "fidelity": fidelity, "clock": "lockstep", "recorder": record,
         "topology": topology,
         "end": summary.get("end"), "failure": summary.get("failure"),
         "sim_time_s": summary.get("sim_time_s"), "wall_time_s": summary.get("wall_time_s"),
@@ -96,6 +157,7 @@ def system_run(scenario_path: Path, fidelity: str, out: Path, duration_s: float,
         "agent_tick_ms": {"p50": round(float(np.mean([t["p50"] for t in ticks])), 3),
                           "p99": round(float(max(t["p99"] for t in ticks)), 3)} if ticks else None,
         "world_tick_cost_ms": (summary.get("world") or {}).get("tick_cost_ms"),
+        "cpu_ms_per_tick": meter.per_tick_ms(round((summary.get("sim_time_s") or 0.0) / scenario.control_period_s)),
         "late_commands": sum(robot.get("late_commands") or 0 for robot in robots.values()),
         "missed_commands": sum(robot.get("missed_commands") or 0 for robot in robots.values()),
         "recording_bytes": (out / "session.rrd").stat().st_size if (out / "session.rrd").exists() else None,
@@ -213,16 +275,20 @@ def bench_system(ticks: int) -> dict[str, Any]:
 
 
 def bench_latency(duration_s: float = DEFAULT_DURATION_S, runs: int = 1) -> dict[str, Any]:
-    """Only the latency part: the bare transport, then ``runs`` two-robot unicycle lockstep
-    runs with the recorder (about 10 s each), each with its own load average."""
+    """Only the latency part: the bare transport, then ``runs`` rounds of two-robot unicycle
+    lockstep runs with the recorder (about 10 s each), a star and a peer one per round,
+    alternating so that both see the same load; each with its own load average."""
     started = time.monotonic()
     echo = transport_echo()
     results = []
     with tempfile.TemporaryDirectory(prefix="bench-latency-") as tmp:
         for i in range(runs):
-            results.append(system_run(OPEN_SCENARIO, "unicycle", Path(tmp) / f"unicycle-{i}", duration_s))
+            for topology in ("star", "peer"):
+                results.append(system_run(OPEN_SCENARIO, "unicycle", Path(tmp) / f"unicycle-{topology}-{i}",
+                                          duration_s, topology))
     return {"benchmark": "system latency", "transport_echo_ms": echo,
-            "runs": [{key: r[key] for key in ("tick_latency_ms", "agent_tick_ms", "real_time_factor", "late_commands",
+            "runs": [{key: r[key] for key in ("topology", "tick_latency_ms", "agent_tick_ms", "world_tick_cost_ms",
+                                              "cpu_ms_per_tick", "real_time_factor", "late_commands",
                                               "missed_commands", "load_average_before")} for r in results],
             "wall_s": round(time.monotonic() - started, 1)}
 

@@ -28,3 +28,24 @@ def test_circle_scenarios_load_alternate_roles_and_face_the_centre(tmp_path, n):
 def test_odd_counts_are_refused():
     with pytest.raises(ValueError):
         circle_scenario(3, 10.0)
+
+
+def test_process_cpu_is_read_for_a_live_process_and_none_once_it_is_gone():
+    import subprocess
+    import sys
+    import time
+
+    from deploy.bench_system import _process_cpu_s
+
+    busy = subprocess.Popen([sys.executable, "-c", "import time\nt = time.process_time()\n"
+                             "while time.process_time() - t < 0.4: pass\ntime.sleep(30)"])
+    try:
+        give_up = time.monotonic() + 20.0
+        while (_process_cpu_s(busy.pid) or 0.0) < 0.3:  # its own CPU, not the wall time since it started
+            assert time.monotonic() < give_up, _process_cpu_s(busy.pid)
+            time.sleep(0.05)
+        assert _process_cpu_s(busy.pid) < 5.0
+    finally:
+        busy.kill()
+        busy.wait()
+    assert _process_cpu_s(busy.pid) is None
