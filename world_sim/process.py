@@ -15,6 +15,9 @@ Per tick k (keys from `messages.keys.Keys`):
     world/events        EpisodeEvent        start, deadline_miss, robot_lost, capture, fall, end
     alive/world/<name>  liveliness token while the world runs
 
+Order within a tick: the sensors first (the agents, hence the tick, wait for them), then the
+world state and the rest of the bookkeeping while the agents work.
+
 Before tick 0 the world waits (up to `wait_agents_s`) for every robot's agent to announce
 itself with the token `alive/agent/<robot>`: an agent declares it after its subscribers,
 so that tick 0 does not go unheard. The episode ends when its duration is reached, a
@@ -375,6 +378,7 @@ class World:
             started = time.perf_counter()
             verdict = self._observe(tick)
             if verdict is not None or self.stop.is_set():
+                self._record(tick)
                 break
             self._advance(tick, started)
         kind, detail, robot = verdict or ("end", "interrupted", None)
@@ -387,12 +391,10 @@ class World:
         return summary
 
     def _observe(self, tick: int) -> tuple[str, str, str | None] | None:
-        """The world at ``tick``: ground truth out, sensing snapshot in, is it over?"""
+        """The world at ``tick``: sensing snapshot in, is it over? (Its ground truth goes
+        out in `_record`, after the sensors: the agents wait for those, nobody for it.)"""
         poses = self.physics.poses()
         self.sensing.update(tick, self.physics.time, poses)
-        if tick == self.scenario.n_ticks or tick % self.options.state_every == 0:
-            self._put("state", self.physics.world_state(tick).encode())
-        self._track_obstacles()
         self._report_presence(tick)
         falls = {robot: self.physics.fall_reason(robot) for robot in self.physics.robots}
         return judge(self.scenario, tick, poses, falls)
@@ -403,6 +405,7 @@ class World:
         self.clock.open(tick)
         for robot in self.physics.robots:
             self._put(f"sensors/{robot}", self.physics.proprioception(robot, tick).encode())
+        self._record(tick)
         self._prepare_answers(tick)
         busy = time.perf_counter() - started
         self._collect_commands()
@@ -417,6 +420,13 @@ class World:
         self.physics.step()
         # What the world itself spends per tick, without the wait for the agents.
         self.tick_costs.append(busy + time.perf_counter() - resumed)
+
+    def _record(self, tick: int) -> None:
+        """The ground truth of ``tick`` out (every `state_every`-th tick, and the last), and
+        its obstacle contacts counted."""
+        if tick == self.scenario.n_ticks or tick % self.options.state_every == 0:
+            self._put("state", self.physics.world_state(tick).encode())
+        self._track_obstacles()
 
     def _track_obstacles(self) -> None:
         contacts = self.physics.obstacle_contacts()
