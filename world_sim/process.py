@@ -27,8 +27,9 @@ the session is closed in every case.
 The commands of every robot come into one `Inbox` (Zenoh's channel, `command/*`), taken by
 the world's own loop while it waits for them: no Python callback thread and no second
 wake-up between a command's arrival and the loop (see world_sim.zenoh_session.Inbox). The
-sensing requests are answered on Zenoh's threads (queryables), from answers the loop has
-mostly computed already, right after publishing the tick's sensors (`_prepare_answers`).
+sensing questions (queries) wait in Zenoh's channels too and the loop answers them itself,
+after each command it takes and whenever it looks for one it expects, mostly from answers
+computed already, right after the tick's sensors went out (`_prepare_answers`).
 
 Nothing from the wire is trusted: commands and requests are decoded with the schema's
 validation; a malformed one is dropped (a request gets `reply_err` with the reason) and
@@ -72,6 +73,8 @@ FLUSH_GRACE_S = 0.2
 DROPS_LOGGED_FIRST = 5
 DROPS_LOGGED_EVERY = 100
 STOP_POLL_S = 0.05  # while waiting for commands, how often the world looks at its stop flag
+QUESTION_POLL_S = 0.0002  # how often it looks for an expected question that is late
+QUESTIONS_HELD = 256  # per kind; the loop answers them at least every STOP_POLL_S
 
 
 @dataclass(frozen=True)
@@ -215,6 +218,7 @@ class World:
         self.published: dict[str, int] = {}  # per key, so a recording can be checked for losses
         self._published_keys: dict[str, str] = {}  # publisher name -> its key
         self._asked: dict[tuple[str, str], tuple[int, int]] = {}  # (kind, robot) -> last two ticks asked
+        self._awaited: dict[tuple[str, str], int] = {}  # (kind, robot) -> tick of a question expected, not come
 
     # --- wiring ----------------------------------------------------------------------------
 
@@ -231,8 +235,12 @@ class World:
         self._commands = Inbox(s, k.every(Kind.COMMAND), k.command(self.physics.robots[0]))
         for robot in self.physics.robots:
             self._publishers[f"sensors/{robot}"] = s.declare_publisher(k.sensors(robot), **fast)
-            s.declare_queryable(k.los_query(robot), self._query_handler(robot, "los"))
-            s.declare_queryable(k.obstacle_query(robot), self._query_handler(robot, "obstacle"))
+        # The sensing questions wait in Zenoh's channels for the loop (see `_serve_questions`).
+        self._question_robots = {k.los_query(robot): robot for robot in self.physics.robots}
+        self._question_robots.update({k.obstacle_query(robot): robot for robot in self.physics.robots})
+        self._questions = [(s.declare_queryable(k.every(Kind.LOS), zenoh.handlers.FifoChannel(QUESTIONS_HELD)), "los"),
+                           (s.declare_queryable(k.every(Kind.OBSTACLE), zenoh.handlers.FifoChannel(QUESTIONS_HELD)),
+                            "obstacle")]
         self._publishers["state"] = s.declare_publisher(k.world_state(), encoding=MSGPACK, congestion_control=congestion)
         self._publishers["events"] = s.declare_publisher(k.world_events(), **sure)
         self._publishers["episode"] = s.declare_publisher(k.episode(), **sure)
@@ -265,64 +273,107 @@ class World:
     def _collect_commands(self) -> None:
         """Take the commands as they come until the tick may close (lockstep: every robot
         answered, or the deadline; real time: the end of its slot) or the world stops; then
-        whatever else is already there."""
+        whatever else is already there. The questions that came meanwhile are answered
+        after each command; while an expected one is still missing (`_awaited`), the loop
+        looks for it every `QUESTION_POLL_S` instead of sleeping until the next command."""
         clock, inbox, stop = self.clock, self._commands, self.stop
         while not clock.complete():
             remaining = clock.remaining()
             if remaining <= 0.0 or stop.is_set():
                 break
-            sample = inbox.take(min(remaining, STOP_POLL_S))
+            if self._awaited:
+                sample = inbox.take_ready()
+                if sample is None:
+                    time.sleep(min(remaining, QUESTION_POLL_S))
+                    self._serve_questions()
+                    continue
+            else:
+                sample = inbox.take(min(remaining, STOP_POLL_S))
             if sample is not None:
                 self._take_command(sample)
+            self._serve_questions()
         while (sample := inbox.take_ready()) is not None:
             self._take_command(sample)
+        self._serve_questions()
 
-    def _query_handler(self, robot: str, kind: str):
-        key = self.keys.los_query(robot) if kind == "los" else self.keys.obstacle_query(robot)
+    def _serve_questions(self) -> None:
+        """Answer every sensing question that has come (on this, the loop's, thread: no
+        Python callback thread of Zenoh's competes with the loop for the interpreter)."""
+        for queryable, kind in self._questions:
+            while True:
+                try:
+                    query = queryable.try_recv()
+                except zenoh.ZError:  # the session is closing
+                    break
+                if query is None:
+                    break
+                self._answer(kind, query)
+
+    def linger(self, seconds: float) -> None:
+        """After the episode: keep answering questions for ``seconds`` (the last ticks'
+        answers, and anyone still asking) while the last messages leave."""
+        give_up = time.monotonic() + seconds
+        while time.monotonic() < give_up:
+            self._serve_questions()
+            time.sleep(min(STOP_POLL_S / 5, max(0.0, give_up - time.monotonic())))
+
+    def _answer(self, kind: str, query: zenoh.Query) -> None:
         request_type = LineOfSightRequest if kind == "los" else ObstacleRequest
-
-        def on_query(query: zenoh.Query) -> None:
-            try:
-                if query.payload is None:
-                    raise WireError(request_type.__name__, "", "no payload")
-                request = request_type.decode(query.payload.to_bytes())
-                if request.robot != robot:
-                    raise SensingError(f"{request.robot!r} asked on the key of {robot!r}: ask on your own")
-                _, payload = self.sensing.answer(request)
-                self._note_question(kind, robot, request.tick)
-            except (WireError, SensingError) as exc:
-                with self._queries_lock:
-                    self.queries["refused"] += 1
-                    if isinstance(exc, TickNotHeld):
-                        self.queries["not_held"] += 1
-                self.drops.drop(f"{request_type.__name__}", key, str(exc))
-                query.reply_err(str(exc))
-                return
+        key = str(query.key_expr)
+        try:
+            robot = self._question_robots.get(key)
+            if robot is None:
+                raise SensingError(f"no robot of this episode is asked about on {key!r}")
+            if query.payload is None:
+                raise WireError(request_type.__name__, "", "no payload")
+            request = request_type.decode(query.payload.to_bytes())
+            if request.robot != robot:
+                raise SensingError(f"{request.robot!r} asked on the key of {robot!r}: ask on your own")
+            _, payload = self.sensing.answer(request)
+            self._note_question(kind, robot, request.tick)
+        except (WireError, SensingError) as exc:
             with self._queries_lock:
-                self.queries[kind] += 1
+                self.queries["refused"] += 1
+                if isinstance(exc, TickNotHeld):
+                    self.queries["not_held"] += 1
+            self.drops.drop(f"{request_type.__name__}", key, str(exc))
             try:
-                query.reply(key, payload, encoding=MSGPACK)
-            except zenoh.ZError as exc:  # the asker gave up (timeout) or went away
-                log.info("world: could not reply on %s: %s", key, exc)
-
-        return on_query
+                query.reply_err(str(exc))
+            except zenoh.ZError as error:
+                log.info("world: could not refuse on %s: %s", key, error)
+            return
+        with self._queries_lock:
+            self.queries[kind] += 1
+        try:
+            query.reply(key, payload, encoding=MSGPACK)
+        except zenoh.ZError as exc:  # the asker gave up (timeout) or went away
+            log.info("world: could not reply on %s: %s", key, exc)
 
     def _note_question(self, kind: str, robot: str, tick: int) -> None:
-        """The last two ticks ``robot`` asked about (``kind``), for `_prepare_answers`."""
+        """The last two ticks ``robot`` asked about (``kind``), for `_prepare_answers`; an
+        awaited question has come."""
         last = self._asked.get((kind, robot))
         if last is None or tick > last[1]:
             self._asked[(kind, robot)] = (-1 if last is None else last[1], tick)
+        awaited = self._awaited.get((kind, robot))
+        if awaited is not None and tick >= awaited:
+            del self._awaited[(kind, robot)]
 
     def _prepare_answers(self, tick: int) -> None:
         """Compute now the answers about ``tick`` that the agents are expected to ask for
         (each asks at a steady rate: its last question's tick plus the gap between its last
-        two), while they work on this tick, so that the query handlers on Zenoh's threads
-        only look them up. A wrong guess costs nothing but the computing: an unexpected
-        question is answered by its handler, as always."""
+        two), while they work on this tick, so that answering them is a look-up; and await
+        them (`_collect_commands`). A wrong guess costs the computing and, while the next
+        tick's commands are awaited, some looking; an unexpected question is answered as
+        any other, when the loop next looks (after a command, or every `STOP_POLL_S`)."""
         expected: dict[str, list[str]] = {"los": [], "obstacle": []}
         for (kind, robot), (before, last) in list(self._asked.items()):
             if before >= 0 and tick == 2 * last - before:
                 expected[kind].append(robot)
+                self._awaited[(kind, robot)] = tick
+        for key, awaited in list(self._awaited.items()):
+            if awaited < tick - 1:  # its agent went on without asking: no longer awaited
+                del self._awaited[key]
         if expected["los"] or expected["obstacle"]:
             self.sensing.prepare(tick, tuple(expected["los"]), tuple(expected["obstacle"]))
 
@@ -512,7 +563,7 @@ def run_world(options: WorldOptions, stop: threading.Event | None = None) -> dic
         try:
             world = World(options, session, stop)
             summary = world.run()
-            time.sleep(FLUSH_GRACE_S)  # even when stopped by a signal: the end event matters
+            world.linger(FLUSH_GRACE_S)  # even when stopped by a signal: the end event matters
             return summary
         finally:
             session.close()

@@ -222,8 +222,10 @@ def test_lockstep_episode_with_two_agents(tmp_path, router):
                     ask(session, keys.obstacle_query("red"), ObstacleRequest(robot="blue", tick=0).encode()),
                     ask(session, keys.obstacle_query("blue"), None),
                     ask(session, keys.los_query("red"), LineOfSightRequest(robot="red", tick=10 ** 6).encode()),
+                    ask(session, keys.los_query("green"), LineOfSightRequest(robot="green", tick=0).encode()),
                 ]
                 session.put(keys.command("red"), b"\xc1")  # a malformed command
+                session.put(keys.command("green"), b"\xc1")  # a command for nobody of this episode
                 tick_after_garbage = max(red.ticks, default=0)
             if blue_token is not None and blue.ticks and blue.ticks[-1] >= SILENT_FROM:
                 blue_token.undeclare()  # blue's agent goes away for good
@@ -261,15 +263,17 @@ def test_lockstep_episode_with_two_agents(tmp_path, router):
     assert recorder.infos and recorder.infos[0].scenario == "process-test" and recorder.infos[0].clock == "lockstep"
 
     # Malformed requests were refused with the schema's reason, and counted.
-    (no_ok, not_msgpack), (no_ok2, wrong_type), (no_ok3, wrong_robot), (no_ok4, empty), (no_ok5, future) = malformed
-    assert not (no_ok or no_ok2 or no_ok3 or no_ok4 or no_ok5)
+    ((no_ok, not_msgpack), (no_ok2, wrong_type), (no_ok3, wrong_robot), (no_ok4, empty), (no_ok5, future),
+     (no_ok6, nobody)) = malformed
+    assert not (no_ok or no_ok2 or no_ok3 or no_ok4 or no_ok5 or no_ok6)
     assert "LineOfSightRequest" in not_msgpack[0] and "not msgpack" in not_msgpack[0]
     assert "got a 'ObstacleRequest'" in wrong_type[0]
     assert "asked on the key of 'red'" in wrong_robot[0]
     assert "no payload" in empty[0]
     assert "tick 1000000 is not reached yet: the world holds ticks" in future[0]
-    assert summary["dropped"]["command"] == 1 and not refused
-    assert summary["queries"]["refused"] == 5 and summary["queries"]["not_held"] == 1
+    assert "no robot of this episode is asked about" in nobody[0]
+    assert summary["dropped"]["command"] == 2 and not refused
+    assert summary["queries"]["refused"] == 6 and summary["queries"]["not_held"] == 1
 
     # Every reply is what the oracle says in the asker's frame at the reply's tick: the
     # tick asked about (obstacles), or the camera's last measurement at or before it.
