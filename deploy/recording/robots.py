@@ -62,25 +62,28 @@ class Sensing:
 
 
 class Trail:
-    """The last `COM_TRAIL` CoM samples in one array (no per-draw list → array copy)."""
+    """The last `kept` CoM samples, oldest first, as one contiguous array without moving
+    them at each sample: every sample is written twice, at its slot and `kept` further on,
+    so the latest `kept` always sit side by side somewhere in the doubled array."""
 
     def __init__(self, kept: int = COM_TRAIL) -> None:
-        self.points = np.empty((kept, 3))
+        self.kept = kept
+        self.points = np.empty((2 * kept, 3))
         self.count = 0
+        self.next = 0  # the slot the next sample goes to
 
     def append(self, point: np.ndarray) -> None:
-        if self.count == len(self.points):
-            self.points[:-1] = self.points[1:]  # numpy copies overlapping slices safely
-            self.count -= 1
-        self.points[self.count] = point
-        self.count += 1
+        self.points[self.next] = self.points[self.next + self.kept] = point
+        self.next = (self.next + 1) % self.kept
+        self.count = min(self.count + 1, self.kept)
 
     def __len__(self) -> int:
         return self.count
 
     def strip(self) -> np.ndarray:
         """A copy: the buffered row must not change with later samples."""
-        return self.points[:self.count].copy()
+        end = self.next + self.kept
+        return self.points[end - self.count:end].copy()
 
 
 @dataclass
@@ -88,8 +91,8 @@ class _Robot:
     role: str
     color: tuple[int, int, int]
     trail: Trail = field(default_factory=Trail)
-    last_soles: list[np.ndarray | None] = field(default_factory=lambda: [None, None])
-    last_placed: list[np.ndarray | None] = field(default_factory=lambda: [None, None])
+    last_soles: list[list[float] | None] = field(default_factory=lambda: [None, None])
+    last_placed: list[list[float] | None] = field(default_factory=lambda: [None, None])  # [x, y, theta, side]
     placed: deque = field(default_factory=lambda: deque(maxlen=PLACED_KEPT))
     evading: bool = False
     links: Any = None  # this robot's `Sink.defer` expansion of its link poses (one object: a stable key)
@@ -225,20 +228,19 @@ class RobotsView:
 
     def _log_soles(self, s: RobotState, robot: _Robot, base: str) -> None:
         """Placed footsteps: a sole that stands (moved < 1 mm since the last tick) away
-        from where that foot last stood is a new footstep."""
+        from where that foot last stood is a new footstep. (In Python floats: a handful
+        of numbers, where numpy's per-element overhead would dominate.)"""
         new = False
-        for side, sole in enumerate((s.left_sole, s.right_sole)):
-            sole = np.asarray(sole, dtype=float)
+        for side, sole in enumerate((s.left_sole.tolist(), s.right_sole.tolist())):
             last = robot.last_soles[side]
             robot.last_soles[side] = sole
             if last is None or math.hypot(sole[0] - last[0], sole[1] - last[1]) >= STILL_M:
                 continue
             placed = robot.last_placed[side]
-            sole = np.array([*sole, side])
             if placed is None or math.hypot(sole[0] - placed[0], sole[1] - placed[1]) > NEW_STEP_M \
                     or abs(math.remainder(sole[2] - placed[2], 2 * math.pi)) > NEW_STEP_RAD:
-                robot.last_placed[side] = sole
-                robot.placed.append(sole)
+                placed = robot.last_placed[side] = [*sole, side]
+                robot.placed.append(placed)
                 new = True
         if new:
             placed = np.array(robot.placed)
