@@ -270,3 +270,28 @@ def _wait_listening(port: int, timeout: float = 20.0) -> None:
         except OSError:
             time.sleep(0.1)
     pytest.fail("the router did not come up")
+
+
+def test_the_com_trail_keeps_the_latest_samples_in_order():
+    from deploy.recording.robots import Trail
+
+    trail, kept = Trail(kept=5), []
+    for i in range(13):  # wraps around twice
+        point = np.array([i, 2.0 * i, 3.0 * i])
+        trail.append(point)
+        kept = (kept + [point])[-5:]
+        strip = trail.strip()
+        np.testing.assert_array_equal(strip, np.array(kept))
+        assert len(trail) == len(kept)
+    strip[:] = -1  # a copy: the buffered row never changes with later samples
+    np.testing.assert_array_equal(trail.strip(), np.array(kept))
+
+
+def test_the_recorded_com_trail_is_the_latest_com_samples(recorded):
+    rows, decoded, keys, _ = recorded
+    coms = [s.robots[0].com for s in decoded[keys.world_state()]]
+    trail = rows["/world/robots/red/com_trail"]
+    assert [r["tick"] for r in trail] == [t for t in range(1, TICKS) if t % 5 == 0]  # every 5th, once 2 samples exist
+    for row in trail:
+        (strip,) = row["strips"]
+        np.testing.assert_array_equal(strip, np.array(coms[max(0, row["tick"] - 399):row["tick"] + 1], dtype=np.float32))
