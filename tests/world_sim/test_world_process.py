@@ -422,3 +422,61 @@ def test_pursuit_router_forwards_between_clients_and_stops_on_sigterm():
     router_process.send_signal(signal.SIGTERM)
     code, _, err = finish(router_process, 10.0)
     assert code == 0 and "router: up" in err
+
+
+def test_a_question_that_comes_late_is_answered_at_once_not_at_the_next_look(tmp_path, router):
+    """Both agents ask about tick k only some time after their commands of tick k
+    (preempted, say) and, as real agents do, wait for the answers before their commands of
+    tick k+1: meanwhile nothing else reaches the world. The world, which answers questions
+    on its own loop, must notice the expected questions while it waits for commands
+    (`QUESTION_POLL_S`), not only at its next look (50 ms later)."""
+    path = tmp_path / "late.toml"
+    path.write_text(SCENARIO.format(duration=0.6))
+    keys = Keys("latetest")
+    robots = ("red", "blue")
+    session = client(router)
+    world = None
+    waits: list[float] = []
+    try:
+        recorder = Recorder(session, keys)
+        sensors = {r: session.declare_subscriber(keys.sensors(r), zenoh.handlers.FifoChannel(256)) for r in robots}
+        commands = {r: session.declare_publisher(keys.command(r), encoding=zenoh.Encoding("application/msgpack"),
+                                                 express=True) for r in robots}
+        tokens = [session.liveliness().declare_token(keys.liveliness("agent", r)) for r in robots]
+        world = start_world(path, "latetest", router)
+        assert recorder.first_state.wait(20.0), "no world state within 20 s"
+        while not recorder.ended.is_set() and world.poll() is None:
+            ticks = {}
+            give_up = time.monotonic() + 2.0
+            while len(ticks) < len(robots) and time.monotonic() < give_up and not recorder.ended.is_set():
+                for robot in robots:
+                    sample = None if robot in ticks else sensors[robot].try_recv()
+                    if sample is not None:
+                        ticks[robot] = Proprioception.decode(sample.payload.to_bytes()).tick
+                time.sleep(0.0002)
+            if len(ticks) < len(robots):
+                break  # the episode is over
+            tick = ticks["red"]
+            assert ticks["blue"] == tick
+            for robot in robots:
+                commands[robot].put(JointCommand(robot=robot, tick=tick, joint_position=STAND,
+                                                 joint_velocity=np.zeros(N_JOINTS), stiffness=np.ones(N_JOINTS)).encode())
+            if tick % 2 == 0 and tick < 50:
+                time.sleep(0.005)  # the questions come well after the commands
+                asked_at = time.monotonic()
+                asked = [session.get(keys.los_query(r), handler=zenoh.handlers.FifoChannel(4), timeout=2.0,
+                                     payload=LineOfSightRequest(robot=r, tick=tick).encode()) for r in robots]
+                replies = [list(handler) for handler in asked]  # waited for, before the next commands
+                waits.append(time.monotonic() - asked_at)
+                assert [[reply.ok is not None for reply in r] for r in replies] == [[True], [True]], tick
+        code, out, err = finish(world, 15.0)
+        assert len(tokens) == 2
+    finally:
+        session.close()
+        kill_if_running(world)
+    assert code == 0, err[-3000:]
+    assert len(waits) >= 20
+    # The first two questions of each teach the world their rate; from then on the late
+    # questions are answered within milliseconds of coming, not at the next look.
+    later = sorted(waits[2:])
+    assert later[len(later) // 2] < 0.015, later
