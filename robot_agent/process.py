@@ -20,9 +20,9 @@ for the answer):
 The command goes first: in lockstep the world waits for it, so whatever the command does
 not need (the plan, the status, the bookkeeping, the next questions) comes after it.
 
-A one-tick sensing delay. The queries of sensor tick k are answered (on Zenoh's threads,
-while the agent and the world go on) from the world's snapshot of tick k, and their
-answers are first used at tick k+1: the law and the gait see exteroception one control
+A one-tick sensing delay. The queries of sensor tick k are answered (by the world's loop,
+while the agent goes on; the replies wait in Zenoh's channels) from the world's snapshot of
+tick k, and their answers are first used at tick k+1: the law and the gait see exteroception one control
 tick (10 ms) old, as behind any real camera pipeline, whose frame is processed while the
 robot moves. At tick k+1 the agent waits for them only if they have not arrived yet, so
 the answer used at every tick is exactly the tick-k one, whatever the timing: lockstep
@@ -41,6 +41,10 @@ checks against the world state's key. The world's ground truth never reaches an 
 
 Order matters: the liveliness token `alive/agent/<robot>` is declared after every
 subscriber, because the world starts tick 0 when it sees it.
+
+Threads: the loop takes its sensors (the body's `Inbox`) and its replies from Zenoh's
+channels itself, so no Python callback runs between the network and the loop; only the
+world's liveliness comes on a callback.
 
 Nothing from the wire is trusted: bad payloads and bad replies are counted and logged
 (`WireDrops`), never raised. SIGINT/SIGTERM end the loop; the session is closed by whoever

@@ -2,10 +2,10 @@
 give at the tick the request names, from that tick's ground-truth snapshot, using the
 oracle's geometry.
 
-The world loop calls `update` once per tick with every robot's pose; the query handlers
-(Zenoh threads) call `line_of_sight` / `closest_obstacle` (or `answer`, which also gives the
-encoded reply) concurrently, so the history is changed under a lock and a snapshot is never
-mutated. Every reply is computed once per tick and asker and then held with its tick
+The world loop calls `update` once per tick with every robot's pose, and whoever answers
+the questions calls `line_of_sight` / `closest_obstacle` (or `answer`, which also gives the
+encoded reply): the world process answers them on its loop, but the service may be asked
+from any thread, so the history is changed under a lock and a snapshot is never mutated. Every reply is computed once per tick and asker and then held with its tick
 (a camera's line of sight once per measurement): the world loop may compute the answers it
 expects to be asked for ahead of the question (`prepare`), off the question's way, and the
 handler then only looks them up. Whoever computes a reply first, it is the same reply: a
