@@ -83,7 +83,7 @@ def messages(session: str, ticks: int) -> Iterator[tuple[str, bytes]]:
             states.append(RobotState(name=name, base_pose=links[0], com=links[0, :3] + [0.0, 0.0, -0.05],
                                      left_sole=sole(1), right_sole=sole(-1), link_poses=links))
             # Odometry frame: the robot's start pose (the recorder anchors it anyway).
-            ox, oy = 0.1 * t, 0.0
+            ox = 0.1 * t
             steps = np.array([[ox + 0.05 * (k + 1), 0.05 * (-1) ** k, 0.02 * k] for k in range(N_FOOTSTEPS)])
             preview = np.column_stack([ox + np.linspace(0, 0.2, N_PREVIEW), 0.02 * np.sin(np.linspace(0, 6, N_PREVIEW))])
             side = "left" if step % 2 == 0 else "right"

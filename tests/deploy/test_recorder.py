@@ -126,7 +126,7 @@ def test_every_published_message_is_recorded_and_the_file_verifies(tmp_path, rou
     session = client(router)
     recorder = None
     try:
-        tokens = [session.liveliness().declare_token(keys.liveliness("agent", r)) for r in ("red", "blue")]
+        tokens = [session.liveliness().declare_token(keys.liveliness("agent", r)) for r in ("red", "blue")]  # noqa: F841 - held: a dropped token is undeclared
         recorder = start("record", "--out", str(out), "--session", "rectest", "--connect", router)
         wait_for_recorder(session, keys)
         world_token = session.liveliness().declare_token(keys.liveliness("world", "world"))
