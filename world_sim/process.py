@@ -73,9 +73,11 @@ FLUSH_GRACE_S = 0.2
 DROPS_LOGGED_FIRST = 5
 DROPS_LOGGED_EVERY = 100
 STOP_POLL_S = 0.05  # while waiting for commands, how often the world looks at its stop flag
-# How often it looks for an expected question that is late: first after QUESTION_POLL_S,
-# then twice as long each time, up to QUESTION_POLL_MAX_S.
+# How often it looks for an expected question that is late (the common case: the agents ask
+# after their commands, and the world has often stepped on by then): every QUESTION_POLL_S
+# for the first QUESTION_POLL_FAST_S of a tick's wait, then every QUESTION_POLL_MAX_S.
 QUESTION_POLL_S = 0.0001
+QUESTION_POLL_FAST_S = 0.003
 QUESTION_POLL_MAX_S = 0.002
 QUESTIONS_HELD = 256  # per kind; the loop answers them at least every STOP_POLL_S
 
@@ -278,10 +280,10 @@ class World:
         answered, or the deadline; real time: the end of its slot) or the world stops; then
         whatever else is already there. The questions that came meanwhile are answered
         after each command; while an expected one is still missing (`_awaited`), the loop
-        looks for it (after `QUESTION_POLL_S`, then less and less often, at least every
+        looks for it (every `QUESTION_POLL_S`, after `QUESTION_POLL_FAST_S` every
         `QUESTION_POLL_MAX_S`) instead of sleeping until the next command."""
         clock, inbox, stop = self.clock, self._commands, self.stop
-        poll = QUESTION_POLL_S
+        slow_from = time.monotonic() + QUESTION_POLL_FAST_S
         while not clock.complete():
             remaining = clock.remaining()
             if remaining <= 0.0 or stop.is_set():
@@ -289,15 +291,14 @@ class World:
             if self._awaited:
                 sample = inbox.take_ready()
                 if sample is None:
-                    time.sleep(min(remaining, poll))
-                    poll = min(2 * poll, QUESTION_POLL_MAX_S)  # the later it is, the less often
+                    slow = time.monotonic() >= slow_from  # long late: look less often
+                    time.sleep(min(remaining, QUESTION_POLL_MAX_S if slow else QUESTION_POLL_S))
                     self._serve_questions()
                     continue
             else:
                 sample = inbox.take(min(remaining, STOP_POLL_S))
             if sample is not None:
                 self._take_command(sample)
-                poll = QUESTION_POLL_S
             self._serve_questions()
         while (sample := inbox.take_ready()) is not None:
             self._take_command(sample)
