@@ -460,10 +460,14 @@ class World:
 
     def _advance(self, tick: int, started: float) -> None:
         """Tell every body what it feels at ``tick``, collect the commands, step."""
+        # The questions about the last tick that came while it stepped: answered before the
+        # sensors go out, so that the agents have them when their next tick begins.
+        self._serve_questions()
         # Open before publishing: a quick agent's answer may arrive before put returns.
         self.clock.open(tick)
         for robot in self.physics.robots:
             self._put(f"sensors/{robot}", self.physics.proprioception(robot, tick).encode())
+        self._serve_questions()
         self._record(tick)
         self._prepare_answers(tick)
         busy = time.perf_counter() - started
