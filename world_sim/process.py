@@ -54,6 +54,7 @@ import numpy as np
 import zenoh
 
 from messages.errors import WireError
+from messages.inbox import Inbox
 from messages.keys import Keys, Kind
 from messages.sensing import LineOfSightRequest, ObstacleRequest
 from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry
@@ -62,7 +63,7 @@ from world_sim.oracle import Pose
 from world_sim.templates import make_physics
 from world_sim.scenario import Scenario
 from world_sim.sensing import SensingError, SensingService, TickNotHeld
-from world_sim.zenoh_session import Inbox, load_config, open_session
+from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("world")
 

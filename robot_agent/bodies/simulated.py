@@ -18,9 +18,9 @@ import zenoh
 
 from messages.codec import Message
 from messages.errors import WireError
+from messages.inbox import Inbox
 from messages.keys import Keys
 from robot_agent.bodies.base import WireDrops
-from world_sim.zenoh_session import Inbox
 
 MSGPACK = zenoh.Encoding("application/msgpack")
 

@@ -10,7 +10,7 @@ import time
 import pytest
 import zenoh
 
-from world_sim.zenoh_session import WAKER_POLL_S, Inbox
+from messages.inbox import WAKER_POLL_S, Inbox
 from loopback import client, router  # noqa: F401 - router is a fixture
 
 
