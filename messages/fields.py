@@ -301,43 +301,34 @@ class FixedArrays:
         """The arrays of ``present`` (field name, raw wire value), in that order."""
         for name, raw in present:
             self.arrays[name].rows_on_wire(raw, owner, name)
-        names = tuple(name for name, _ in present)
-        lo, hi = self._bounds.get(names) or self._make_bounds(names)
         values = np.frombuffer(b"".join(raw for _, raw in present), dtype=_F64)
-        decoded = []
-        start = 0
-        for name in names:
-            shape = self.arrays[name].shape
-            size = self._sizes[name]
-            array = values[start:start + size]
-            start += size
-            decoded.append((name, array.reshape(shape) if len(shape) > 1 else array))
-        # NaN fails both comparisons and inf lies beyond the largest float bound.
-        if not (np.less_equal(lo, values).all() and np.less_equal(values, hi).all()):
-            for name, array in decoded:
-                self.arrays[name].find_bad_value(array, owner, name)
-        return decoded
+        return self._split_checked(tuple(name for name, _ in present), values, owner)
 
     def check(self, given: list[tuple[str, np.ndarray]], owner: str) -> list[tuple[str, np.ndarray]]:
         """A constructor's arrays of ``given`` (field name, float64 array of the field's
         shape), in that order: copied together into one read-only buffer (the message's own,
         so that the caller's arrays can change afterwards) and checked in one pass."""
-        names = tuple(name for name, _ in given)
-        lo, hi = self._bounds.get(names) or self._make_bounds(names)
         values = np.concatenate([array.ravel() for _, array in given])
         values.flags.writeable = False
-        checked = []
+        return self._split_checked(tuple(name for name, _ in given), values, owner)
+
+    def _split_checked(self, names: tuple[str, ...], values: np.ndarray, owner: str) -> list[tuple[str, np.ndarray]]:
+        """``values`` (every array of ``names``, flat, in that order) as the fields' arrays
+        (views of it), after one bounds check of the whole buffer."""
+        lo, hi = self._bounds.get(names) or self._make_bounds(names)
+        split = []
         start = 0
         for name in names:
             shape = self.arrays[name].shape
             size = self._sizes[name]
             array = values[start:start + size]
             start += size
-            checked.append((name, array.reshape(shape) if len(shape) > 1 else array))
+            split.append((name, array.reshape(shape) if len(shape) > 1 else array))
+        # NaN fails both comparisons and inf lies beyond the largest float bound.
         if not (np.less_equal(lo, values).all() and np.less_equal(values, hi).all()):
-            for name, array in checked:
+            for name, array in split:
                 self.arrays[name].find_bad_value(array, owner, name)
-        return checked
+        return split
 
     def takes(self, name: str, value: Any) -> bool:
         """Whether ``value`` is the common case `check` handles for field ``name``."""
