@@ -3,7 +3,6 @@ trajectory. Rows are position (world axes) then orientation (world-axes rotation
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,7 +33,10 @@ class FootTask:
         object.__setattr__(self, "rotation", rotation)
         object.__setattr__(self, "linear_velocity", vector(self.linear_velocity, 3, "FootTask.linear_velocity"))
         object.__setattr__(self, "angular_velocity", vector(self.angular_velocity, 3, "FootTask.angular_velocity"))
-        object.__setattr__(self, "_weights", _row_weights(self.position_weight, self.orientation_weight))
+        weights = np.concatenate([weight(self.position_weight, 3, "FootTask.position_weight"),
+                                  weight(self.orientation_weight, 3, "FootTask.orientation_weight")])
+        weights.flags.writeable = False
+        object.__setattr__(self, "_weights", weights)
 
     @classmethod
     def flat(cls, frame: int, position, yaw: float, linear_velocity=_ZERO3, yaw_rate: float = 0.0,
@@ -65,22 +67,3 @@ class FootTask:
     def row_weights(self) -> np.ndarray:
         return self._weights  # type: ignore[attr-defined]
 
-
-def _row_weights(position_weight: object, orientation_weight: object) -> np.ndarray:
-    """Position rows then orientation rows; for plain numbers shared, since tasks are rebuilt
-    every tick with the same few weights."""
-    if all(isinstance(w, (int, float)) and not isinstance(w, bool) for w in (position_weight, orientation_weight)):
-        return _shared_row_weights(position_weight, orientation_weight)
-    return _new_row_weights(position_weight, orientation_weight)
-
-
-@functools.lru_cache(maxsize=16)
-def _shared_row_weights(position_weight: float, orientation_weight: float) -> np.ndarray:
-    return _new_row_weights(position_weight, orientation_weight)
-
-
-def _new_row_weights(position_weight: object, orientation_weight: object) -> np.ndarray:
-    array = np.concatenate([weight(position_weight, 3, "FootTask.position_weight"),
-                            weight(orientation_weight, 3, "FootTask.orientation_weight")])
-    array.flags.writeable = False
-    return array
