@@ -146,11 +146,11 @@ class IsMpc:
             values = np.concatenate([block[upper] for block in blocks] + [tail])
             self._p_values[ph.first] = values[p_perm]
         first = self.knots.block
-        self._p_matrix = sp.csc_matrix((self._p_values[first], p_template.indices, p_template.indptr),
+        p_matrix = sp.csc_matrix((self._p_values[first], p_template.indices, p_template.indptr),
                                        shape=p_template.shape)
         self._p_phase = first
         self._solver = Qp(
-            P=self._p_matrix, q=np.zeros(lay.size), A=self._with_values(np.ones(len(self._csc_perm))),
+            P=p_matrix, q=np.zeros(lay.size), A=self._with_values(np.ones(len(self._csc_perm))),
             l=-np.ones(offset), u=np.ones(offset),
             verbose=False, eps_abs=p.solver_eps, eps_rel=p.solver_eps, max_iter=p.solver_max_iter,
             # A fixed ρ: adaptive ρ refactorises the KKT matrix (about 0.5 ms here) every few

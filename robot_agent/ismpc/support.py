@@ -13,7 +13,7 @@ Footstep j is row j + 1 of the tables (row 0 is the previous support foot, j = �
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -50,7 +50,10 @@ class SupportPlan:
     # start: 1/duration (0 for a segment that never ends: α holds), α at its start, α1 − α0
     # (0 when α holds); row 9 whether α has not settled on the new foot (both feet loaded).
     segments: np.ndarray  # (10, S)
-    segment_rows: np.ndarray  # (2, S) int: rows 2 and 3 of `segments` (a, b) as indices
+    segment_rows: np.ndarray = field(init=False)  # (2, S) int: rows 2 and 3 (a, b) as indices
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "segment_rows", self.segments[2:4].astype(np.int64))
 
     @property
     def m(self) -> int:
@@ -150,8 +153,7 @@ def plan_support(
         else:
             coef[j + 1] = coef[j]
             const[j + 1] = const[j] + step
-    segments = _segment_table(window)
-    return SupportPlan(table, nominal, segments, segments[2:4].astype(np.int64))
+    return SupportPlan(table, nominal, _segment_table(window))
 
 
 def _segment_table(window: GaitWindow) -> np.ndarray:
