@@ -26,7 +26,7 @@ the session is closed in every case.
 
 The commands of every robot come into one `Inbox` (Zenoh's channel, `command/*`), taken by
 the world's own loop while it waits for them: no Python callback thread and no second
-wake-up between a command's arrival and the loop (see world_sim.zenoh_session.Inbox). The
+wake-up between a command's arrival and the loop (see messages.inbox.Inbox). The
 sensing questions (queries) wait in Zenoh's channels too and the loop answers them itself,
 after each command it takes and whenever it looks for one it expects, mostly from answers
 computed already, right after the tick's sensors went out (`_prepare_answers`).
