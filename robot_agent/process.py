@@ -15,7 +15,8 @@ for the answer):
     ---- the command is sent; nothing below delays it ----
     every n-th tick: los/<robot>, obstacle/<robot> queries for tick k leave, not awaited
     plan/<robot> ◄── Plan every `plan_every` ticks (lip, mujoco: in the gait's frame)
-    status/<robot> ◄── Status (role, evading, v, ω, heading error, timing, solver stats)
+    status/<robot> ◄── Status every `status_every` ticks (role, evading, v, ω, heading error,
+                       timing, solver stats)
 
 The command goes first: in lockstep the world waits for it, so whatever the command does
 not need (the plan, the status, the bookkeeping, the next questions) comes after it.
@@ -88,6 +89,9 @@ SENSORS_TYPES: dict[str, type[Message]] = {"unicycle": TemplateSensors, "lip": T
 READ_TIMEOUT_S = 0.2
 QUERY_GRACE_S = 0.1  # beyond the query timeout, for Zenoh to deliver its time-out reply
 REPLIES_HELD = 64  # per query
+# 10 Hz at the 100 Hz control rate: for plots and monitoring; the agent's summary keeps every
+# tick's timing, and every status costs each of its subscribers (recorder, launcher) a message.
+STATUS_EVERY = 10
 FLUSH_GRACE_S = 0.1
 TIMING_SAMPLES = 100_000
 
@@ -128,7 +132,7 @@ class AgentOptions:
     sensor_rate_hz: float | None = 50.0  # exteroception; None: every tick
     control_period_s: float = 0.01
     query_timeout_s: float = 0.5
-    status_every: int = 1
+    status_every: int = STATUS_EVERY
     plan_every: int = 5
     exit_when_world_leaves: bool = True
 
@@ -219,6 +223,7 @@ class Agent:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self.published: dict[str, int] = {}  # per key, so a recording can be checked for losses
         self._published_keys: dict[str, str] = {}  # publisher name -> its key
+        self._status_evading = False  # as the last status said
         self._last_mpc_ms = 0.0
         self._token = None
         self._declared: list[object] = []  # held: a dropped declaration may end early
@@ -323,7 +328,9 @@ class Agent:
             self.tick_ms.append(elapsed_ms)
         if plan is not None:
             self._publish_plan(*plan)
-        if tick % self.options.status_every == 0:
+        # Also at once when the evader starts or stops running: the launcher and the recorder
+        # learn when it did to the tick, not to the status period.
+        if tick % self.options.status_every == 0 or self.command.evading != self._status_evading:
             self._publish_status(sensed, elapsed_ms)
 
     # --- exteroception -----------------------------------------------------------------------
@@ -505,6 +512,7 @@ class Agent:
                         qp_fallbacks=self.qp_fallbacks, late_ticks=0, missed_ticks=self.body.skipped,  # type: ignore[union-attr]
                         fell=False, state=state)
         self._put("status", status.encode())
+        self._status_evading = c.evading
 
     def _put(self, name: str, payload: bytes) -> None:
         publisher = self._publishers[name]

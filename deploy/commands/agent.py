@@ -46,7 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="exteroception (line of sight, closest obstacle) rate; 0: every tick (default 50)")
     parser.add_argument("--control-period", type=float, default=0.01, metavar="S",
                         help="the world's control period, to turn --sensor-rate into ticks (default 0.01)")
-    parser.add_argument("--status-every", type=int, default=1, metavar="N", help="publish status every N ticks")
+    parser.add_argument("--status-every", type=int, default=10, metavar="N",
+                        help="publish the status every N ticks (default 10: 10 Hz at the 100 Hz control rate)")
     parser.add_argument("--plan-every", type=int, default=5, metavar="N", help="lip: publish the plan every N ticks")
     parser.add_argument("--connect-retry", type=float, default=10.0, metavar="S",
                         help="keep trying to reach the router for S seconds")

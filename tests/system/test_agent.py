@@ -78,7 +78,8 @@ def test_agent_answers_only_its_own_ticks_and_survives_garbage(router):
         world_token = session.liveliness().declare_token(keys.liveliness("world", "world"))
         agent = subprocess.Popen(
             [sys.executable, "-m", "deploy.cli", "agent", "--name", "red", "--role", "pursuer", "--session",
-             "agenttest", "--connect", router, "--fidelity", "unicycle", "--sensor-rate", "0"],
+             "agenttest", "--connect", router, "--fidelity", "unicycle", "--sensor-rate", "0",
+             "--status-every", "1"],
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
         assert agent_up.wait(20.0), "the agent never declared its token"
 
@@ -173,18 +174,20 @@ class Timeline:
         return next((s for s in self.samples if s[0] == kind and s[1] == tick), None)
 
 
-def answer_queries(session: zenoh.Session, keys: Keys, robot: str, bearing_of_tick, hold=None) -> list:
-    """Queryables for ``robot``'s line of sight (visible at ``bearing_of_tick(tick)``) and
-    closest obstacle (none). ``hold(tick, query)`` may take a line-of-sight query to answer
-    itself (True) instead."""
+def answer_queries(session: zenoh.Session, keys: Keys, robot: str, bearing_of_tick, hold=None,
+                   range_of_tick=None) -> list:
+    """Queryables for ``robot``'s line of sight (visible at ``bearing_of_tick(tick)``, and
+    for an evader at ``range_of_tick(tick)``) and closest obstacle (none).
+    ``hold(tick, query)`` may take a line-of-sight query to answer itself (True) instead."""
 
     def on_los(query: zenoh.Query) -> None:
         request = LineOfSightRequest.decode(query.payload.to_bytes())
         if hold is not None and hold(request.tick, query):
             return
         query.reply(keys.los_query(robot), LineOfSightReply(
-            robot=robot, target="blue", tick=request.tick, time=request.tick * 0.01, visible=True,
-            bearing=bearing_of_tick(request.tick)).encode(), encoding=MSGPACK)
+            robot=robot, target="red" if robot == "blue" else "blue", tick=request.tick, time=request.tick * 0.01,
+            visible=True, bearing=bearing_of_tick(request.tick),
+            range=None if range_of_tick is None else range_of_tick(request.tick)).encode(), encoding=MSGPACK)
 
     def on_obstacle(query: zenoh.Query) -> None:
         request = ObstacleRequest.decode(query.payload.to_bytes())
@@ -212,7 +215,8 @@ def test_the_command_of_a_tick_is_put_before_its_plan_and_status(router):
         timeline = Timeline(session, {"command": (keys.command("red"), LipCommand), "plan": (keys.plan("red"), Plan),
                                       "status": (keys.status("red"), Status)})
         agent = InProcessAgent(router, AgentOptions(name="red", role="pursuer", session="ordertest", fidelity="lip",
-                                                    sensor_rate_hz=None, plan_every=1, exit_when_world_leaves=False))
+                                                    sensor_rate_hz=None, plan_every=1, status_every=1,
+                                                    exit_when_world_leaves=False))
         time.sleep(0.5)  # the agent's subscriber reaches the router
         ticks = range(8)
         for tick in ticks:
@@ -237,6 +241,35 @@ def test_the_command_of_a_tick_is_put_before_its_plan_and_status(router):
         assert command.get_time_as_ntp64() < stamps[("plan", tick)].get_time_as_ntp64(), tick
         assert command.get_time_as_ntp64() < stamps[("status", tick)].get_time_as_ntp64(), tick
     assert agent.summary["ticks"] == len(ticks) and agent.summary["dropped"] == {}
+
+
+def test_a_status_goes_every_status_period_and_at_once_when_the_evader_starts_running(router):
+    keys = Keys("statustest")
+    session = client(router)
+    agent = None
+    try:
+        # The pursuer is far until the line of sight of tick 13, then inside the safety radius.
+        held = answer_queries(session, keys, "blue", lambda tick: 0.0, range_of_tick=lambda tick: 3.0 if tick < 13 else 0.5)
+        timeline = Timeline(session, {"command": (keys.command("blue"), BodyVelocityCommand),
+                                      "status": (keys.status("blue"), Status)})
+        agent = InProcessAgent(router, AgentOptions(name="blue", role="evader", session="statustest", fidelity="unicycle",
+                                                    sensor_rate_hz=None, status_every=10, exit_when_world_leaves=False))
+        time.sleep(0.5)  # the agent's subscriber reaches the router
+        for tick in range(25):
+            session.put(keys.sensors("blue"), sensors("blue", tick).encode())
+            timeline.wait_for("command", tick)
+        timeline.wait_for("status", 20)
+        time.sleep(0.2)  # nothing else is on its way
+    finally:
+        if agent is not None:
+            agent.close()
+        session.close()
+    assert len(held) == 2
+    with timeline.lock:
+        statuses = [(tick, message.evading) for kind, tick, _, _, message in timeline.samples if kind == "status"]
+    # Every 10th tick, and tick 14, where the answer to tick 13 made it run (answers are used a tick later).
+    assert statuses == [(0, False), (10, False), (14, True), (20, True)]
+    assert agent.summary["ticks"] == 25 and agent.summary["evading"]
 
 
 def test_sensing_answers_are_used_from_the_next_tick_and_never_hold_up_a_command(router):

@@ -15,6 +15,7 @@ import pytest
 import zenoh
 
 from messages.keys import Keys
+from robot_agent.process import STATUS_EVERY
 from track_compare import assert_same_tracks, load_tracks
 
 REPO = Path(__file__).resolve().parents[2]
@@ -65,7 +66,9 @@ def recorded_losslessly(out: Path, summary: dict, ticks: int) -> None:
     for robot, entry in summary["robots"].items():
         assert received[keys.sensors(robot)] == ticks
         # An agent that falls behind answers only the newest tick; what it sent all arrived.
-        assert received[keys.command(robot)] == received[keys.status(robot)] == entry["agent"]["ticks"]
+        assert received[keys.command(robot)] == entry["agent"]["ticks"]
+        # A status every STATUS_EVERY ticks, and one more whenever the evader starts or stops running.
+        assert received[keys.status(robot)] == entry["agent"]["published"][keys.status(robot)] >= -(-ticks // STATUS_EVERY)
     assert received[keys.world_state()] == ticks + 1
     # The summary holds both sides: every key published by the world and the agents.
     recording = summary["recording"]

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 
 from messages.keys import Keys
+from robot_agent.process import STATUS_EVERY
 from test_run import own_keys_only, pursuit_run
 
 
@@ -21,7 +22,7 @@ def test_mujoco_lockstep_run_walks_both_naos_without_falling(tmp_path):
         agent = robot["agent"]
         assert agent["ticks"] >= 550 and agent["dropped"] == {}
         assert robot["mpc_solve_ms"]["p50"] > 0  # the gait ran in the agent
-        assert agent["published"][keys.plan(name)] > 0 and agent["published"][keys.status(name)] == agent["ticks"]
+        assert agent["published"][keys.plan(name)] > 0 and agent["published"][keys.status(name)] >= -(-agent["ticks"] // STATUS_EVERY)
     assert summary["robots"]["red"]["path_length_m"] > 0.3  # the pursuer walked
     own_keys_only(summary)
     recording = summary.get("recording")
