@@ -7,9 +7,12 @@ loopback (router, world, one agent per robot and the recorder, as `pursuit run` 
   tick up to its command (`agent_tick_ms`); the sensing queries are not in it unless their
   answers come late: an agent asks them at tick k after sending its command and uses the
   answers from tick k+1, waiting then only for answers still on their way (see
-  robot_agent.process). Beside it the bare transport: the same two messages echoed
-  client → router → client → router → client with no controller in between
-  (`transport_echo_ms`).
+  robot_agent.process). Beside it the bare transport (`transport_echo_ms`): the same two
+  messages echoed with no controller in between, client → router → client → router →
+  client (star) and peer → peer → peer, each back to back and paced at the control period.
+  The paced figure is the floor of a real-time run's round trip on this machine: between
+  ticks every thread on the path sleeps, and waking each costs (on a virtual machine, a
+  halted virtual CPU must be woken by the host).
 - CPU per tick of every process of a run (`cpu_ms_per_tick`: user + system time of the
   whole process, all its threads, between the first and the last world state, divided by
   the ticks stepped; read from /proc while the run goes on, so Linux only; null elsewhere):
@@ -45,6 +48,7 @@ REPO = Path(__file__).resolve().parents[1]
 OPEN_SCENARIO = REPO / "deploy" / "scenarios" / "open.toml"
 DEFAULT_DURATION_S = 10.0
 ECHO_SAMPLES = 2000
+CONTROL_PERIOD_S = 0.01
 
 
 def circle_scenario(n: int, duration_s: float, seed: int = 1) -> str:
@@ -166,22 +170,27 @@ def system_run(scenario_path: Path, fidelity: str, out: Path, duration_s: float,
     }
 
 
-def transport_echo(samples: int = ECHO_SAMPLES) -> dict[str, Any]:
-    """A tick's two messages through a `pursuit router` process, nothing else: this process
+def transport_echo(samples: int = ECHO_SAMPLES, topology: str = "star", pause_s: float = 0.0) -> dict[str, Any]:
+    """A tick's two messages through Zenoh on loopback, nothing else: this process
     publishes a TemplateSensors on sensors/red, an echo session (a thread here) answers with
-    a BodyVelocityCommand on command/red; both are clients of the router, as in a run.
-    Round trip per message, after 100 unmeasured ones."""
+    a BodyVelocityCommand on command/red. ``topology`` as in a run: "star", both sessions
+    clients of a `pursuit router` process; "peer", peers that found each other through it
+    and talk directly. ``pause_s`` between round trips: 0, back to back (every thread on
+    the path stays awake); the control period, as a real-time run sends them, when the
+    threads and the CPUs go idle between ticks and each hop pays a wake-up. Round trip per
+    message, after 100 unmeasured ones."""
     import zenoh
 
-    from deploy.launcher import free_port
+    from deploy.launcher import TOPOLOGY_CONFIGS, free_port
     from messages.keys import Keys
     from messages.template import BodyVelocityCommand, TemplateSensors
     from world_sim.zenoh_session import load_config, open_session
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = subprocess.Popen([sys.executable, "-m", "deploy.cli", "router", "--listen", endpoint], cwd=REPO,
+    router_config, config = TOPOLOGY_CONFIGS[topology]
+    router = subprocess.Popen([sys.executable, "-m", "deploy.cli", "router", "--config", str(router_config),
+                               "--listen", endpoint], cwd=REPO,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    config = REPO / "deploy" / "zenoh" / "local-client.json5"
     keys = Keys("bench-echo")
     fast = dict(encoding=zenoh.Encoding("application/msgpack"), congestion_control=zenoh.CongestionControl.DROP,
                 priority=zenoh.Priority.REAL_TIME, express=True)
@@ -205,12 +214,14 @@ def transport_echo(samples: int = ECHO_SAMPLES) -> dict[str, Any]:
         held = [agent.declare_subscriber(keys.sensors("red"), on_sensors),  # noqa: F841
                 world.declare_subscriber(keys.command("red"), on_command)]
         to_agent = world.declare_publisher(keys.sensors("red"), **fast)
-        time.sleep(0.5)  # the declarations reach the router
+        time.sleep(1.0 if topology == "peer" else 0.5)  # the declarations (and the peers' links) are up
         round_trips, lost = [], 0
         for tick in range(samples + 100):
             answered.clear()
             message = TemplateSensors(robot="red", tick=tick, time=tick * 0.01, fidelity="unicycle",
                                       pose=np.zeros(3), v=0.0, omega=0.0).encode()
+            if pause_s:
+                time.sleep(pause_s)
             t0 = time.perf_counter()
             to_agent.put(message)
             if not answered.wait(0.5) or last[0] != tick:
@@ -219,9 +230,10 @@ def transport_echo(samples: int = ECHO_SAMPLES) -> dict[str, Any]:
             if tick >= 100:
                 round_trips.append((time.perf_counter() - t0) * 1e3)
         ordered = np.asarray(round_trips)
+        path = ("client -> router -> client -> router -> client" if topology == "star" else "peer -> peer -> peer")
         return {"samples": len(round_trips), "lost": lost,
                 "p50": round(float(np.percentile(ordered, 50)), 3), "p99": round(float(np.percentile(ordered, 99)), 3),
-                "path": "client -> router -> client -> router -> client, both clients in this process"}
+                "pause_ms": round(pause_s * 1e3, 3), "path": path + ", both ends in this process"}
     finally:
         for session in (world, agent):
             if session is not None:
@@ -234,6 +246,12 @@ def transport_echo(samples: int = ECHO_SAMPLES) -> dict[str, Any]:
             router.wait()
 
 
+def transport_echoes(samples: int = ECHO_SAMPLES) -> dict[str, Any]:
+    """The echo both ways (star, peer), back to back and one per control period."""
+    return {f"{topology}_{'paced' if pause else 'back_to_back'}": transport_echo(samples, topology, pause)
+            for topology in ("star", "peer") for pause in (0.0, CONTROL_PERIOD_S)}
+
+
 def bench_system(ticks: int) -> dict[str, Any]:
     """``ticks`` is the simulated length of each run in control ticks, capped at 1000 (10 s),
     so the whole benchmark stays around two minutes on two cores."""
@@ -243,7 +261,7 @@ def bench_system(ticks: int) -> dict[str, Any]:
     runs = []
     with tempfile.TemporaryDirectory(prefix="bench-system-") as tmp:
         tmp_path = Path(tmp)
-        echo = transport_echo()
+        echo = transport_echoes(ECHO_SAMPLES // 4)
         plan = [("unicycle", 2, OPEN_SCENARIO, "star"), ("unicycle", 2, OPEN_SCENARIO, "peer"),
                 ("lip", 2, OPEN_SCENARIO, "star"), ("mujoco", 2, OPEN_SCENARIO, "star"),
                 ("mujoco", 2, OPEN_SCENARIO, "peer")]
@@ -279,7 +297,7 @@ def bench_latency(duration_s: float = DEFAULT_DURATION_S, runs: int = 1) -> dict
     lockstep runs with the recorder (about 10 s each), a star and a peer one per round,
     alternating so that both see the same load; each with its own load average."""
     started = time.monotonic()
-    echo = transport_echo()
+    echo = transport_echoes(ECHO_SAMPLES // 4)
     results = []
     with tempfile.TemporaryDirectory(prefix="bench-latency-") as tmp:
         for i in range(runs):
