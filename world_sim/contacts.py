@@ -18,6 +18,7 @@ Forces are in newtons (LoLA reports kilograms: divide by g at the bridge).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -33,10 +34,15 @@ _HULL_ORDER = (0, 2, 3, 1)
 
 @dataclass(frozen=True)
 class _FsrSystem:
-    pinv: np.ndarray  # 4x3 pseudo-inverse of the map from FSR forces to (F, F cx, F cy)
-    null: np.ndarray  # unit null vector of that map: the one free direction
-    quad: np.ndarray  # FSR points, counter-clockwise
-    edges: np.ndarray
+    """The FSR geometry of one sole, as plain floats: this runs for every foot of every
+    robot at every tick, and on 3- and 4-element vectors numpy's per-call overhead costs
+    more than the arithmetic."""
+
+    pinv: tuple[tuple[float, float, float], ...]  # 4x3 pseudo-inverse of the map from FSR forces to (F, F cx, F cy)
+    null: tuple[float, ...]  # unit null vector of that map: the one free direction
+    quad: tuple[tuple[float, float], ...]  # FSR points, counter-clockwise
+    edges: tuple[tuple[float, float], ...]
+    edge_sq: tuple[float, ...]  # squared edge lengths
 
 
 @lru_cache(maxsize=None)
@@ -44,17 +50,51 @@ def _fsr_system(points: tuple[tuple[float, float], ...]) -> _FsrSystem:
     p = np.asarray(points, dtype=float)
     a = np.vstack([np.ones(4), p[:, 0], p[:, 1]])
     quad = p[list(_HULL_ORDER)]
-    return _FsrSystem(np.linalg.pinv(a), np.linalg.svd(a)[2][-1], quad, np.roll(quad, -1, axis=0) - quad)
+    edges = np.roll(quad, -1, axis=0) - quad
+    return _FsrSystem(
+        tuple(map(tuple, np.linalg.pinv(a).tolist())), tuple(np.linalg.svd(a)[2][-1].tolist()),
+        tuple(map(tuple, quad.tolist())), tuple(map(tuple, edges.tolist())),
+        tuple(np.einsum("ij,ij->i", edges, edges).tolist()))
 
 
-def _closest_in_quad(c: np.ndarray, system: _FsrSystem) -> np.ndarray:
+def _closest_in_quad(cx: float, cy: float, system: _FsrSystem) -> tuple[float, float]:
+    """The point of the FSR quadrilateral nearest to (cx, cy): itself when inside, else the
+    nearest point of the nearest edge (the first such edge on a tie)."""
     quad, edges = system.quad, system.edges
-    rel = c - quad
-    if np.all(edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0] >= 0):
-        return c
-    t = np.clip(np.einsum("ij,ij->i", rel, edges) / np.einsum("ij,ij->i", edges, edges), 0.0, 1.0)
-    candidates = quad + t[:, None] * edges
-    return candidates[np.argmin(np.linalg.norm(candidates - c, axis=1))]
+    for (qx, qy), (ex, ey) in zip(quad, edges):
+        if not ex * (cy - qy) - ey * (cx - qx) >= 0:
+            break
+    else:
+        return cx, cy
+    best = math.inf
+    nearest = (cx, cy)
+    for (qx, qy), (ex, ey), length_sq in zip(quad, edges, system.edge_sq):
+        t = min(max(((cx - qx) * ex + (cy - qy) * ey) / length_sq, 0.0), 1.0)
+        px, py = qx + t * ex, qy + t * ey
+        distance = math.hypot(px - cx, py - cy)
+        if distance < best:
+            best, nearest = distance, (px, py)
+    return nearest
+
+
+def _fsr_forces(normal_force: float, cx: float, cy: float, system: _FsrSystem) -> list[float]:
+    """`fsr_distribution` as a list, for callers that build their own arrays."""
+    if not normal_force > 0.0:
+        return [0.0, 0.0, 0.0, 0.0]
+    cx, cy = _closest_in_quad(cx, cy, system)
+    forces = [a0 * normal_force + a1 * (normal_force * cx) + a2 * (normal_force * cy) for a0, a1, a2 in system.pinv]
+    if min(forces) < 0.0:
+        # Along the null vector each force bounds the step from one side; entries with a
+        # zero null component bound nothing.
+        lower, upper = -math.inf, math.inf
+        for f, n in zip(forces, system.null):
+            if n > 0.0:
+                lower = max(lower, -f / n)
+            elif n < 0.0:
+                upper = min(upper, -f / n)
+        step = min(max(0.0, lower), upper)
+        forces = [f + step * n for f, n in zip(forces, system.null)]
+    return [f if f > 0.0 else 0.0 for f in forces]  # only round-off remains negative here
 
 
 def fsr_distribution(normal_force: float, cop, fsr_points) -> np.ndarray:
@@ -63,17 +103,8 @@ def fsr_distribution(normal_force: float, cop, fsr_points) -> np.ndarray:
     if not normal_force > 0.0:
         return np.zeros(4)
     key = fsr_points if isinstance(fsr_points, tuple) else tuple(map(tuple, np.asarray(fsr_points).tolist()))
-    system = _fsr_system(key)
-    cop = _closest_in_quad(np.asarray(cop, dtype=float), system)
-    forces = system.pinv @ (normal_force * np.array([1.0, cop[0], cop[1]]))
-    if forces.min() < 0.0:
-        null = system.null
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bounds = -forces / null
-        lower = np.max(bounds[null > 0], initial=-np.inf)
-        upper = np.min(bounds[null < 0], initial=np.inf)
-        forces = forces + np.clip(0.0, lower, upper) * null
-    return np.maximum(forces, 0.0)  # only round-off remains negative here
+    cx, cy = float(cop[0]), float(cop[1])
+    return np.array(_fsr_forces(float(normal_force), cx, cy, _fsr_system(key)))
 
 
 @dataclass(frozen=True)
@@ -88,16 +119,35 @@ class FootPressure:
     fsr: np.ndarray  # N, order front-left, front-right, rear-left, rear-right
 
 
-def foot_pressure(data: mujoco.MjData, sensor_adr: int, sole_site: int, foot: str) -> FootPressure:
-    reading = data.sensordata[sensor_adr : sensor_adr + 10]
-    origin = data.site_xpos[sole_site].copy()
-    rotation = data.site_xmat[sole_site].reshape(3, 3)
+def sole_reading(reading: list[float], origin: list[float], rotation: list[float],
+                 system: _FsrSystem) -> tuple[float, float, float, list[float]] | None:
+    """Normal force, CoP (x, y in the sole frame) and FSR forces of one sole from plain
+    floats: its contact sensor's ten values, the sole site's position and its row-major
+    rotation matrix; None without contact."""
     if reading[0] <= 0:
+        return None
+    _, fx, fy, fz, _, _, _, px, py, pz = reading
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation
+    normal = max(fx * r02 + fy * r12 + fz * r22, 0.0)
+    dx, dy, dz = px - origin[0], py - origin[1], pz - origin[2]
+    cx = r00 * dx + r10 * dy + r20 * dz
+    cy = r01 * dx + r11 * dy + r21 * dz
+    return normal, cx, cy, _fsr_forces(normal, cx, cy, system)
+
+
+def foot_system(foot: str) -> _FsrSystem:
+    """The FSR geometry of a NAO's `foot`, for `sole_reading`."""
+    return _fsr_system(nao.FSR_POSITIONS[foot])
+
+
+def foot_pressure(data: mujoco.MjData, sensor_adr: int, sole_site: int, foot: str) -> FootPressure:
+    reading = data.sensordata[sensor_adr : sensor_adr + 10].tolist()
+    origin = data.site_xpos[sole_site].copy()
+    sole = sole_reading(reading, origin.tolist(), data.site_xmat[sole_site].tolist(), foot_system(foot))
+    if sole is None:
         return FootPressure(False, 0.0, np.zeros(2), origin, np.zeros(4))
-    force, centroid = reading[1:4], reading[7:10].copy()
-    normal = max(float(force @ rotation[:, 2]), 0.0)
-    cop = (rotation.T @ (centroid - origin))[:2]
-    return FootPressure(True, normal, cop, centroid, fsr_distribution(normal, cop, nao.FSR_POSITIONS[foot]))
+    normal, cx, cy, forces = sole
+    return FootPressure(True, normal, np.array([cx, cy]), np.array(reading[7:10]), np.array(forces))
 
 
 def foot_pressures(data: mujoco.MjData, handles) -> dict[str, FootPressure]:

@@ -36,7 +36,7 @@ from messages.body import (
 )
 from messages.robot import FOOT_NAMES, N_JOINTS
 from messages.world import RobotState, WorldState
-from world_sim.contacts import foot_pressures
+from world_sim.contacts import foot_system, sole_reading
 from world_sim.oracle import Pose
 from world_sim.scenario import Scenario
 from world_sim.scene import RobotHandles, all_robot_handles, build_scene, initial_data
@@ -96,6 +96,12 @@ class MujocoWorld:
         self._base_kv = {name: self.model.actuator_gainprm[h.velocity_actuators, 0].copy() for name, h in self.handles.items()}
         self._stiffness = {name: np.ones(N_JOINTS) for name in self.robots}
         self._fromto = np.zeros(6)
+        self._sensing = {name: _ProprioceptionLayout(h) for name, h in self.handles.items()}
+        self._links = _LinkPoses(np.concatenate([self._bodies[name] for name in self.robots]),
+                                 [site for name in self.robots for site in self.handles[name].sole_sites])
+        self._states = {name: _StateLayout(self.handles[name], self._links.rows(self._bodies[name]),
+                                           self._links.soles[6 * i:6 * i + 6])
+                        for i, name in enumerate(self.robots)}
 
     # --- time --------------------------------------------------------------------------
 
@@ -132,22 +138,38 @@ class MujocoWorld:
 
     def proprioception(self, robot: str, tick: int) -> Proprioception:
         """What ``robot``'s own sensors read now, as its body would send it."""
-        h = self.handles[robot]
+        layout = self._sensing[robot]
         data = self.data
-        pressures = foot_pressures(data, h)
-        rotation = quat_to_matrix(h.orientation(data))
-        roll, pitch = roll_pitch_of_matrix(rotation)
+        layout.joint_position[:] = data.qpos[layout.qpos_adr]
+        layout.joint_velocity[:] = data.qvel[layout.qvel_adr]
+        sensors = data.sensordata[layout.sensor_start:layout.sensor_stop].tolist()
+        qw, qx, qy, qz = sensors[layout.orientation:layout.orientation + 4]
+        # Row 2 of mju_quat2Mat's matrix (unnormalised, like it), without building the rest.
+        r20, r21, r22 = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), qw * qw - qx * qx - qy * qy + qz * qz
+        forces: list[float] = []
+        cops: list[float] = []
+        for adr, site, system in layout.soles:
+            sole = sole_reading(sensors[adr:adr + 10], data.site_xpos[site].tolist(), data.site_xmat[site].tolist(),
+                                system)
+            if sole is None:
+                forces += (0.0, 0.0, 0.0, 0.0)
+                cops += (0.0, 0.0)
+            else:
+                forces += sole[3]
+                cops += sole[1:3]
+        layout.floats[:] = [*sensors[layout.accelerometer:layout.accelerometer + 3],
+                            *sensors[layout.gyro:layout.gyro + 3],
+                            math.atan2(r21, r22), math.asin(max(-1.0, min(1.0, -r20))), *forces, *cops]
+        # Every reading clipped to its schema bound at once, so the wire never rejects it;
+        # the two ufuncs are np.clip without its Python wrapper, which costs more than they do.
+        np.maximum(layout.buffer, layout.lo, out=layout.buffer)
+        np.minimum(layout.buffer, layout.hi, out=layout.buffer)
         return Proprioception(
             robot=robot, tick=tick, time=self.time,
-            joint_position=np.clip(h.joint_positions(data), -JOINT_ANGLE_BOUND, JOINT_ANGLE_BOUND),
-            joint_velocity=np.clip(h.joint_velocities(data), -JOINT_SPEED_BOUND, JOINT_SPEED_BOUND),
-            accelerometer=h.accelerometer(data),
-            gyroscope=h.gyro(data),
-            torso_angles=np.array([roll, pitch]),
-            foot_force=np.clip(np.concatenate([pressures[f].fsr for f in FOOT_NAMES]), *FOOT_FORCE_RANGE),
-            center_of_pressure=np.clip(np.array([pressures[f].cop_sole for f in FOOT_NAMES]),
-                                       -CENTER_OF_PRESSURE_BOUND, CENTER_OF_PRESSURE_BOUND),
-            joint_stiffness=self._stiffness[robot].copy(),
+            joint_position=layout.joint_position, joint_velocity=layout.joint_velocity,
+            accelerometer=layout.accelerometer_view, gyroscope=layout.gyro_view, torso_angles=layout.torso_angles,
+            foot_force=layout.foot_force, center_of_pressure=layout.center_of_pressure,
+            joint_stiffness=self._stiffness[robot],
         )
 
     # --- ground truth ----------------------------------------------------------------------
@@ -167,20 +189,34 @@ class MujocoWorld:
         return self._link_names
 
     def world_state(self, tick: int, with_links: bool = True) -> WorldState:
+        data = self.data
+        links = self._links
+        # Every robot's link poses and sole poses in one set of numpy calls, rather than one
+        # set per robot.
+        quats = data.xquat[links.bodies]
+        np.copyto(links.positions, data.xpos[links.bodies])
+        # The quaternions' norms without np.linalg.norm's Python wrapper, which costs more
+        # than the arithmetic.
+        np.vecdot(quats, quats, out=links.norms)
+        np.sqrt(links.norms, out=links.norms)
+        np.divide(quats, links.norm_column, out=links.quats)
+        soles = []
+        site_xpos, site_xmat = data.site_xpos, data.site_xmat
+        for site in links.sole_sites:
+            x, y, _ = site_xpos[site].tolist()
+            rotation = site_xmat[site].tolist()
+            soles += (x, y, math.atan2(rotation[3], rotation[0]))  # yaw_of_matrix, row-major flat
+        links.soles[:] = soles
         return WorldState(tick=tick, time=self.time,
                           robots=tuple(self._robot_state(name, with_links) for name in self.robots))
 
     def _robot_state(self, name: str, with_links: bool) -> RobotState:
-        h = self.handles[name]
-        data = self.data
-        bodies = self._bodies[name]
-        quats = data.xquat[bodies]
-        quats = quats / np.linalg.norm(quats, axis=1, keepdims=True)
-        link_poses = np.hstack([data.xpos[bodies], quats])
-        soles = [np.array([*data.site_xpos[s][:2], yaw_of_matrix(data.site_xmat[s].reshape(3, 3))]) for s in h.sole_sites]
+        """``name``'s state from the link and sole poses `world_state` has just computed."""
+        layout = self._states[name]
         return RobotState(
-            name=name, base_pose=link_poses[0], com=data.subtree_com[h.torso_body].copy(),
-            left_sole=soles[0], right_sole=soles[1], link_poses=link_poses if with_links else None)
+            name=name, base_pose=layout.base_pose, com=self.data.subtree_com[layout.torso_body],
+            left_sole=layout.left_sole, right_sole=layout.right_sole,
+            link_poses=layout.link_poses if with_links else None)
 
     def fall_reason(self, robot: str) -> str | None:
         """Why ``robot`` counts as fallen, or None while it stands."""
@@ -241,3 +277,81 @@ class MujocoWorld:
         model = self.model
         return [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in bodies
                 and (model.geom_contype[g] or model.geom_conaffinity[g])]
+
+
+class _ProprioceptionLayout:
+    """Where one robot's readings sit in the sensor buffer, and a scratch buffer holding a
+    Proprioception's arrays as views, so that a reading takes a few numpy calls rather than
+    one per field. The message copies its arrays when built, so the scratch is reused."""
+
+    def __init__(self, h: RobotHandles) -> None:
+        blocks = [(h.accelerometer_adr, 3), (h.gyro_adr, 3), (h.orientation_adr, 4),
+                  *((adr, 10) for adr in h.foot_contact_adr)]
+        self.sensor_start = min(adr for adr, _ in blocks)
+        self.sensor_stop = max(adr + size for adr, size in blocks)
+        self.accelerometer = h.accelerometer_adr - self.sensor_start
+        self.gyro = h.gyro_adr - self.sensor_start
+        self.orientation = h.orientation_adr - self.sensor_start
+        self.soles = tuple((adr - self.sensor_start, site, foot_system(foot))
+                           for adr, site, foot in zip(h.foot_contact_adr, h.sole_sites, FOOT_NAMES))
+        self.qpos_adr = np.asarray(h.qpos_adr, dtype=np.intp)
+        self.qvel_adr = np.asarray(h.qvel_adr, dtype=np.intp)
+        # (field, size, bounds): the IMU readings go out as measured, the rest within the schema.
+        unbounded = (-math.inf, math.inf)
+        layout = (("joint_position", N_JOINTS, (-JOINT_ANGLE_BOUND, JOINT_ANGLE_BOUND)),
+                  ("joint_velocity", N_JOINTS, (-JOINT_SPEED_BOUND, JOINT_SPEED_BOUND)),
+                  ("accelerometer", 3, unbounded), ("gyro", 3, unbounded), ("torso_angles", 2, unbounded),
+                  ("foot_force", 4 * len(FOOT_NAMES), FOOT_FORCE_RANGE),
+                  ("center_of_pressure", 2 * len(FOOT_NAMES), (-CENTER_OF_PRESSURE_BOUND, CENTER_OF_PRESSURE_BOUND)))
+        self.buffer = np.zeros(sum(size for _, size, _ in layout))
+        self.lo = np.empty_like(self.buffer)
+        self.hi = np.empty_like(self.buffer)
+        views = {}
+        start = 0
+        for field, size, (lo, hi) in layout:
+            views[field] = self.buffer[start:start + size]
+            self.lo[start:start + size], self.hi[start:start + size] = lo, hi
+            start += size
+        self.joint_position = views["joint_position"]
+        self.joint_velocity = views["joint_velocity"]
+        self.accelerometer_view = views["accelerometer"]
+        self.gyro_view = views["gyro"]
+        self.torso_angles = views["torso_angles"]
+        self.foot_force = views["foot_force"]
+        self.center_of_pressure = views["center_of_pressure"].reshape(len(FOOT_NAMES), 2)
+        # Everything after the joints, filled from Python floats in one assignment.
+        self.floats = self.buffer[2 * N_JOINTS:]
+
+
+class _LinkPoses:
+    """Scratch for every robot's link and sole poses (a RobotState copies its arrays when
+    built), with the bodies as a slice when they are consecutive, which numpy reads faster
+    than an index array."""
+
+    def __init__(self, bodies: np.ndarray, sole_sites: list[int]) -> None:
+        first = int(bodies[0])
+        consecutive = np.array_equal(bodies, np.arange(first, first + len(bodies)))
+        self._row_of = {int(b): row for row, b in enumerate(bodies.tolist())}
+        self.bodies: slice | np.ndarray = slice(first, first + len(bodies)) if consecutive else bodies
+        self.poses = np.zeros((len(bodies), 7))
+        self.positions = self.poses[:, :3]
+        self.quats = self.poses[:, 3:]
+        self.norms = np.zeros(len(bodies))
+        self.norm_column = self.norms[:, None]
+        self.sole_sites = tuple(sole_sites)
+        self.soles = np.zeros(3 * len(sole_sites))  # planar poses, in sole_sites order
+
+    def rows(self, bodies: np.ndarray) -> np.ndarray:
+        """The poses of ``bodies``, one robot's, which are consecutive in the scratch."""
+        start = self._row_of[int(bodies[0])]
+        return self.poses[start:start + len(bodies)]
+
+
+class _StateLayout:
+    """One robot's RobotState arrays as views of the scratch buffers."""
+
+    def __init__(self, h: RobotHandles, link_poses: np.ndarray, soles: np.ndarray) -> None:
+        self.torso_body = h.torso_body
+        self.link_poses = link_poses
+        self.base_pose = link_poses[0]
+        self.left_sole, self.right_sole = soles[:3], soles[3:]

@@ -9,9 +9,10 @@ import pytest
 
 from messages import nao
 from messages.body import JointCommand, Proprioception
-from messages.robot import JOINT_NAMES, N_JOINTS
+from messages.robot import FOOT_NAMES, JOINT_NAMES, N_JOINTS
 from messages.sensing import LineOfSightRequest, ObstacleRequest
 from messages.world import WorldState
+from world_sim.contacts import foot_pressures, fsr_values
 from world_sim.physics import MujocoWorld
 from world_sim.scenario import scenario_from_mapping
 from world_sim.sensing import SensingService
@@ -145,3 +146,12 @@ def test_moving_the_whole_world_changes_nothing_a_robot_senses():
 def test_the_control_period_must_be_whole_physics_steps():
     with pytest.raises(ValueError, match="whole number of physics steps"):
         MujocoWorld(scenario(control_period_s=0.005))
+
+
+def test_proprioception_feet_agree_with_the_contacts_module(standing):
+    # The body reads the soles through its own float path; the public one must agree.
+    for robot in standing.robots:
+        sensed = standing.proprioception(robot, 20)
+        pressures = foot_pressures(standing.data, standing.handles[robot])
+        np.testing.assert_allclose(sensed.foot_force, fsr_values(standing.data, standing.handles[robot]), atol=1e-12)
+        np.testing.assert_allclose(sensed.center_of_pressure, [pressures[f].cop_sole for f in FOOT_NAMES], atol=1e-12)
