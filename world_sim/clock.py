@@ -112,6 +112,11 @@ class _Clock:
     def counts(self, robot: str) -> CommandStats:
         return self._stats[robot]
 
+    def answered(self) -> frozenset[str]:
+        """The robots whose command for the open tick has come."""
+        with self._condition:
+            return frozenset(self._fresh)
+
     def held(self, robot: str) -> JointCommand | None:
         with self._condition:
             return self._held[robot]

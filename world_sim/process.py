@@ -280,7 +280,7 @@ class World:
         """Take the commands as they come until the tick may close (lockstep: every robot
         answered, or the deadline; real time: the end of its slot) or the world stops; then
         whatever else is already there. The questions that came meanwhile are answered
-        after each command; while an expected one is still missing (`_awaited`), the loop
+        after each command; while an expected one is due (`_question_due`), the loop
         looks for it (every `QUESTION_POLL_S`, after `QUESTION_POLL_FAST_S` every
         `QUESTION_POLL_MAX_S`) instead of sleeping until the next command."""
         clock, inbox, stop = self.clock, self._commands, self.stop
@@ -289,7 +289,7 @@ class World:
             remaining = clock.remaining()
             if remaining <= 0.0 or stop.is_set():
                 break
-            if self._awaited:
+            if self._awaited and self._question_due():
                 sample = inbox.take_ready()
                 if sample is None:
                     slow = time.monotonic() >= slow_from  # long late: look less often
@@ -304,6 +304,15 @@ class World:
         while (sample := inbox.take_ready()) is not None:
             self._take_command(sample)
         self._serve_questions()
+
+    def _question_due(self) -> bool:
+        """Whether an awaited question may come any moment: one about an earlier tick (its
+        agent may be waiting for the answer before it computes this tick's command), or one
+        from a robot that has sent this tick's command (agents ask right after it). Until
+        then the loop sleeps in its inbox: a command wakes it, and polling would only take
+        CPU from the agents while they compute."""
+        tick, answered = self.clock.tick, self.clock.answered()
+        return any(asked < tick or robot in answered for (_, robot), asked in self._awaited.items())
 
     def _serve_questions(self) -> None:
         """Answer every sensing question that has come (on this, the loop's, thread: no

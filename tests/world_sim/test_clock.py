@@ -34,13 +34,14 @@ def test_lockstep_completes_when_everyone_answered_and_measures_the_round_trip()
     assert not clock.complete() and clock.remaining() == pytest.approx(0.05)
     now.now += 0.002
     assert clock.offer(command("red", 0)) is Arrival.ON_TIME
-    assert not clock.complete()
+    assert not clock.complete() and clock.answered() == {"red"}
     now.now += 0.001
     assert clock.offer(command("blue", 0)) is Arrival.ON_TIME
     assert clock.complete()
     clock.wait()  # returns at once
     outcome = clock.close()
     assert outcome.tick == 0 and outcome.missed == () and outcome.started_missing == ()
+    assert clock.answered() == frozenset()  # nobody has answered tick 1, not opened yet
     assert outcome.commands["red"].tick == 0 and outcome.commands["blue"].tick == 0
     stats = clock.stats()
     assert stats["red"]["on_time"] == 1 and stats["red"]["round_trip_ms"]["median"] == pytest.approx(2.0)
