@@ -5,6 +5,7 @@ control loop (the world's, an agent's) receives its inputs. Shared by `world_sim
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -35,7 +36,8 @@ class Inbox:
     network: `Locality.SESSION_LOCAL`) with this inbox's random token attached on ``wake_key``,
     which must be matched by ``key``. `take` recognises its token and returns None once its
     deadline has passed; a token that arrives late, after a real sample, is skipped.
-    Timeouts shorter than `WAKER_POLL_S` nudge the waker; longer ones cost nothing.
+    A deadline before the waker's next look nudges it; later ones cost nothing (a loop that
+    waits up to `WAKER_POLL_S` at a time, as the world's does, never wakes it).
 
     ``subscribe(key, handler)`` declares the subscriber (default: on ``session``), so that
     a caller that records its subscriptions (the agent) can. The channel holds
@@ -73,8 +75,7 @@ class Inbox:
                     if now >= deadline:
                         return None
                     self._deadline = deadline
-                    if deadline - now < WAKER_POLL_S:
-                        self._waker_thread.nudge()
+                    self._waker_thread.wake_by(deadline)
                     try:
                         sample = subscriber.recv()
                     finally:
@@ -140,18 +141,27 @@ class _Waker:
         self._inboxes: weakref.WeakSet[Inbox] = weakref.WeakSet()
         self._lock = threading.Lock()
         self._nudged = threading.Event()
+        self._look_at = math.inf  # when the waker looks next; inf while it is looking
+        self.looks = 0  # how often it has looked (each is a wake-up of its thread)
         threading.Thread(target=self._run, name="inbox-waker", daemon=True).start()
 
     def watch(self, inbox: Inbox) -> None:
         with self._lock:
             self._inboxes.add(inbox)
 
-    def nudge(self) -> None:
-        """A wait shorter than the poll began: look at once (and then until its deadline)."""
-        self._nudged.set()
+    def wake_by(self, deadline: float) -> None:
+        """A wait until ``deadline`` began (its inbox holds it already): if the waker would
+        look only later, or is looking now and may have missed it, it looks again at once."""
+        if deadline < self._look_at:
+            self._nudged.set()
 
     def _run(self) -> None:
         while True:
+            # Cleared before looking, and `_look_at` at inf while looking: a deadline set
+            # meanwhile nudges, and the wait below then returns at once.
+            self._look_at = math.inf
+            self._nudged.clear()
+            self.looks += 1
             now = time.monotonic()
             look = now + WAKER_POLL_S
             with self._lock:
@@ -161,5 +171,5 @@ class _Waker:
                 if due is not None and due < look:
                     look = due
             del inboxes
+            self._look_at = look
             self._nudged.wait(max(0.0, look - time.monotonic()))
-            self._nudged.clear()

@@ -10,7 +10,7 @@ import time
 import pytest
 import zenoh
 
-from messages.inbox import WAKER_POLL_S, Inbox
+from messages.inbox import WAKER_POLL_S, Inbox, _Waker
 from loopback import client, router  # noqa: F401 - router is a fixture
 
 
@@ -49,6 +49,32 @@ def test_samples_come_in_order_and_timeouts_hold(router):
         assert sample is not None and sample.payload.to_bytes() == b"late"
         assert time.monotonic() - started < 1.0
         assert not inbox.closed
+    finally:
+        sender.close()
+        receiver.close()
+
+
+def test_waits_ended_by_a_sample_before_their_deadline_do_not_wake_the_waker(router):
+    """The world's loop: it waits up to `WAKER_POLL_S` at a time for each command, and the
+    command comes first. Those waits cost the waker nothing: it keeps its own period
+    instead of waking at each wait's start."""
+    receiver, sender = client(router), client(router)
+    try:
+        inbox = Inbox(receiver, "inboxtest4/command/*", "inboxtest4/command/red")
+        publisher = sender.declare_publisher("inboxtest4/command/blue")
+        wait_until_matched(publisher)
+        waker = _Waker.instance()
+        samples, period = 60, 0.005
+        looks = waker.looks
+        started = time.monotonic()
+        feeder = threading.Thread(target=lambda: [(time.sleep(period), publisher.put(b"c")) for _ in range(samples)])
+        feeder.start()
+        for _ in range(samples):
+            assert inbox.take(WAKER_POLL_S) is not None
+        feeder.join()
+        elapsed = time.monotonic() - started
+        # About one look per waker period over the whole loop, far fewer than one per wait.
+        assert waker.looks - looks <= elapsed / WAKER_POLL_S + 3, (waker.looks - looks, elapsed)
     finally:
         sender.close()
         receiver.close()
