@@ -16,7 +16,10 @@ Per tick k (keys from `messages.keys.Keys`):
     alive/world/<name>  liveliness token while the world runs
 
 Order within a tick: the sensors first (the agents, hence the tick, wait for them), then the
-world state and the rest of the bookkeeping while the agents work.
+sensing answers the agents will ask for, computed while they work; the world state and the
+obstacle bookkeeping once their commands are in, just before the step. Its readers (the
+recorder, the launcher) are then woken while the world steps, when a CPU is free, instead of
+while both agents compute.
 
 Before tick 0 the world waits (up to `wait_agents_s`) for every robot's agent to announce
 itself with the token `alive/agent/<robot>`: an agent declares it after its subscribers,
@@ -461,7 +464,7 @@ class World:
 
     def _observe(self, tick: int) -> tuple[str, str, str | None] | None:
         """The world at ``tick``: sensing snapshot in, is it over? (Its ground truth goes
-        out in `_record`, after the sensors: the agents wait for those, nobody for it.)"""
+        out in `_record`, after the commands: the agents wait for nothing of it.)"""
         poses = self.physics.poses()
         self.sensing.update(tick, self.physics.time, poses)
         self._report_presence(tick)
@@ -478,12 +481,12 @@ class World:
         for robot in self.physics.robots:
             self._put(f"sensors/{robot}", self.physics.proprioception(robot, tick).encode())
         self._serve_questions()
-        self._record(tick)
         self._prepare_answers(tick)
         busy = time.perf_counter() - started
         self._collect_commands()
         outcome = self.clock.close()
         resumed = time.perf_counter()
+        self._record(tick)
         for robot in outcome.started_missing:
             self._event("deadline_miss", tick, f"{robot} sent no command in time for tick {tick}; holding its "
                                                f"last ({self.clock.counts(robot).missed} missed so far)", robot)
