@@ -17,6 +17,7 @@ pytest.importorskip("matplotlib")
 from deploy.cli import main  # noqa: E402
 from deploy.metrics import RunMetrics  # noqa: E402
 from deploy.report.footsteps import detect_footsteps  # noqa: E402
+from robot_agent.process import STATUS_EVERY  # noqa: E402
 from deploy.report.plotting import EVADER_COLOURS, PURSUER_COLOURS, robot_colours  # noqa: E402
 from messages.telemetry import Status  # noqa: E402
 from messages.world import RobotState, WorldState  # noqa: E402
@@ -129,7 +130,8 @@ def test_a_run_keeps_tracks_that_match_its_summary(lip_run):
         # The whole-body CoM sways about the torso on the LIP template but stays near it.
         assert np.max(np.linalg.norm(tracks[f"{name}/com_xy"] - torso, axis=1)) < 0.1
         status_time = tracks[f"{name}/status_time"]
-        assert len(status_time) >= 100 and np.all(np.diff(status_time) >= 0)
+        # A status every STATUS_EVERY ticks over the 5 s (and one more per start or stop of evading).
+        assert len(status_time) >= 5.0 / (STATUS_EVERY * 0.01) and np.all(np.diff(status_time) >= 0)
         assert tracks[f"{name}/speed"].shape == tracks[f"{name}/turn_rate"].shape == status_time.shape
         assert tracks[f"{name}/evading"].dtype == bool
     # The pursuer commands v̄ all along (law (1)), as the scenario's controller table sets it.
