@@ -230,7 +230,7 @@ class MujocoWalker:
     def _true_sole(self, foot: str) -> np.ndarray:
         site = self.handles.sole_sites[FOOT_NAMES.index(foot)]
         data = self.world.data
-        return np.array([*data.site_xpos[site][:2], yaw_of_matrix(data.site_xmat[site].reshape(3, 3))])
+        return np.array([*data.site_xpos[site][:2], yaw_of_matrix(data.site_xmat[site])])
 
     def gait_to_world(self, xy: np.ndarray) -> np.ndarray:
         x, y, yaw = self._gait_to_world
@@ -260,7 +260,7 @@ class MujocoWalker:
         data = self.world.data
         data.xfrc_applied[self._torso, :] = 0.0
         now = self.tick * self.scenario.control_period_s
-        yaw = yaw_of_matrix(data.xmat[self._torso].reshape(3, 3))
+        yaw = yaw_of_matrix(data.xmat[self._torso])
         c, s = math.cos(yaw), math.sin(yaw)
         for push in self.pushes:
             if push.start <= now < push.start + push.duration - 1e-9:

@@ -47,21 +47,17 @@ DEFAULT_FALL_TILT = math.radians(45.0)
 DEFAULT_CLEARANCE_HORIZON = 1.0  # m; farther obstacles all read this
 
 
-def yaw_of_matrix(rotation: np.ndarray) -> float:
-    """Heading of a body whose rotation matrix (3×3, body to world) is ``rotation``."""
-    return math.atan2(rotation[1, 0], rotation[0, 0])
+def yaw_of_matrix(rotation) -> float:
+    """Heading of a body whose rotation matrix (body to world) is ``rotation``, flat and
+    row-major (9 values, as MuJoCo's `xmat` rows hold it)."""
+    return math.atan2(rotation[3], rotation[0])
 
 
-def roll_pitch_of_matrix(rotation: np.ndarray) -> tuple[float, float]:
-    roll = math.atan2(rotation[2, 1], rotation[2, 2])
-    pitch = math.asin(max(-1.0, min(1.0, -rotation[2, 0])))
-    return roll, pitch
-
-
-def quat_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
-    matrix = np.empty(9)
-    mujoco.mju_quat2Mat(matrix, np.asarray(quat_wxyz, dtype=float))
-    return matrix.reshape(3, 3)
+def roll_pitch_of_quaternion(w: float, x: float, y: float, z: float) -> tuple[float, float]:
+    """Roll and pitch of orientation (w, x, y, z), from the bottom row of its rotation matrix
+    as `mju_quat2Mat` makes it (unnormalised, like it), without building the rest."""
+    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z
+    return math.atan2(r21, r22), math.asin(max(-1.0, min(1.0, -r20)))
 
 
 class MujocoWorld:
@@ -143,9 +139,7 @@ class MujocoWorld:
         layout.joint_position[:] = data.qpos[layout.qpos_adr]
         layout.joint_velocity[:] = data.qvel[layout.qvel_adr]
         sensors = data.sensordata[layout.sensor_start:layout.sensor_stop].tolist()
-        qw, qx, qy, qz = sensors[layout.orientation:layout.orientation + 4]
-        # Row 2 of mju_quat2Mat's matrix (unnormalised, like it), without building the rest.
-        r20, r21, r22 = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), qw * qw - qx * qx - qy * qy + qz * qz
+        roll, pitch = roll_pitch_of_quaternion(*sensors[layout.orientation:layout.orientation + 4])
         forces: list[float] = []
         cops: list[float] = []
         for adr, site, system in layout.soles:
@@ -159,7 +153,7 @@ class MujocoWorld:
                 cops += sole[1:3]
         layout.floats[:] = [*sensors[layout.accelerometer:layout.accelerometer + 3],
                             *sensors[layout.gyro:layout.gyro + 3],
-                            math.atan2(r21, r22), math.asin(max(-1.0, min(1.0, -r20))), *forces, *cops]
+                            roll, pitch, *forces, *cops]
         # Every reading clipped to its schema bound at once, so the wire never rejects it;
         # the two ufuncs are np.clip without its Python wrapper, which costs more than they do.
         np.maximum(layout.buffer, layout.lo, out=layout.buffer)
@@ -178,7 +172,7 @@ class MujocoWorld:
         """The robot frame for the sensing oracle: torso ground projection and yaw."""
         body = self.handles[robot].torso_body
         x, y, _ = self.data.xpos[body]
-        return Pose(float(x), float(y), yaw_of_matrix(self.data.xmat[body].reshape(3, 3)))
+        return Pose(float(x), float(y), yaw_of_matrix(self.data.xmat[body]))
 
     def poses(self) -> dict[str, Pose]:
         return {name: self.robot_pose(name) for name in self.robots}
@@ -205,7 +199,7 @@ class MujocoWorld:
         for site in links.sole_sites:
             x, y, _ = site_xpos[site].tolist()
             rotation = site_xmat[site].tolist()
-            soles += (x, y, math.atan2(rotation[3], rotation[0]))  # yaw_of_matrix, row-major flat
+            soles += (x, y, yaw_of_matrix(rotation))
         links.soles[:] = soles
         return WorldState(tick=tick, time=self.time,
                           robots=tuple(self._robot_state(name, with_links) for name in self.robots))
