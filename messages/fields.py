@@ -39,12 +39,18 @@ _NUMPY_CHECK_SIZE = 64
 _INT_MAX = 2**63 - 1
 
 
-def wire(spec: Spec) -> Any:
+def wire(spec: Spec, *, unit: str | None = None, frame: str | None = None, doc: str | None = None) -> Any:
     """Declare a dataclass field by its spec; optional fields default to None so a sender
-    may leave out what its body does not measure (a real NAO has no centre of pressure)."""
+    may leave out what its body does not measure (a real NAO has no centre of pressure).
+
+    ``unit`` (SI, e.g. "rad/s"), ``frame`` (what the numbers are expressed in) and ``doc``
+    (one line for a reader of the wire in another language) travel with the spec, so the
+    schema document is made from the declarations themselves and cannot drift from them.
+    """
+    metadata = {"wire": spec, "unit": unit, "frame": frame, "doc": doc}
     if spec.optional:
-        return dataclasses.field(default=None, metadata={"wire": spec})
-    return dataclasses.field(metadata={"wire": spec})
+        return dataclasses.field(default=None, metadata=metadata)
+    return dataclasses.field(metadata=metadata)
 
 
 class Spec:

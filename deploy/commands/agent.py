@@ -26,11 +26,9 @@ from world_sim.zenoh_session import SessionConfigError, load_config, open_sessio
 DEFAULT_CLIENT_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "local-client.json5"
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "agent", help="run one robot's agent: its own sensing, velocity laws, gait",
-        description="One robot's controller as its own process: reads only its own body's sensors and "
-                    "its own sensing queries, commands its body, publishes its plan and status.")
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = ("One robot's controller as its own process: reads only its own body's sensors and "
+        "its own sensing queries, commands its body, publishes its plan and status.")
     parser.add_argument("--name", required=True, metavar="ROBOT", help="the robot, as the scenario names it")
     parser.add_argument("--role", required=True, choices=("pursuer", "evader"))
     parser.add_argument("--session", required=True, metavar="NAME", help="the session name in every key")

@@ -191,8 +191,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("bench", help="run a timing benchmark (JSON output)")
+def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", choices=sorted(BENCHMARKS), help="what to measure")
     parser.add_argument("--ticks", type=int, default=2000, help="control ticks to time (≥ 2000 for the README)")
     parser.add_argument("--json", action="store_true", help="one JSON object on one line")

@@ -16,11 +16,9 @@ from deploy.errors import UsageError
 from deploy.report.run_data import ReportError, load_run
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "compare", help="overlay two runs' top-down paths in one figure",
-        description="Overlay the CoM paths of two `pursuit run` directories (A solid, B dashed) with both "
-                    "scenarios' obstacles and start poses.")
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = ("Overlay the CoM paths of two `pursuit run` directories (A solid, B dashed) with both "
+        "scenarios' obstacles and start poses.")
     parser.add_argument("run_a", type=Path, metavar="DIR_A")
     parser.add_argument("run_b", type=Path, metavar="DIR_B")
     parser.add_argument("--out", type=Path, default=None, metavar="FILE",

@@ -30,8 +30,7 @@ def run(args: argparse.Namespace) -> int:
     return code
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("demo", help="run the main job: a recorded pursuit-evasion session")
+def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=20.0, metavar="S", help="simulated seconds")
     parser.add_argument("--out", type=Path, default=DEMO_OUT, metavar="DIR", help="where the session's files go")
     parser.set_defaults(run=run)

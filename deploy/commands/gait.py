@@ -55,8 +55,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("gait", help="walk the gait core on the LIP model and summarise")
+def configure(parser: argparse.ArgumentParser) -> None:
     add_walk_options(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     parser.set_defaults(run=run)

@@ -27,11 +27,9 @@ from robot_agent.params import VelocityParams
 from world_sim.zenoh_session import SessionConfigError
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "record", help="record a session into a Rerun file (.rrd)",
-        description="Subscribe to every key of a session, decode each message and log it into a Rerun "
-                    "recording on the sim_time and tick timelines, until SIGINT or SIGTERM.")
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = ("Subscribe to every key of a session, decode each message and log it into a Rerun "
+        "recording on the sim_time and tick timelines, until SIGINT or SIGTERM.")
     parser.add_argument("--out", required=True, type=Path, metavar="FILE.rrd", help="the recording to write")
     parser.add_argument("--session", required=True, metavar="NAME", help="the session name in every key")
     parser.add_argument("--config", type=Path, default=DEFAULT_CLIENT_CONFIG, metavar="FILE",

@@ -25,10 +25,8 @@ def viewer_command(path: Path) -> list[str]:
     return [found, str(path)] if found else [sys.executable, "-m", "rerun", str(path)]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "replay", help="open a recorded session (.rrd) in the Rerun viewer",
-        description="Open the Rerun viewer on a recording written by `pursuit record`.")
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = "Open the Rerun viewer on a recording written by `pursuit record`."
     parser.add_argument("file", type=Path, metavar="FILE.rrd")
     parser.set_defaults(run=run)
 

@@ -19,11 +19,9 @@ TOPDOWN_FILE = "topdown.png"
 TIMEPLOTS_FILE = "timeplots.png"
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "report", help="draw a run's figures: DIR/topdown.png (paths, footsteps, obstacles) and DIR/timeplots.png",
-        description="Draw the top-down figure (obstacles, CoM paths, footsteps, start poses, time marks, capture) "
-                    "and the time plots (distance, commanded v and omega) of a `pursuit run` directory.")
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = ("Draw the top-down figure (obstacles, CoM paths, footsteps, start poses, time marks, capture) "
+        "and the time plots (distance, commanded v and omega) of a `pursuit run` directory.")
     parser.add_argument("directory", type=Path, metavar="DIR", help="the --out DIR of `pursuit run`")
     parser.set_defaults(run=run)
 

@@ -28,10 +28,8 @@ DEFAULT_ROUTER_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "router.
 log = logging.getLogger("router")
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "router", help="run the zenoh router every process of a run connects to",
-        description="A zenoh session in router mode, running until SIGINT or SIGTERM.")
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = "A zenoh session in router mode, running until SIGINT or SIGTERM."
     parser.add_argument("--config", type=Path, default=DEFAULT_ROUTER_CONFIG, metavar="FILE",
                         help="zenoh JSON5 config (default: deploy/zenoh/router.json5); its mode is forced to router")
     parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",

@@ -23,11 +23,9 @@ from deploy.launcher import RunOptions, run_session
 from messages.names import name_problem
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "run", help="run a whole session here: router, world, agents (and recorder) as processes",
-        description="Start the router, the world and one agent per robot as separate processes on a free "
-                    "loopback port, show progress, stop them all at the end or on Ctrl-C, write DIR/summary.json.")
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = ("Start the router, the world and one agent per robot as separate processes on a free "
+        "loopback port, show progress, stop them all at the end or on Ctrl-C, write DIR/summary.json.")
     parser.add_argument("--scenario", required=True, metavar="NAME|PATH")
     parser.add_argument("--fidelity", required=True, choices=("unicycle", "lip", "mujoco"))
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="replace the scenario's duration")

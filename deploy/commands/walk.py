@@ -142,9 +142,8 @@ def _run_with_viewer(walker: MujocoWalker, args: argparse.Namespace) -> None:
                 break
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("walk", help="walk one NAO in MuJoCo with the walking controller in-process",
-                            description=__doc__.split("\n\n")[0])
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = __doc__.split("\n\n")[0]
     add_options(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     parser.set_defaults(run=run)

@@ -59,12 +59,10 @@ def with_overrides(scenario: Scenario, seed: int | None, duration: float | None)
     return scenario
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "world", help="run the world: MuJoCo physics, sensing oracle, episode",
-        description="Simulate the scenario's robots and obstacles for one session: publish each robot's "
-                    "proprioception, apply its joint commands, answer its sensing queries, publish the "
-                    "ground truth and the episode's events.")
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = ("Simulate the scenario's robots and obstacles for one session: publish each robot's "
+        "proprioception, apply its joint commands, answer its sensing queries, publish the "
+        "ground truth and the episode's events.")
     parser.add_argument("--scenario", required=True, metavar="NAME|PATH",
                         help="a TOML file, or the name of one under deploy/scenarios")
     parser.add_argument("--session", required=True, metavar="NAME", help="the session name in every key")
