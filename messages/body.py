@@ -2,9 +2,10 @@
 the robot's agent: what the body measured, and what the agent commands.
 
 Arrays of joint values follow ``messages.robot.JOINT_NAMES`` (LoLA's order without the
-hands and without RHipYawPitch, which always equals LHipYawPitch). Units are SI, angles in
-radians. Frames: the torso frame has x forward, y left, z up; a sole frame has its origin
-on the sole below the ankle, same axes as the foot.
+hands and without RHipYawPitch, which always equals LHipYawPitch); foot forces follow
+``FSR_NAMES``. Units are SI, angles in radians. Frames: the torso frame has x forward,
+y left, z up; a sole frame has its origin on the sole below the ankle, same axes as the
+foot.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import numpy as np
 
 from messages.codec import Message, message
 from messages.fields import Array, Float, Int, Name, Optional, wire
-from messages.robot import FSR_NAMES, N_JOINTS
+from messages.frames import ROLL_PITCH, XY, XYZ
+from messages.robot import FOOT_NAMES, FSR_NAMES, JOINT_NAMES, N_JOINTS
 
 # Sanity bounds, not joint limits (those are the safety layer's job): a value outside them
 # is garbage, not a bad posture.
@@ -23,6 +25,11 @@ JOINT_ANGLE_BOUND = 2 * math.pi  # rad
 JOINT_SPEED_BOUND = 100.0  # rad/s, four times the NAO's fastest joint
 FOOT_FORCE_RANGE = (-100.0, 1000.0)  # N; a calibrated real FSR can read a little below zero
 CENTER_OF_PRESSURE_BOUND = 0.5  # m from the ankle, three sole lengths
+
+# The specs both directions share (a spec holds no state).
+JOINT_ANGLES = Array(N_JOINTS, lo=-JOINT_ANGLE_BOUND, hi=JOINT_ANGLE_BOUND)
+JOINT_SPEEDS = Array(N_JOINTS, lo=-JOINT_SPEED_BOUND, hi=JOINT_SPEED_BOUND)
+JOINT_STIFFNESS = Array(N_JOINTS, lo=0.0, hi=1.0)
 
 
 @message
@@ -32,25 +39,31 @@ class Proprioception(Message):
     A real NAO's bridge fills it from LoLA's sensor packet, converting to SI (FSR kg × g).
     """
 
-    robot: str = wire(Name())
-    tick: int = wire(Int(lo=0))  # control tick this measurement opens
-    time: float = wire(Float(lo=0.0))  # s on the session clock: sim time, or the body's own clock
-    joint_position: np.ndarray = wire(Array(N_JOINTS, lo=-JOINT_ANGLE_BOUND, hi=JOINT_ANGLE_BOUND))  # rad
-    joint_velocity: np.ndarray = wire(Array(N_JOINTS, lo=-JOINT_SPEED_BOUND, hi=JOINT_SPEED_BOUND))  # rad/s
-    # Specific force in the torso frame: about (0, 0, +9.81) standing still. Real NAOs differ
-    # in sign conventions; the bridge converts to this one.
-    accelerometer: np.ndarray = wire(Array(3))  # m/s²
-    gyroscope: np.ndarray = wire(Array(3))  # rad/s, torso frame
-    torso_angles: np.ndarray = wire(Array(2, lo=-math.pi, hi=math.pi))  # rad, [roll, pitch] from the IMU's filter
-    foot_force: np.ndarray = wire(Array(len(FSR_NAMES), lo=FOOT_FORCE_RANGE[0], hi=FOOT_FORCE_RANGE[1]))  # N, FSR_NAMES order
-    # Rows left, right: [x, y] in that foot's sole frame; (0, 0) on a foot that carries no load.
-    # A real NAO does not measure it (its bridge may compute it from the FSRs, or leave it out).
+    robot: str = wire(Name(), doc="the robot measured (the robot of its key)")
+    tick: int = wire(Int(lo=0), doc="the control tick this measurement opens")
+    time: float = wire(Float(lo=0.0), unit="s", doc="on the session clock: sim time, or the body's own clock")
+    joint_position: np.ndarray = wire(JOINT_ANGLES, unit="rad", axes=(JOINT_NAMES,), doc="measured joint angles")
+    joint_velocity: np.ndarray = wire(JOINT_SPEEDS, unit="rad/s", axes=(JOINT_NAMES,), doc="measured joint speeds")
+    # Real NAOs differ in sign conventions; their bridge converts to this one.
+    accelerometer: np.ndarray = wire(Array(3), unit="m/s^2", frame="torso", axes=(XYZ,),
+                                     doc="specific force: about (0, 0, +9.81) standing still")
+    gyroscope: np.ndarray = wire(Array(3), unit="rad/s", frame="torso", axes=(XYZ,), doc="the torso's angular velocity")
+    torso_angles: np.ndarray = wire(Array(2, lo=-math.pi, hi=math.pi), unit="rad", axes=(ROLL_PITCH,),
+                                    doc="the torso's roll and pitch against gravity, from the IMU's filter")
+    foot_force: np.ndarray = wire(
+        Array(len(FSR_NAMES), lo=FOOT_FORCE_RANGE[0], hi=FOOT_FORCE_RANGE[1]), unit="N", axes=(FSR_NAMES,),
+        doc="the force each foot sensor (FSR) reads")
     center_of_pressure: np.ndarray | None = wire(
-        Optional(Array(2, 2, lo=-CENTER_OF_PRESSURE_BOUND, hi=CENTER_OF_PRESSURE_BOUND)))  # m
-    joint_stiffness: np.ndarray | None = wire(Optional(Array(N_JOINTS, lo=0.0, hi=1.0)))  # as applied
-    joint_current: np.ndarray | None = wire(Optional(Array(N_JOINTS)))  # A
-    joint_temperature: np.ndarray | None = wire(Optional(Array(N_JOINTS, lo=-50.0, hi=200.0)))  # °C
-    battery_charge: float | None = wire(Optional(Float(lo=0.0, hi=1.0)))  # fraction of full
+        Optional(Array(2, 2, lo=-CENTER_OF_PRESSURE_BOUND, hi=CENTER_OF_PRESSURE_BOUND)), unit="m", frame="sole",
+        axes=(FOOT_NAMES, XY), doc="each foot's centre of pressure in its own sole frame, (0, 0) on a foot "
+                                   "without load; a real NAO may compute it from its FSRs or leave it out")
+    joint_stiffness: np.ndarray | None = wire(Optional(JOINT_STIFFNESS), unit="1", axes=(JOINT_NAMES,),
+                                              doc="stiffness as applied: 0 limp, 1 full")
+    joint_current: np.ndarray | None = wire(Optional(Array(N_JOINTS)), unit="A", axes=(JOINT_NAMES,),
+                                            doc="motor currents")
+    joint_temperature: np.ndarray | None = wire(Optional(Array(N_JOINTS, lo=-50.0, hi=200.0)), unit="degC",
+                                                axes=(JOINT_NAMES,), doc="motor temperatures")
+    battery_charge: float | None = wire(Optional(Float(lo=0.0, hi=1.0)), unit="1", doc="fraction of a full charge")
 
 
 @message
@@ -59,8 +72,10 @@ class JointCommand(Message):
     joint_position and stiffness to LoLA; joint_velocity is a feed-forward for bodies
     that can use it (the simulated one)."""
 
-    robot: str = wire(Name())
-    tick: int = wire(Int(lo=0))  # the Proprioception tick this answers
-    joint_position: np.ndarray = wire(Array(N_JOINTS, lo=-JOINT_ANGLE_BOUND, hi=JOINT_ANGLE_BOUND))  # rad
-    joint_velocity: np.ndarray = wire(Array(N_JOINTS, lo=-JOINT_SPEED_BOUND, hi=JOINT_SPEED_BOUND))  # rad/s
-    stiffness: np.ndarray = wire(Array(N_JOINTS, lo=0.0, hi=1.0))  # 0 limp … 1 full
+    robot: str = wire(Name(), doc="the robot commanded (the robot of its key)")
+    tick: int = wire(Int(lo=0), doc="the Proprioception tick this answers")
+    joint_position: np.ndarray = wire(JOINT_ANGLES, unit="rad", axes=(JOINT_NAMES,), doc="target joint angles")
+    joint_velocity: np.ndarray = wire(JOINT_SPEEDS, unit="rad/s", axes=(JOINT_NAMES,),
+                                      doc="feed-forward joint speeds, for bodies that use them")
+    stiffness: np.ndarray = wire(JOINT_STIFFNESS, unit="1", axes=(JOINT_NAMES,),
+                                 doc="joint stiffness to apply: 0 limp, 1 full")

@@ -24,11 +24,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
 from messages.errors import WireError
+from messages.frames import FRAMES
 from messages.names import name_problem
 
 _F64 = np.dtype("<f8")
@@ -39,18 +40,41 @@ _NUMPY_CHECK_SIZE = 64
 _INT_MAX = 2**63 - 1
 
 
-def wire(spec: Spec, *, unit: str | None = None, frame: str | None = None, doc: str | None = None) -> Any:
+def wire(spec: Spec, *, unit: str | None = None, frame: str | None = None, doc: str | None = None,
+         axes: tuple[tuple[str, ...] | None, ...] | None = None) -> Any:
     """Declare a dataclass field by its spec; optional fields default to None so a sender
     may leave out what its body does not measure (a real NAO has no centre of pressure).
 
-    ``unit`` (SI, e.g. "rad/s"), ``frame`` (what the numbers are expressed in) and ``doc``
-    (one line for a reader of the wire in another language) travel with the spec, so the
-    schema document is made from the declarations themselves and cannot drift from them.
+    ``unit`` (SI, e.g. "rad/s"; "1" for a ratio; for an array whose components differ, one
+    unit per component of the last axis, e.g. "m, m, rad"), ``frame`` (a name of
+    ``messages.frames.FRAMES``), ``doc`` (one line for a reader of the wire in another
+    language) and, for an array, ``axes`` (per dimension, the names of its entries, or None)
+    travel with the spec, so the wire document is made from the declarations themselves
+    and cannot drift from them. A declaration they contradict is refused here, at import.
     """
-    metadata = {"wire": spec, "unit": unit, "frame": frame, "doc": doc}
+    _check_metadata(spec, unit, frame, axes)
+    metadata = {"wire": spec, "unit": unit, "frame": frame, "doc": doc, "axes": axes}
     if spec.optional:
         return dataclasses.field(default=None, metadata=metadata)
     return dataclasses.field(metadata=metadata)
+
+
+def _check_metadata(spec: Spec, unit: str | None, frame: str | None,
+                    axes: tuple[tuple[str, ...] | None, ...] | None) -> None:
+    if frame is not None and frame not in FRAMES:
+        raise TypeError(f"unknown frame {frame!r}: one of {', '.join(FRAMES)} (or add it to messages/frames.py)")
+    array = spec.inner if isinstance(spec, Optional) else spec
+    shape = array.shape if isinstance(array, Array) else ()
+    if axes is not None:
+        if len(axes) != len(shape):
+            raise TypeError(f"axes {axes!r} name {len(axes)} dimensions of an array of {len(shape)}")
+        for size, names in zip(shape, axes):
+            if names is not None and len(names) != size:
+                raise TypeError(f"{len(names)} names {names!r} for a dimension of {size}")
+    if unit is not None and ", " in unit:
+        count = len(unit.split(", "))
+        if not shape or shape[-1] != count:
+            raise TypeError(f"{count} units {unit!r}, but the last axis has {shape[-1] if shape else 'no'} components")
 
 
 class Spec:
@@ -154,7 +178,11 @@ class Name(Spec):
 
 
 class Choice(Spec):
-    def __init__(self, options: tuple[str, ...]) -> None:
+    """One of a few strings; ``options`` may map each to its meaning, for the wire document."""
+
+    def __init__(self, options: tuple[str, ...] | Mapping[str, str]) -> None:
+        self.choices = tuple(options)  # in their declared order
+        self.meanings = dict(options) if isinstance(options, Mapping) else {}
         self.options = frozenset(options)
         self._listed = ", ".join(options)
 

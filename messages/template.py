@@ -16,6 +16,7 @@ import numpy as np
 
 from messages.codec import Message, message
 from messages.fields import Array, Choice, Float, Int, Name, Optional, wire
+from messages.frames import PLANAR_POSE, PLANAR_POSE_UNITS, XY
 from messages.telemetry import SIDES
 
 # Sanity bounds on a template's commands: far beyond what a NAO can do, so only garbage
@@ -30,10 +31,11 @@ TEMPLATE_FIDELITIES: tuple[str, ...] = ("unicycle", "lip")
 class BodyVelocityCommand(Message):
     """`unicycle`: the driving and steering velocities (1)-(2) for one tick (agent → world)."""
 
-    robot: str = wire(Name())
-    tick: int = wire(Int(lo=0))  # the TemplateSensors tick this answers
-    v: float = wire(Float(lo=-MAX_SPEED, hi=MAX_SPEED))  # m/s, forward
-    omega: float = wire(Float(lo=-MAX_TURN_RATE, hi=MAX_TURN_RATE))  # rad/s
+    robot: str = wire(Name(), doc="the robot commanded (the robot of its key)")
+    tick: int = wire(Int(lo=0), doc="the TemplateSensors tick this answers")
+    v: float = wire(Float(lo=-MAX_SPEED, hi=MAX_SPEED), unit="m/s", doc="driving velocity, forward")
+    omega: float = wire(Float(lo=-MAX_TURN_RATE, hi=MAX_TURN_RATE), unit="rad/s",
+                        doc="steering velocity, counter-clockwise")
 
 
 @message
@@ -42,14 +44,18 @@ class LipCommand(Message):
     where it lands (agent → world). The world integrates the LIP (4) with it over one
     control period and places the foot kinematically."""
 
-    robot: str = wire(Name())
-    tick: int = wire(Int(lo=0))
-    zmp_velocity: np.ndarray = wire(Array(2, lo=-MAX_ZMP_SPEED, hi=MAX_ZMP_SPEED))  # m/s, odometry frame
-    heading: float = wire(Float(lo=-4 * math.pi, hi=4 * math.pi))  # rad, the torso's yaw (odometry frame)
-    landing: np.ndarray | None = wire(Optional(Array(3)))  # planar pose of the foot that lands now
-    landing_side: str | None = wire(Optional(Choice(SIDES)))
+    robot: str = wire(Name(), doc="the robot commanded (the robot of its key)")
+    tick: int = wire(Int(lo=0), doc="the TemplateSensors tick this answers")
+    zmp_velocity: np.ndarray = wire(Array(2, lo=-MAX_ZMP_SPEED, hi=MAX_ZMP_SPEED), unit="m/s", frame="odometry",
+                                    axes=(XY,), doc="the ZMP's velocity over the next control period")
+    heading: float = wire(Float(lo=-4 * math.pi, hi=4 * math.pi), unit="rad", frame="odometry",
+                          doc="the torso's yaw")
+    landing: np.ndarray | None = wire(Optional(Array(3)), unit=PLANAR_POSE_UNITS, frame="odometry",
+                                      axes=(PLANAR_POSE,), doc="planar pose of the sole that lands now, if one does")
+    landing_side: str | None = wire(Optional(Choice(SIDES)), doc="which foot lands now, if one does")
 
     def _check_invariants(self) -> None:
+        """landing and landing_side come together, or neither."""
         if (self.landing is None) != (self.landing_side is None):
             raise self._reject("landing_side" if self.landing is not None else "landing",
                                "landing and landing_side come together")
@@ -61,20 +67,27 @@ class TemplateSensors(Message):
     knows its pose and velocities; a LIP also its CoM, ZMP and feet. A real robot would
     estimate these; the template world reports them exactly, in the robot's own frame."""
 
-    robot: str = wire(Name())
-    tick: int = wire(Int(lo=0))
-    time: float = wire(Float(lo=0.0))  # s, sim time
-    fidelity: str = wire(Choice(TEMPLATE_FIDELITIES))
-    pose: np.ndarray = wire(Array(3))  # torso ground projection and yaw, odometry frame
-    v: float = wire(Float())  # m/s, as applied over the last tick
-    omega: float = wire(Float())  # rad/s
-    com: np.ndarray | None = wire(Optional(Array(2)))  # lip: m
-    com_velocity: np.ndarray | None = wire(Optional(Array(2)))  # lip: m/s
-    zmp: np.ndarray | None = wire(Optional(Array(2)))  # lip: m
-    left_foot: np.ndarray | None = wire(Optional(Array(3)))  # lip: planar pose of the left sole
-    right_foot: np.ndarray | None = wire(Optional(Array(3)))  # lip: planar pose of the right sole
+    robot: str = wire(Name(), doc="the robot measured (the robot of its key)")
+    tick: int = wire(Int(lo=0), doc="the control tick this measurement opens")
+    time: float = wire(Float(lo=0.0), unit="s", doc="sim time")
+    fidelity: str = wire(Choice(TEMPLATE_FIDELITIES), doc="which template the world simulates")
+    pose: np.ndarray = wire(Array(3), unit=PLANAR_POSE_UNITS, frame="odometry", axes=(PLANAR_POSE,),
+                            doc="the torso's ground projection and yaw")
+    v: float = wire(Float(), unit="m/s", doc="driving velocity as applied over the last tick")
+    omega: float = wire(Float(), unit="rad/s", doc="steering velocity as applied over the last tick")
+    com: np.ndarray | None = wire(Optional(Array(2)), unit="m", frame="odometry", axes=(XY,),
+                                  doc="lip only: the centre of mass")
+    com_velocity: np.ndarray | None = wire(Optional(Array(2)), unit="m/s", frame="odometry", axes=(XY,),
+                                           doc="lip only: the centre of mass's velocity")
+    zmp: np.ndarray | None = wire(Optional(Array(2)), unit="m", frame="odometry", axes=(XY,),
+                                  doc="lip only: the zero-moment point")
+    left_foot: np.ndarray | None = wire(Optional(Array(3)), unit=PLANAR_POSE_UNITS, frame="odometry",
+                                        axes=(PLANAR_POSE,), doc="lip only: planar pose of the left sole")
+    right_foot: np.ndarray | None = wire(Optional(Array(3)), unit=PLANAR_POSE_UNITS, frame="odometry",
+                                         axes=(PLANAR_POSE,), doc="lip only: planar pose of the right sole")
 
     def _check_invariants(self) -> None:
+        """com, com_velocity, zmp, left_foot and right_foot are present exactly when fidelity is lip."""
         lip_fields = ("com", "com_velocity", "zmp", "left_foot", "right_foot")
         for name in lip_fields:
             present = getattr(self, name) is not None
