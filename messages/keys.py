@@ -1,15 +1,11 @@
 """The Zenoh key-expression layout, spelled in this one place.
 
-    pursuit/@v<schema>/<session>/sensors/<robot>     Proprioception   body → agent
-    pursuit/@v<schema>/<session>/command/<robot>     JointCommand     agent → body
-    pursuit/@v<schema>/<session>/plan/<robot>        Plan             agent → recorder
-    pursuit/@v<schema>/<session>/status/<robot>      Status           agent → recorder, launcher
-    pursuit/@v<schema>/<session>/los/<robot>         LineOfSight*     query: agent → world
-    pursuit/@v<schema>/<session>/obstacle/<robot>    Obstacle*        query: agent → world
-    pursuit/@v<schema>/<session>/world/state         WorldState       world → recorder
-    pursuit/@v<schema>/<session>/world/events        EpisodeEvent     world → recorder
-    pursuit/@v<schema>/<session>/episode             EpisodeInfo      world → all
+    pursuit/@v<schema>/<session>/<kind>[/<robot>]             data and queries
     pursuit/@v<schema>/<session>/alive/<participant>/<name>   liveliness tokens
+
+``Kind`` is the table of every kind: its key, what travels on it (by fidelity where that
+varies), who publishes and who reads it, or who asks and who answers. Adding a kind is one
+entry there; the recorder's filing and the wire document (messages/WIRE.md) follow it.
 
 The session chunk lets several runs share one network. The version chunk starts with
 ``@``, which Zenoh matches only verbatim: not even ``**`` crosses it, so processes built
@@ -24,32 +20,146 @@ import dataclasses
 from enum import StrEnum
 from typing import NamedTuple
 
+from messages.body import JointCommand, Proprioception
+from messages.codec import Message
 from messages.names import name_problem
+from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
+from messages.telemetry import Plan, Status
+from messages.template import TEMPLATE_FIDELITIES, BodyVelocityCommand, LipCommand, TemplateSensors
 from messages.version import SCHEMA_VERSION
+from messages.world import FIDELITIES, EpisodeEvent, EpisodeInfo, WorldState
 
 ROOT = "pursuit"
 VERSION_CHUNK = f"@v{SCHEMA_VERSION}"
 LIVELINESS_CHUNK = "alive"
+# The Zenoh encoding every payload is put with.
+PAYLOAD_ENCODING = "application/msgpack"
+
+# Who announces its presence with a liveliness token `alive/<participant>/<name>`, and who
+# watches for it.
+PARTICIPANTS: dict[str, str] = {
+    "world": "the world process, one per session (name: its own, `world` by default); agents leave when it goes",
+    "agent": "a robot's agent (name: the robot); the world waits for every robot's agent before tick 0, "
+             "and reports `robot_lost` when one goes",
+    "body": "a robot's body run as a process of its own, such as a real NAO's bridge (name: the robot); "
+            "a simulated robot's body is the world itself",
+    "recorder": "a recorder (name: its own); a world started to wait for one does not begin before it is up",
+    "launcher": "the launcher of a local run (name: `launcher`)",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Carried:
+    """A message type a kind carries, at the fidelities where it does (all by default)."""
+
+    message: type[Message]
+    fidelities: tuple[str, ...] = FIDELITIES
+
+
+@dataclasses.dataclass(frozen=True)
+class Query:
+    """A kind that is asked rather than published: a Zenoh query on the key, whose payload
+    is ``request`` (None: no payload), answered with one ``reply`` or with an error reply
+    whose payload is the reason as UTF-8 text."""
+
+    request: type[Message] | None
+    reply: type[Message]
+    askers: tuple[str, ...]
+    answerers: tuple[str, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class Route:
+    """What a kind of key is for: ``doc`` says it in one line; samples of ``carries`` go
+    from ``publishers`` to ``readers``, and ``query``, if any, is how it is asked."""
+
+    doc: str
+    per_robot: bool
+    carries: tuple[Carried, ...] = ()
+    publishers: tuple[str, ...] = ()
+    readers: tuple[str, ...] = ()
+    query: Query | None = None
+
+    def __post_init__(self) -> None:
+        named = self.publishers + self.readers + (self.query.askers + self.query.answerers if self.query else ())
+        unknown = sorted(set(named) - set(PARTICIPANTS))
+        if unknown:
+            raise TypeError(f"unknown participants {unknown}: one of {', '.join(PARTICIPANTS)}")
+        if bool(self.carries) != bool(self.publishers):
+            raise TypeError("a kind that carries samples needs publishers, and only it")
+        fidelities = [f for carried in self.carries for f in carried.fidelities]
+        if len(fidelities) != len(set(fidelities)) or not set(fidelities) <= set(FIDELITIES):
+            raise TypeError(f"each fidelity (of {', '.join(FIDELITIES)}) carries at most one type: {fidelities}")
 
 
 class Kind(StrEnum):
-    SENSORS = "sensors"
-    COMMAND = "command"
-    PLAN = "plan"
-    STATUS = "status"
-    LOS = "los"
-    OBSTACLE = "obstacle"
-    WORLD_STATE = "world/state"
-    WORLD_EVENTS = "world/events"
-    EPISODE = "episode"
+    """Every kind of key, by its chunk(s) after the session, with its route."""
+
+    route: Route
+
+    def __new__(cls, chunk: str, route: Route) -> Kind:
+        member = str.__new__(cls, chunk)
+        member._value_ = chunk
+        member.route = route
+        return member
+
+    SENSORS = "sensors", Route(
+        "a body's measurements at one tick, for the robot's agent", per_robot=True,
+        carries=(Carried(Proprioception, ("mujoco",)), Carried(TemplateSensors, TEMPLATE_FIDELITIES)),
+        publishers=("body",), readers=("agent", "recorder"))
+    COMMAND = "command", Route(
+        "the agent's answer to one tick's sensors, for the body", per_robot=True,
+        carries=(Carried(JointCommand, ("mujoco",)), Carried(BodyVelocityCommand, ("unicycle",)),
+                 Carried(LipCommand, ("lip",))),
+        publishers=("agent",), readers=("body", "recorder"))
+    PLAN = "plan", Route(
+        "the agent's plan at one tick", per_robot=True,
+        carries=(Carried(Plan),), publishers=("agent",), readers=("recorder",))
+    STATUS = "status", Route(
+        "the agent's health and behaviour", per_robot=True,
+        carries=(Carried(Status),), publishers=("agent",), readers=("recorder", "launcher"))
+    LOS = "los", Route(
+        "the line-of-sight sensor: does the robot see its opponent, in its own frame", per_robot=True,
+        query=Query(LineOfSightRequest, LineOfSightReply, askers=("agent",), answerers=("world",)))
+    OBSTACLE = "obstacle", Route(
+        "the obstacle sensor: the closest obstacle in the robot's view, in its own frame", per_robot=True,
+        query=Query(ObstacleRequest, ObstacleReply, askers=("agent",), answerers=("world",)))
+    WORLD_STATE = "world/state", Route(
+        "the ground truth of one tick; no agent may read it", per_robot=False,
+        carries=(Carried(WorldState),), publishers=("world",), readers=("recorder", "launcher"))
+    WORLD_EVENTS = "world/events", Route(
+        "what happens in the episode (start, capture, fall, ...)", per_robot=False,
+        carries=(Carried(EpisodeEvent),), publishers=("world",), readers=("recorder", "launcher"))
+    EPISODE = "episode", Route(
+        "everything static about the episode: published at its start, and answered to late joiners",
+        per_robot=False, carries=(Carried(EpisodeInfo),), publishers=("world",), readers=("recorder",),
+        query=Query(None, EpisodeInfo, askers=("recorder",), answerers=("world",)))
+
+    @property
+    def per_robot(self) -> bool:
+        return self.route.per_robot
+
+    @property
+    def types(self) -> tuple[type[Message], ...]:
+        """Every message type a sample on this kind's keys may be, at any fidelity."""
+        return tuple(carried.message for carried in self.route.carries)
+
+    def type_at(self, fidelity: str) -> type[Message]:
+        """The message type a sample on this kind's keys is at ``fidelity``."""
+        for carried in self.route.carries:
+            if fidelity in carried.fidelities:
+                return carried.message
+        raise ValueError(f"{self} carries nothing at fidelity {fidelity!r}")
+
+    @property
+    def pattern(self) -> str:
+        """The key with its variable chunks spelled ``<session>`` and ``<robot>``."""
+        return f"{ROOT}/{VERSION_CHUNK}/<session>/{self}" + ("/<robot>" if self.per_robot else "")
 
 
-PER_ROBOT_KINDS: frozenset[Kind] = frozenset(
-    (Kind.SENSORS, Kind.COMMAND, Kind.PLAN, Kind.STATUS, Kind.LOS, Kind.OBSTACLE))
+LIVELINESS_PATTERN = f"{ROOT}/{VERSION_CHUNK}/<session>/{LIVELINESS_CHUNK}/<participant>/<name>"
+PER_ROBOT_KINDS: frozenset[Kind] = frozenset(kind for kind in Kind if kind.per_robot)
 SESSION_KINDS: frozenset[Kind] = frozenset(Kind) - PER_ROBOT_KINDS
-
-# Who announces presence with a liveliness token.
-PARTICIPANTS: tuple[str, ...] = ("world", "agent", "body", "recorder", "launcher")
 
 
 class ParsedKey(NamedTuple):

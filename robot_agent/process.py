@@ -68,7 +68,7 @@ import zenoh
 from messages.body import Proprioception
 from messages.codec import Message
 from messages.errors import WireError
-from messages.keys import Keys
+from messages.keys import Keys, Kind
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from messages.telemetry import Plan, Status
 from messages.template import MAX_SPEED, MAX_TURN_RATE, MAX_ZMP_SPEED, BodyVelocityCommand, LipCommand, TemplateSensors
@@ -85,7 +85,6 @@ log = logging.getLogger("agent")
 
 MSGPACK = zenoh.Encoding("application/msgpack")
 FIDELITIES = ("unicycle", "lip", "mujoco")
-SENSORS_TYPES: dict[str, type[Message]] = {"unicycle": TemplateSensors, "lip": TemplateSensors, "mujoco": Proprioception}
 READ_TIMEOUT_S = 0.2
 QUERY_GRACE_S = 0.1  # beyond the query timeout, for Zenoh to deliver its time-out reply
 REPLIES_HELD = 64  # per query
@@ -250,7 +249,8 @@ class Agent:
 
     def declare(self, body: Body | None = None) -> None:
         s, k, name = self.session, self.keys, self.name
-        self.body = body or SimulatedBody(s, k, name, SENSORS_TYPES[self.options.fidelity], self.subscribe, self.drops)
+        self.body = body or SimulatedBody(s, k, name, Kind.SENSORS.type_at(self.options.fidelity), self.subscribe,
+                                         self.drops)
         telemetry = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP)
         self._publishers["status"] = s.declare_publisher(k.status(name), **telemetry)
         self._publishers["plan"] = s.declare_publisher(k.plan(name), **telemetry)

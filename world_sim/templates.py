@@ -40,7 +40,7 @@ import numpy as np
 from messages.body import JointCommand
 from messages.codec import Message
 from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
-from messages.world import RobotState, WorldState
+from messages.world import FIDELITIES, RobotState, WorldState
 from world_sim.oracle import Pose, wrap_angle
 from world_sim.scenario import Scenario
 from world_sim.scene import Obstacle
@@ -336,9 +336,6 @@ class LipWorld(TemplateWorld):
 # --- choosing one ------------------------------------------------------------------------------
 
 
-COMMAND_TYPES: dict[str, type[Message]] = {"unicycle": BodyVelocityCommand, "lip": LipCommand, "mujoco": JointCommand}
-
-
 def make_physics(scenario: Scenario, fidelity: str) -> Physics:
     """The backend of ``fidelity`` for ``scenario``, with ``command_type`` set."""
     if fidelity == "unicycle":
@@ -351,4 +348,4 @@ def make_physics(scenario: Scenario, fidelity: str) -> Physics:
         world = MujocoWorld(scenario)
         world.command_type = JointCommand  # type: ignore[attr-defined]
         return world  # type: ignore[return-value]
-    raise ValueError(f"fidelity must be one of {', '.join(COMMAND_TYPES)}, got {fidelity!r}")
+    raise ValueError(f"fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")

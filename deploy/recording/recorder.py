@@ -41,26 +41,16 @@ from deploy.recording.plans import PlansView
 from deploy.recording.robots import RobotsView, Sensing
 from deploy.recording.scene import blueprint, log_scene, scene_extent
 from deploy.recording.series import SeriesView
-from messages.body import JointCommand, Proprioception
+from messages.body import Proprioception
 from messages.errors import WireError
 from messages.keys import Keys, Kind
 from messages.schema import decode
-from messages.telemetry import Plan, Status
-from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
-from messages.world import EpisodeEvent, EpisodeInfo, WorldState
+from messages.world import EpisodeInfo
 from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("recorder")
 
 APP_ID = "humanoid-pursuit"
-# What each kind of key may carry. Bodies speak the message types of their fidelity: joint
-# level for MuJoCo (and a real NAO), velocity or LIP level for the template fidelities.
-EXPECTED: dict[Kind, tuple[type, ...]] = {
-    Kind.SENSORS: (Proprioception, TemplateSensors),
-    Kind.COMMAND: (JointCommand, BodyVelocityCommand, LipCommand),
-    Kind.PLAN: (Plan,), Kind.STATUS: (Status,),
-    Kind.WORLD_STATE: (WorldState,), Kind.WORLD_EVENTS: (EpisodeEvent,), Kind.EPISODE: (EpisodeInfo,),
-}
 REFUSALS_LOGGED_FIRST = 5
 REFUSALS_LOGGED_EVERY = 100
 EPISODE_QUERY_TIMEOUT_S = 1.0
@@ -129,15 +119,22 @@ class SessionLog:
         except WireError as exc:
             self._refuse(key, str(exc))
             return
-        expected = EXPECTED.get(kind, ())
-        if type(message) not in expected:
-            self._refuse(key, f"a {type(message).__name__} on a {kind} key")
+        if type(message) not in self._carried(kind):
+            at = f" at fidelity {self.info.fidelity}" if self.info is not None else ""
+            self._refuse(key, f"a {type(message).__name__} on a {kind} key{at}")
             return
         if robot is not None and getattr(message, "robot", robot) != robot:
             self._refuse(key, f"names robot {message.robot!r}")
             return
         self._draw(kind, message)
         self.handle_s.append(time.perf_counter() - started)
+
+    def _carried(self, kind: Kind) -> tuple[type, ...]:
+        """What the key layout lets ``kind`` carry: at the episode's fidelity once it is
+        known, at any fidelity before."""
+        if self.info is None or not kind.types:
+            return kind.types
+        return (kind.type_at(self.info.fidelity),)
 
     def token(self, key: str, alive: bool) -> None:
         try:

@@ -24,7 +24,9 @@ from deploy.recording import synthetic
 from deploy.recording.geometry import Planar
 from deploy.recording.recorder import SessionLog, counts_path
 from messages.keys import Keys
+from messages.sensing import LineOfSightRequest
 from messages.telemetry import Plan
+from messages.template import BodyVelocityCommand, TemplateSensors
 from messages.world import EpisodeEvent, EpisodeInfo, RobotState, WorldState
 
 import rerun as rr
@@ -385,6 +387,26 @@ def test_malformed_payloads_are_counted_never_fatal(tmp_path):
         book.sample(key, payload)
     assert sum(book.malformed.values()) == 5 and sum(book.received.values()) == 5
     book.flush()  # the drawings are buffered rows until then
+    rec.flush()
+    rec.disconnect()
+
+
+def test_what_a_key_may_carry_is_the_key_layouts_at_the_episodes_fidelity(tmp_path):
+    book, rec = _book(tmp_path)
+    keys = Keys("unit")
+    messages = list(synthetic.messages("unit", 2))  # a mujoco episode: joint-level bodies
+    sensed = next(p for k, p in messages if k == keys.sensors("red"))
+    template = TemplateSensors(robot="red", tick=1, time=0.01, fidelity="unicycle", pose=np.zeros(3), v=0.0,
+                               omega=0.0).encode()
+    book.sample(keys.sensors("red"), template)  # before the episode, any fidelity's type is taken
+    book.sample(keys.episode(), messages[0][1])
+    book.sample(keys.sensors("red"), sensed)
+    book.sample(keys.sensors("red"), template)  # a unicycle's sensors in a mujoco episode
+    assert book.malformed == {keys.sensors("red"): 1}
+    book.sample(keys.command("red"), BodyVelocityCommand(robot="red", tick=1, v=0.1, omega=0.0).encode())
+    book.sample(keys.los_query("red"), LineOfSightRequest(robot="red", tick=1).encode())  # asked, never published
+    assert book.malformed == {keys.sensors("red"): 1, keys.command("red"): 1, keys.los_query("red"): 1}
+    book.flush()
     rec.flush()
     rec.disconnect()
 

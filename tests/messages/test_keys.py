@@ -8,8 +8,20 @@ import queue
 import pytest
 import zenoh
 
-from messages.keys import PARTICIPANTS, PER_ROBOT_KINDS, SESSION_KINDS, Keys, Kind, ParsedKey, ParsedToken
-from messages.schema import Proprioception, decode
+from messages.keys import (
+    LIVELINESS_PATTERN,
+    PARTICIPANTS,
+    PER_ROBOT_KINDS,
+    SESSION_KINDS,
+    Carried,
+    Keys,
+    Kind,
+    ParsedKey,
+    ParsedToken,
+    Query,
+    Route,
+)
+from messages.schema import FIDELITIES, Proprioception, Status, TemplateSensors, decode, message_types
 from messages.version import SCHEMA_VERSION
 
 KEYS = Keys("run-7")
@@ -128,3 +140,39 @@ def test_a_proprioception_travels_through_a_real_zenoh_session() -> None:
         session.close()
     assert KEYS.parse(key) == ParsedKey(Kind.SENSORS, "red")
     assert decode(payload) == sent
+
+
+# --- the layout as data -------------------------------------------------------------------------
+
+
+def test_every_pattern_spells_the_key_it_stands_for() -> None:
+    for kind in Kind:
+        robot = "red" if kind.per_robot else None
+        assert kind.pattern.replace("<session>", "run-7").replace("<robot>", "red") == KEYS.key(kind, robot)
+    assert LIVELINESS_PATTERN.replace("<session>", "run-7").replace("<participant>", "agent").replace(
+        "<name>", "red") == KEYS.liveliness("agent", "red")
+
+
+def test_every_published_kind_carries_one_type_at_every_fidelity() -> None:
+    for kind in Kind:
+        if kind.types:
+            carried = [kind.type_at(fidelity) for fidelity in FIDELITIES]
+            assert set(carried) == set(kind.types), kind
+            assert all(cls in message_types().values() for cls in carried)
+        else:
+            assert kind.route.query is not None, f"{kind} neither carries samples nor is asked"
+            with pytest.raises(ValueError, match="carries nothing"):
+                kind.type_at("lip")
+    assert Kind.SENSORS.type_at("mujoco") is Proprioception
+    assert Kind.SENSORS.type_at("lip") is Kind.SENSORS.type_at("unicycle") is TemplateSensors
+
+
+def test_a_route_that_the_layout_cannot_hold_is_refused() -> None:
+    with pytest.raises(TypeError, match="unknown participants"):
+        Route("x", per_robot=True, carries=(Carried(Status),), publishers=("referee",))
+    with pytest.raises(TypeError, match="needs publishers"):
+        Route("x", per_robot=True, carries=(Carried(Status),))
+    with pytest.raises(TypeError, match="at most one type"):
+        Route("x", per_robot=True, carries=(Carried(Status), Carried(Proprioception, ("lip",))), publishers=("agent",))
+    with pytest.raises(TypeError, match="unknown participants"):
+        Route("x", per_robot=True, query=Query(None, Status, askers=("agent",), answerers=("oracle",)))

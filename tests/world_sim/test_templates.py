@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from messages.schema import BodyVelocityCommand, JointCommand, LipCommand, TemplateSensors, WorldState
+from messages.keys import Kind
+from messages.schema import FIDELITIES, BodyVelocityCommand, JointCommand, LipCommand, TemplateSensors, WorldState
 from world_sim.oracle import Pose
 from world_sim.scenario import scenario_from_mapping
 from world_sim.templates import LipWorld, UnicycleWorld, compose, make_physics, relative, signed_distance
@@ -66,6 +67,8 @@ def test_commands_of_another_fidelity_or_robot_are_refused():
         world.apply("red", BodyVelocityCommand(robot="blue", tick=0, v=0.0, omega=0.0))
     assert make_physics(scenario(), "lip").command_type is LipCommand
     assert make_physics(scenario(), "unicycle").command_type is BodyVelocityCommand
+    for fidelity in FIDELITIES:  # what the world applies is what the key layout says agents send
+        assert make_physics(scenario(), fidelity).command_type is Kind.COMMAND.type_at(fidelity)
     with pytest.raises(ValueError, match="fidelity"):
         make_physics(scenario(), "hover")
     assert JointCommand  # the mujoco fidelity's, tested with its backend
