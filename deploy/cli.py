@@ -40,6 +40,8 @@ COMMANDS: tuple[Command, ...] = (
     Command("report", "deploy.commands.report",
             "draw a run's figures: DIR/topdown.png (paths, footsteps, obstacles) and DIR/timeplots.png"),
     Command("compare", "deploy.commands.compare", "overlay two runs' top-down paths in one figure"),
+    Command("schema", "deploy.commands.schema",
+            "write the wire (messages, encoding, key layout) as Markdown and JSON Schema for other languages"),
 )
 
 # The packages a job may need that a robot or a lean install may lack, and where they come from.

@@ -6,8 +6,9 @@ from __future__ import annotations
 import re
 
 MAX_NAME_LEN = 64
+NAME_PATTERN = r"[A-Za-z0-9_-]+"  # the whole name must match
 
-_NAME = re.compile(r"[A-Za-z0-9_-]+")
+_NAME = re.compile(NAME_PATTERN)
 
 
 # Names already found valid: a session uses a handful (its robots, frames), checked in
