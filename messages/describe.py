@@ -95,12 +95,13 @@ def schema_text() -> str:
 
 
 def described_types() -> list[type[Record]]:
-    """Every message type, and every record nested in one, by declaring module (in the order
-    the modules first register a message) and within a module in declaration order."""
+    """Every message type, and every record nested in one, by declaring module (by name:
+    the order they register in depends on what imported them first) and within a module
+    in declaration order."""
     registered = list(message_types().values())
     nested = {record for cls in registered for record in _nested_records(cls)}
     wanted = set(registered) | nested
-    found = [value for module in dict.fromkeys(cls.__module__ for cls in registered)
+    found = [value for module in sorted({cls.__module__ for cls in registered})
              for value in vars(sys.modules[module]).values()
              if isinstance(value, type) and value in wanted and value.__module__ == module]
     missing = wanted - set(found)

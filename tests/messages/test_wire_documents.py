@@ -31,6 +31,15 @@ MESSAGES_DIR = ROOT / "messages"
 HEAVY = ("zenoh", "mujoco", "rerun", "pinocchio", "osqp", "scipy", "matplotlib", "pyarrow")
 
 
+def test_the_documents_do_not_depend_on_which_module_was_imported_first() -> None:
+    """Types register as their modules are imported, in whatever order a process does."""
+    probe = ("import sys; import messages.world, messages.template, messages.telemetry; "
+             "from deploy.commands.schema import documents; sys.stdout.write(documents('json')['wire.schema.json'])")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == documents("json")[SCHEMA_FILE]
+
+
 @pytest.mark.parametrize("name", [MARKDOWN_FILE, SCHEMA_FILE])
 def test_the_committed_documents_are_current(name: str) -> None:
     fresh = documents()[name]
@@ -81,7 +90,7 @@ def test_every_type_field_and_rule_is_documented() -> None:
 
 def test_every_message_type_is_described_with_every_field() -> None:
     schema = wire_schema()
-    assert [ref["$ref"].rsplit("/", 1)[1] for ref in schema["oneOf"]] == list(message_types())
+    assert sorted(ref["$ref"].rsplit("/", 1)[1] for ref in schema["oneOf"]) == sorted(message_types())
     for cls in described_types():
         properties = schema["$defs"][cls.__name__]["properties"]
         assert [name for name in properties if name not in ("schema", "type")] == \
