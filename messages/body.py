@@ -15,6 +15,7 @@ import numpy as np
 
 from messages.codec import Message, message
 from messages.fields import Array, Float, Int, Name, Optional, wire
+from messages.lola import JOINT_STATUS_MAX
 from messages.robot import FSR_NAMES, N_JOINTS
 
 # Sanity bounds, not joint limits (those are the safety layer's job): a value outside them
@@ -29,7 +30,8 @@ CENTER_OF_PRESSURE_BOUND = 0.5  # m from the ankle, three sole lengths
 class Proprioception(Message):
     """What a body measured at one control tick (body → agent).
 
-    A real NAO's bridge fills it from LoLA's sensor packet, converting to SI (FSR kg × g).
+    A real NAO's bridge fills it from LoLA's sensor packet, converting to SI (FSR kg × g),
+    the accelerometer to this sign convention, and the centre of pressure from the FSRs.
     """
 
     robot: str = wire(Name())
@@ -50,6 +52,9 @@ class Proprioception(Message):
     joint_stiffness: np.ndarray | None = wire(Optional(Array(N_JOINTS, lo=0.0, hi=1.0)))  # as applied
     joint_current: np.ndarray | None = wire(Optional(Array(N_JOINTS)))  # A
     joint_temperature: np.ndarray | None = wire(Optional(Array(N_JOINTS, lo=-50.0, hi=200.0)))  # °C
+    # LoLA's per-joint status as whole numbers (0 normal … 3 critical); a simulated body has none.
+    joint_status: np.ndarray | None = wire(Optional(Array(N_JOINTS, lo=0.0, hi=JOINT_STATUS_MAX)),
+                                           doc="LoLA's motor status per joint, 0 normal … 3 critical")
     battery_charge: float | None = wire(Optional(Float(lo=0.0, hi=1.0)))  # fraction of full
 
 

@@ -4,6 +4,8 @@
     pursuit/@v<schema>/<session>/command/<robot>     JointCommand     agent → body
     pursuit/@v<schema>/<session>/plan/<robot>        Plan             agent → recorder
     pursuit/@v<schema>/<session>/status/<robot>      Status           agent → recorder, launcher
+    pursuit/@v<schema>/<session>/body/<robot>        BodyStatus       body (a NAO's bridge) → recorder
+    pursuit/@v<schema>/<session>/pose/<robot>        TrackedPose      pose source → world, recorder
     pursuit/@v<schema>/<session>/los/<robot>         LineOfSight*     query: agent → world
     pursuit/@v<schema>/<session>/obstacle/<robot>    Obstacle*        query: agent → world
     pursuit/@v<schema>/<session>/world/state         WorldState       world → recorder
@@ -37,6 +39,8 @@ class Kind(StrEnum):
     COMMAND = "command"
     PLAN = "plan"
     STATUS = "status"
+    BODY = "body"
+    POSE = "pose"
     LOS = "los"
     OBSTACLE = "obstacle"
     WORLD_STATE = "world/state"
@@ -45,7 +49,7 @@ class Kind(StrEnum):
 
 
 PER_ROBOT_KINDS: frozenset[Kind] = frozenset(
-    (Kind.SENSORS, Kind.COMMAND, Kind.PLAN, Kind.STATUS, Kind.LOS, Kind.OBSTACLE))
+    (Kind.SENSORS, Kind.COMMAND, Kind.PLAN, Kind.STATUS, Kind.BODY, Kind.POSE, Kind.LOS, Kind.OBSTACLE))
 SESSION_KINDS: frozenset[Kind] = frozenset(Kind) - PER_ROBOT_KINDS
 
 # Who announces presence with a liveliness token.
@@ -92,6 +96,12 @@ class Keys:
 
     def status(self, robot: str) -> str:
         return self._robot_key(Kind.STATUS, robot)
+
+    def body(self, robot: str) -> str:
+        return self._robot_key(Kind.BODY, robot)
+
+    def pose(self, robot: str) -> str:
+        return self._robot_key(Kind.POSE, robot)
 
     def los_query(self, robot: str) -> str:
         return self._robot_key(Kind.LOS, robot)

@@ -13,9 +13,11 @@ from typing import TypeVar
 from messages.body import JointCommand, Proprioception
 from messages.codec import MAX_PAYLOAD_BYTES, Message, Record, decode_any, message_types
 from messages.errors import WireError
+from messages.safety import BODY_STATES, BodyStatus
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from messages.telemetry import ROLES, SIDES, Plan, Status
 from messages.template import TEMPLATE_FIDELITIES, BodyVelocityCommand, LipCommand, TemplateSensors
+from messages.tracking import TrackedPose
 from messages.version import SCHEMA_VERSION
 from messages.world import (
     CLOCK_MODES,
@@ -31,11 +33,11 @@ from messages.world import (
 )
 
 __all__ = [
-    "CLOCK_MODES", "EVENT_KINDS", "FIDELITIES", "MAX_PAYLOAD_BYTES", "OBSTACLE_KINDS", "ROLES",
+    "BODY_STATES", "CLOCK_MODES", "EVENT_KINDS", "FIDELITIES", "MAX_PAYLOAD_BYTES", "OBSTACLE_KINDS", "ROLES",
     "SCHEMA_VERSION", "SIDES", "TEMPLATE_FIDELITIES",
-    "BodyVelocityCommand", "EpisodeEvent", "EpisodeInfo", "JointCommand", "LipCommand", "LineOfSightReply", "LineOfSightRequest",
+    "BodyStatus", "BodyVelocityCommand", "EpisodeEvent", "EpisodeInfo", "JointCommand", "LipCommand", "LineOfSightReply", "LineOfSightRequest",
     "Message", "Obstacle", "ObstacleReply", "ObstacleRequest", "Plan", "Proprioception", "Record",
-    "RobotEntry", "RobotState", "Status", "TemplateSensors", "WireError", "WorldState",
+    "RobotEntry", "RobotState", "Status", "TemplateSensors", "TrackedPose", "WireError", "WorldState",
     "decode", "decode_as", "message_types",
 ]
 

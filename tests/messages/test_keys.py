@@ -24,6 +24,8 @@ def test_layout() -> None:
     assert KEYS.status("blue") == f"{PREFIX}/status/blue"
     assert KEYS.los_query("blue") == f"{PREFIX}/los/blue"
     assert KEYS.obstacle_query("blue") == f"{PREFIX}/obstacle/blue"
+    assert KEYS.body("red") == f"{PREFIX}/body/red"
+    assert KEYS.pose("red") == f"{PREFIX}/pose/red"
     assert KEYS.world_state() == f"{PREFIX}/world/state"
     assert KEYS.world_events() == f"{PREFIX}/world/events"
     assert KEYS.episode() == f"{PREFIX}/episode"

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from messages.robot import FSR_NAMES, N_JOINTS
+from messages.safety import INTERVENTIONS
 from messages.schema import (
     MAX_PAYLOAD_BYTES,
     SCHEMA_VERSION,
@@ -25,10 +26,12 @@ from messages.schema import (
     ObstacleReply,
     ObstacleRequest,
     Plan,
+    BodyStatus,
     Proprioception,
     RobotEntry,
     RobotState,
     Status,
+    TrackedPose,
     WireError,
     WorldState,
     decode,
@@ -52,7 +55,8 @@ def proprioception(**changes: Any) -> Proprioception:
         torso_angles=np.array([0.01, -0.03]), foot_force=RNG.uniform(0, 30, len(FSR_NAMES)),
         center_of_pressure=RNG.uniform(-0.05, 0.05, (2, 2)),
         joint_stiffness=np.full(N_JOINTS, 0.8), joint_current=RNG.uniform(0, 1, N_JOINTS),
-        joint_temperature=RNG.uniform(25, 60, N_JOINTS), battery_charge=0.9,
+        joint_temperature=RNG.uniform(25, 60, N_JOINTS), joint_status=RNG.integers(0, 4, N_JOINTS).astype(float),
+        battery_charge=0.9,
     )
     fields.update(changes)
     return Proprioception(**fields)
@@ -74,7 +78,7 @@ def one_of_each() -> list[Message]:
     return [
         proprioception(),
         proprioception(center_of_pressure=None, joint_stiffness=None, joint_current=None,
-                       joint_temperature=None, battery_charge=None),
+                       joint_temperature=None, joint_status=None, battery_charge=None),
         JointCommand(robot="blue", tick=3, joint_position=RNG.uniform(-1, 1, N_JOINTS),
                      joint_velocity=np.zeros(N_JOINTS), stiffness=RNG.uniform(0, 1, N_JOINTS)),
         Plan(robot="red", tick=5, time=0.05, frame="odom", footsteps=RNG.normal(size=(6, 3)),
@@ -97,6 +101,15 @@ def one_of_each() -> list[Message]:
                     link_names=("torso", "l_sole", "r_sole")),
         EpisodeEvent(kind="capture", tick=300, time=3.0, detail="red caught blue at 0.29 m", robot="red"),
         EpisodeEvent(kind="start", tick=0, time=0.0, detail=""),
+        BodyStatus(robot="red", tick=830, time=9.96, state="holding", reason="commands late", ramp=1.0,
+                   command_age=3, cycle_ms=0.4, **{name: i for i, name in enumerate(INTERVENTIONS)},
+                   hottest_joint="LKneePitch", hottest_temperature=51.5, worst_status_joint="LKneePitch",
+                   worst_status=1, battery_charge=0.7, battery_current=-1.4, battery_temperature=33.0),
+        BodyStatus(robot="red", tick=0, time=0.0, state="ramping_up", reason="", ramp=0.0, command_age=-1,
+                   cycle_ms=0.0, **dict.fromkeys(INTERVENTIONS, 0), hottest_joint="HeadYaw",
+                   hottest_temperature=30.0, worst_status_joint="HeadYaw", worst_status=0),
+        TrackedPose(robot="red", time=1.5, base_pose=np.concatenate([[0.1, -0.2, 0.3], unit_quaternion()]),
+                    source="lola-sim"),
         LineOfSightRequest(robot="red", tick=4),
         LineOfSightReply(robot="blue", target="red", tick=4, time=0.04, visible=True, bearing=-1.0, range=2.5),
         LineOfSightReply(robot="red", target="blue", tick=4, time=0.04, visible=True, bearing=math.pi),
