@@ -64,9 +64,12 @@ class MujocoWorld:
     fidelity = FIDELITY
 
     def __init__(self, scenario: Scenario, fall_height: float = DEFAULT_FALL_HEIGHT,
-                 fall_tilt: float = DEFAULT_FALL_TILT, clearance_horizon: float = DEFAULT_CLEARANCE_HORIZON) -> None:
+                 fall_tilt: float = DEFAULT_FALL_TILT, clearance_horizon: float = DEFAULT_CLEARANCE_HORIZON,
+                 model: mujoco.MjModel | None = None) -> None:
+        """``model``: the scenario's scene compiled by the caller, who may have added to
+        it (`world_sim.scene.scene_spec`: a hanger for lola-sim); by default built here."""
         self.scenario = scenario
-        self.model = build_scene(scenario.placements(), scenario.obstacles)
+        self.model = model if model is not None else build_scene(scenario.placements(), scenario.obstacles)
         self.data = initial_data(self.model)
         self.handles: dict[str, RobotHandles] = all_robot_handles(self.model)
         self.robots: tuple[str, ...] = tuple(self.handles)

@@ -44,9 +44,11 @@ from deploy.recording.series import SeriesView
 from messages.body import JointCommand, Proprioception
 from messages.errors import WireError
 from messages.keys import Keys, Kind
+from messages.safety import BodyStatus
 from messages.schema import decode
 from messages.telemetry import Plan, Status
 from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
+from messages.tracking import TrackedPose
 from messages.world import EpisodeEvent, EpisodeInfo, WorldState
 from world_sim.zenoh_session import load_config, open_session
 
@@ -58,7 +60,7 @@ APP_ID = "humanoid-pursuit"
 EXPECTED: dict[Kind, tuple[type, ...]] = {
     Kind.SENSORS: (Proprioception, TemplateSensors),
     Kind.COMMAND: (JointCommand, BodyVelocityCommand, LipCommand),
-    Kind.PLAN: (Plan,), Kind.STATUS: (Status,),
+    Kind.PLAN: (Plan,), Kind.STATUS: (Status,), Kind.BODY: (BodyStatus,), Kind.POSE: (TrackedPose,),
     Kind.WORLD_STATE: (WorldState,), Kind.WORLD_EVENTS: (EpisodeEvent,), Kind.EPISODE: (EpisodeInfo,),
 }
 REFUSALS_LOGGED_FIRST = 5
@@ -175,6 +177,8 @@ class SessionLog:
         if kind is Kind.EPISODE:
             self._episode(m)
             return
+        if kind is Kind.POSE:
+            return  # a tracker's pose: counted; the world state draws the robots
         if kind is Kind.COMMAND:
             period = self.info.control_period if self.info is not None else None
             t = m.tick * period if period is not None else self.sim_time
@@ -194,6 +198,8 @@ class SessionLog:
             self.logs.status(m)
         elif kind is Kind.WORLD_EVENTS:
             self.logs.event(m)
+        elif kind is Kind.BODY:
+            self.logs.body(m)
         elif kind is Kind.SENSORS and isinstance(m, Proprioception):
             self.series.log_sensors(m)  # template bodies have no foot forces to plot
         # Commands are counted (and their ticks advance the timelines); nothing to draw.
