@@ -178,8 +178,9 @@ class LolaSim:
             self._drop_client(f"send failed: {exc.strerror or exc}")
 
     def _receive(self, deadline: float, first_only: bool) -> bool:
-        """Read answers until ``deadline`` (monotonic), or the first complete one when
-        ``first_only``; the newest valid one goes in force next cycle. Whether one came."""
+        """Read answers until ``deadline`` (monotonic), or the first one when ``first_only``
+        (a refused packet is an answer too: the client has had its say); the newest valid
+        one goes in force next cycle. Whether a valid one came."""
         answered = False
         while self.client is not None and not self.stop.is_set():
             remaining = deadline - time.monotonic()
@@ -196,12 +197,13 @@ class LolaSim:
             if not data:
                 self._drop_client("closed")
                 break
-            for packet in self._packets(data):
+            packets, refused = self._packets(data)
+            for packet in packets:
                 if answered:
                     self.counts["late_or_extra"] += 1
                 self.body.apply(packet)
                 answered = True
-            if answered and first_only:
+            if first_only and (packets or refused):
                 break
         return answered
 
@@ -217,20 +219,22 @@ class LolaSim:
             else:
                 time.sleep(min(remaining, POLL_S))
 
-    def _packets(self, data: bytes):
+    def _packets(self, data: bytes) -> tuple[list, int]:
+        """The valid actuator packets completed by ``data``, and how many were refused."""
         try:
             self._stream.feed(data)
             raws = list(self._stream.packets())
         except WireError as exc:
             self._bad(str(exc))
-            return []
-        packets = []
+            return [], 1
+        packets, refused = [], 0
         for raw in raws:
             try:
                 packets.append(actuators_from_map(raw))
             except WireError as exc:
                 self._bad(str(exc))
-        return packets
+                refused += 1
+        return packets, refused
 
     def _bad(self, reason: str) -> None:
         self.counts["bad_packets"] += 1

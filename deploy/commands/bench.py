@@ -182,7 +182,16 @@ def bench_system(ticks: int) -> dict:
     return run_system(ticks)
 
 
-BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system}
+def bench_bridge(ticks: int) -> dict:
+    """The NAO bridge's cycle, packet in to packet out, and its CPU per cycle, at LoLA's
+    real-time pace against `pursuit lola-sim` (`deploy.bench_bridge`); ``ticks`` cycles."""
+    from deploy.bench_bridge import bench_bridge as run_bridge
+
+    return run_bridge(ticks)
+
+
+BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
+              "bridge": bench_bridge}
 
 
 def run(args: argparse.Namespace) -> int:

@@ -64,7 +64,10 @@ class LolaClient:
                     raise LolaGone(f"no sensor packet from LoLA for {timeout_s:g} s")
                 wait = give_up - time.monotonic()
                 continue
-            data = self._sock.recv(RECV_BYTES)
+            try:
+                data = self._sock.recv(RECV_BYTES)
+            except OSError as exc:
+                raise LolaGone(f"cannot read from LoLA: {exc.strerror or exc}") from None
             if not data:
                 raise LolaGone("LoLA closed the socket")
             arrived = time.perf_counter()

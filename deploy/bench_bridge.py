@@ -1,0 +1,124 @@
+"""`pursuit bench bridge`: the NAO bridge's cycle at LoLA's real-time pace.
+
+A router, `pursuit lola-sim` (real time: a packet every 12 ms) and `pursuit nao-bridge` run as
+processes; this process plays an agent that answers every Proprioception at once with the
+stand pose (the agent's own cost is not the bridge's). Measured by the bridge itself: per
+cycle, packet in (the sensor packet's bytes read) to packet out (the actuator packet
+written), and its CPU time (every thread of the process, Zenoh's included) per cycle.
+
+The robot's Atom E3845 is about three times slower per core than this machine: the JSON
+also gives the budget that leaves (12 ms / 3) against the measured p99, as an estimate."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from deploy.launcher import free_port
+from messages import nao
+from messages.body import JointCommand, Proprioception
+from messages.inbox import Inbox
+from messages.keys import Keys
+from messages.lola import CYCLE_S
+from messages.robot import JOINT_NAMES, N_JOINTS
+from world_sim.zenoh_session import load_config, open_session
+
+REPO = Path(__file__).resolve().parents[1]
+CLIENT_CONFIG = REPO / "deploy" / "zenoh" / "local-client.json5"
+ATOM_SLOWDOWN = 3.0  # the robot's CPU per core against this machine's, as estimated
+SESSION = "bench-bridge"
+
+
+def _start(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "deploy.cli", *args], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _answer(session: zenoh.Session, robot: str, stop: threading.Event, answered: list[int]) -> None:
+    """An agent that answers each measurement at once with the stand pose."""
+    keys = Keys(SESSION)
+    inbox = Inbox(session, keys.sensors(robot), keys.sensors(robot))
+    publisher = session.declare_publisher(keys.command(robot), express=True)
+    token = session.liveliness().declare_token(keys.liveliness("agent", robot))
+    stand = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+    zeros, ones = np.zeros(N_JOINTS), np.ones(N_JOINTS)
+    while not stop.is_set():
+        sample = inbox.take(0.1)
+        if sample is None:
+            continue
+        sensed = Proprioception.decode(sample.payload.to_bytes())
+        publisher.put(JointCommand(robot=robot, tick=sensed.tick, joint_position=stand, joint_velocity=zeros,
+                                   stiffness=ones).encode())
+        answered[0] += 1
+    token.undeclare()
+
+
+def bench_bridge(ticks: int) -> dict:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    processes: list[subprocess.Popen] = []
+    stop = threading.Event()
+    answered = [0]
+    with tempfile.TemporaryDirectory() as tmp:
+        socket_path = str(Path(tmp) / "lola.sock")
+        try:
+            processes.append(_start("router", "--listen", endpoint))
+            session = open_session(load_config(CLIENT_CONFIG, connect=(endpoint,)), retry_s=20.0)
+            agent = threading.Thread(target=_answer, args=(session, "red", stop, answered), daemon=True)
+            agent.start()
+            sim = _start("lola-sim", "--robot", "red", "--session", SESSION, "--socket", socket_path, "--connect",
+                         endpoint, "--duration", f"{ticks * CYCLE_S:.3f}", "--exit-when-client-leaves")
+            processes.append(sim)
+            bridge = _start("nao-bridge", "--robot", "red", "--session", SESSION, "--socket", socket_path,
+                            "--connect", endpoint, "--connect-timeout", "30")
+            processes.append(bridge)
+            out, err = bridge.communicate(timeout=ticks * CYCLE_S * 3 + 120)
+            sim_out, sim_err = sim.communicate(timeout=60)
+            stop.set()
+            agent.join(timeout=5)
+            session.close()
+        finally:
+            for process in processes:
+                if process.poll() is None:
+                    os.killpg(process.pid, signal.SIGTERM)
+                    try:
+                        process.communicate(timeout=10)
+                    except subprocess.TimeoutExpired:
+                        os.killpg(process.pid, signal.SIGKILL)
+                        process.communicate()
+    try:
+        summary = json.loads(out.strip().splitlines()[-1])
+        simulated = json.loads(sim_out.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError):
+        raise RuntimeError(f"the bridge or lola-sim gave no summary:\n{err[-2000:]}\n{sim_err[-2000:]}") from None
+    cycle = summary["cycle_ms"]
+    budget = CYCLE_S * 1e3 / ATOM_SLOWDOWN
+    return {
+        "benchmark": "bridge",
+        "ticks": ticks,
+        "scenario": "lola-sim real time (12 ms), nao-bridge real time, an agent answering each tick at once",
+        "cycle_ms": cycle,  # packet in -> packet out, p50 / p99 / max
+        "cpu_per_cycle_ms": summary["cpu_per_cycle_ms"],
+        "cycles": summary["cycles"],
+        "skipped_packets": summary["interventions"]["skipped_packets"],
+        "slow_cycles": summary["interventions"]["slow_cycles"],
+        "late_cycles": summary["interventions"]["late_cycles"],
+        "final_state": summary["final_state"],
+        "answers_sent": answered[0],
+        "lola_sim_missed_answers": simulated["missed"],
+        "atom_estimate": {"slowdown": ATOM_SLOWDOWN, "budget_ms_here": round(budget, 2),
+                          "p99_ms_on_atom": round(cycle["p99"] * ATOM_SLOWDOWN, 3),
+                          "cpu_per_cycle_ms_on_atom": round(summary["cpu_per_cycle_ms"] * ATOM_SLOWDOWN, 3),
+                          "share_of_cycle": round(summary["cpu_per_cycle_ms"] * ATOM_SLOWDOWN / (CYCLE_S * 1e3), 3)},
+        "load_average": os.getloadavg(),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "processor": platform.machine()},
+    }
