@@ -32,25 +32,25 @@ import logging
 import math
 import os
 import select
-import signal
 import socket
 import stat
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import zenoh
 
 from messages.errors import WireError
 from messages.keys import Keys
-from messages.lola import ACTUATOR_PACKET, CYCLE_S, SOCKET_PATH, LolaConfig, PacketStream, actuators_from_map, \
-    pack_sensors
+from messages.lola import (
+    ACTUATOR_PACKET, CYCLE_S, SOCKET_PATH, LolaConfig, PacketStream, actuators_from_map, pack_sensors,
+)
 from messages.robot import N_JOINTS
 from messages.tracking import TrackedPose
 from world_sim.lola_body import LolaBody, Press, Push, SensorNoise, lola_scenario
+from world_sim.process import stop_on_signals
 from world_sim.scenario import Scenario
 from world_sim.zenoh_session import load_config, open_session
 
@@ -328,29 +328,11 @@ def bind_socket(path: str) -> socket.socket:
     return server
 
 
-@contextlib.contextmanager
-def _stop_on_signals(stop: threading.Event) -> Iterator[None]:
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, _frame: object) -> None:
-        log.info("lola-sim: %s, stopping", signal.Signals(signum).name)
-        stop.set()
-
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
-
-
 def run_lola_sim(options: LolaSimOptions, stop: threading.Event | None = None) -> dict[str, object]:
     """Serve until stopped (a signal, the duration, or the client leaving when asked);
     the summary. The socket file is removed at the end."""
     stop = stop or threading.Event()
-    with _stop_on_signals(stop):
+    with stop_on_signals(stop, "lola-sim: {signal}, stopping"):
         config = load_config(options.config, connect=options.connect, listen=options.listen)
         session = open_session(config, options.connect_retry_s, stop)
         try:

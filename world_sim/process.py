@@ -560,15 +560,16 @@ class World:
 
 
 @contextlib.contextmanager
-def _stop_on_signals(stop: threading.Event) -> Iterator[None]:
-    """SIGINT and SIGTERM end the episode cleanly (the loop sees ``stop``); only the main
-    thread may install handlers, so elsewhere (an in-process test) this does nothing."""
+def stop_on_signals(stop: threading.Event, what: str = "world: {signal}, ending the episode") -> Iterator[None]:
+    """SIGINT and SIGTERM end the loop cleanly (it sees ``stop``), logged as ``what``; only
+    the main thread may install handlers, so elsewhere (an in-process test) this does
+    nothing."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handler(signum: int, _frame: object) -> None:
-        log.info("world: %s, ending the episode", signal.Signals(signum).name)
+        log.info(what.format(signal=signal.Signals(signum).name))
         stop.set()
 
     previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -582,7 +583,7 @@ def _stop_on_signals(stop: threading.Event) -> Iterator[None]:
 def run_world(options: WorldOptions, stop: threading.Event | None = None) -> dict[str, object]:
     """Run one episode; returns its summary (the command prints it as JSON)."""
     stop = stop or threading.Event()
-    with _stop_on_signals(stop):
+    with stop_on_signals(stop):
         config = load_config(options.config, connect=options.connect, listen=options.listen)
         session = open_session(config, options.connect_retry_s, stop)
         try:

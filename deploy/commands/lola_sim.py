@@ -16,9 +16,8 @@ import sys
 from pathlib import Path
 
 from deploy.commands.world import resolve_scenario
-from deploy.errors import UsageError
+from deploy.errors import UsageError, require_names
 from messages.lola import SOCKET_PATH, LolaConfig
-from messages.names import name_problem
 from world_sim.lola_body import DEFAULT_PUSH_S, Press, Push, SensorNoise
 from world_sim.lola_sim import LolaSimOptions, run_lola_sim
 from world_sim.zenoh_session import SessionConfigError
@@ -89,10 +88,7 @@ def _floats(flag: str, text: str, least: int, most: int) -> list[float]:
 
 
 def options_from(args: argparse.Namespace) -> LolaSimOptions:
-    for flag, value in (("--robot", args.robot), ("--session", args.session)):
-        problem = name_problem(value)
-        if problem is not None:
-            raise UsageError(f"{flag}: {problem}")
+    require_names({"--robot": args.robot, "--session": args.session})
     pushes = []
     for text in args.push:
         t, fx, fy, *rest = _floats("--push", text, 3, 4)

@@ -19,9 +19,8 @@ import sys
 import threading
 from pathlib import Path
 
-from deploy.errors import UsageError
+from deploy.errors import UsageError, require_names
 from messages.lola import SOCKET_PATH, LolaConfig
-from messages.names import name_problem
 from robot_agent.bridge.process import STATUS_EVERY, BridgeOptions, run_bridge
 from robot_agent.bridge.safety import SafetySettings
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
@@ -70,10 +69,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def options_from(args: argparse.Namespace) -> BridgeOptions:
-    for flag, value in (("--robot", args.robot), ("--session", args.session)):
-        problem = name_problem(value)
-        if problem is not None:
-            raise UsageError(f"{flag}: {problem}")
+    require_names({"--robot": args.robot, "--session": args.session})
     try:
         lola = LolaConfig.parse(args.accelerometer_signs, args.battery_order, args.gyroscope_signs)
         safety = SafetySettings(fall_tilt=math.radians(args.fall_tilt), watchdog_s=args.watchdog,

@@ -44,11 +44,11 @@ from messages.body import JointCommand
 from messages.errors import WireError
 from messages.inbox import Inbox
 from messages.keys import Keys
-from messages.lola import CYCLE_S, SOCKET_PATH, LolaConfig, SensorPacket, pack_actuators, sensors_from_map
+from messages.lola import SOCKET_PATH, LolaConfig, SensorPacket, pack_actuators, sensors_from_map
 from messages.safety import INTERVENTIONS, BodyStatus
 from robot_agent.bridge.convert import Converter, hottest, worst_status
 from robot_agent.bridge.lola_client import LolaClient, LolaGone
-from robot_agent.bridge.safety import Command, SafetyLayer, SafetySettings, Targets
+from robot_agent.bridge.safety import SafetyLayer, SafetySettings, Targets
 
 log = logging.getLogger("bridge")
 

@@ -3,35 +3,37 @@
 Pure: fed one reading and the agent's newest command per LoLA cycle, with the cycle's
 tick (the body's clock: tick × 12 ms), it returns the joint targets and stiffness to send,
 counts every intervention and notes each with its reason (`take_notes`, which the bridge
-logs). No socket, no clock, no thread: tested by feeding it cycles. The rules, their
-numbers and why are in robot_agent/bridge/README.md; in short:
+logs). No socket, no clock, no thread: tested by feeding it cycles. The rules, with the
+defaults of `SafetySettings` (why these numbers: robot_agent/bridge/README.md):
 
-    start, reset   ramping_up: stiffness from what LoLA reports to the goal over `ramp_up_s`,
-                   the targets blended from the posture measured then to the goal by the same
+    start, reset   ramping_up: stiffness from what LoLA reports to the goal over 1 s, the
+                   targets blended from the posture measured then to the goal by the same
                    fraction (the goal: the agent's command, or the posture held before any)
     on time        active: the agent's targets (a command answering this tick or the last)
-    late           holding: the posture measured at the first late cycle, at the last
-                   commanded stiffness; back to active as soon as a command is on time
-    silent         safe_stop: no command on time for `watchdog_s` (counted from the first
-                   one: before any, the posture is held indefinitely) → to the safe pose over
-                   `safe_move_s`, then its stiffness; latched
-    fall           fallen: torso tilt beyond `fall_tilt`, or the feet, loaded since the
-                   start, both unloaded for `unloaded_s` → safe pose, safe stiffness at
-                   once; latched
-    reset          chest button held `reset_press_s`, or `request_reset` (SIGUSR1): a
-                   latched state ramps up again from where the robot is
-    stop           ramping_down (`request_stop`, SIGINT/SIGTERM): to the safe pose, then
-                   stiffness to zero over `ramp_down_s`; then off, `finished`
+    late           holding: the posture measured at the first late cycle (a command
+                   answering a tick older than the last but one), at the last commanded
+                   stiffness; back to active as soon as a command is on time
+    silent         safe_stop: no command on time for 0.5 s (counted from the first one:
+                   before any, the posture is held indefinitely) → to the safe pose over
+                   1 s, then its stiffness 0.3 over 1 s; latched
+    fall           fallen: the torso tilted beyond 25°, or both feet below 10 N for 0.2 s
+                   after having carried the robot (≥ 20 N) → the safe pose at stiffness 0.3
+                   at once; latched
+    reset          the chest button held 0.1 s, or `request_reset` (the bridge's SIGUSR1):
+                   a latched state ramps up again from where the robot is
+    stop           ramping_down (`request_stop`, SIGINT/SIGTERM): to the safe pose over 1 s,
+                   then stiffness to zero over 1 s; then off, `finished`
 
-and in every state: targets clamped to the joints' ranges and, from the last targets
-sent, to their no-load speeds; a joint at zero stiffness gets its measured angle, so that
-nothing jumps when stiffness returns.
+The safe pose is a deep crouch (`SAFE_POSE`). In every state the targets are clamped to
+the joints' ranges and, from the last targets sent, to their no-load speeds
+(`JointLimits`), and a joint at zero stiffness gets its measured angle, so that nothing
+jumps when stiffness returns.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -60,9 +62,9 @@ class SafetySettings:
     ramp_up_s: float = 1.0
     ramp_down_s: float = 1.0
     watchdog_s: float = 0.5  # no command on time for this long: safe stop
-    fall_tilt: float = math.radians(30.0)  # rad, of the torso's z axis from the vertical
+    fall_tilt: float = math.radians(25.0)  # rad, of the torso's z axis from the vertical
     loaded_n: float = 20.0  # N on both feet together: the robot stands (it weighs ~53 N)
-    unloaded_n: float = 8.0  # N: both feet carry less than this, the robot is not on them
+    unloaded_n: float = 10.0  # N (~1 kg): both feet carry less than this, the robot is not on them
     unloaded_s: float = 0.2  # s of that, after having stood, is a fall (or a pick-up)
     safe_move_s: float = 1.0  # to the safe pose, on a safe stop and when ramping down
     safe_stiffness: float = 0.3

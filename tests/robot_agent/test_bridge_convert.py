@@ -9,7 +9,7 @@ import pytest
 
 from messages import nao
 from messages.body import Proprioception
-from messages.lola import HANDS, Battery, LolaConfig, SensorPacket
+from messages.lola import HANDS, LolaConfig, SensorPacket
 from messages.robot import JOINT_NAMES, N_JOINTS
 from robot_agent.bridge.convert import Converter
 from robot_agent.bridge.safety import Targets

@@ -122,7 +122,10 @@ def test_before_any_command_the_posture_is_held_without_a_watchdog():
 def test_a_tilt_beyond_the_threshold_is_a_fall_latched_until_the_chest_button_is_held():
     run = Run()
     run.answered(100)
-    fallen = reading(roll=0.1, pitch=math.radians(31.0))
+    upright_enough = reading(roll=0.0, pitch=math.radians(24.0))
+    run.cycle(upright_enough, answer=True)
+    assert run.layer.state == "active"
+    fallen = reading(roll=0.2, pitch=math.radians(24.0))  # with 0.2 rad of roll: 26.4°, beyond 25°
     out = run.cycle(fallen, answer=True)
     assert run.layer.state == "fallen" and run.layer.counters.falls == 1
     np.testing.assert_allclose(out.stiffness, 0.3)

@@ -240,7 +240,7 @@ def test_a_pushed_robot_falls_into_the_safe_pose_latched_until_the_chest_button(
     target, stiffness, tilt = trace["target"], trace["stiffness"], trace["tilt"]
 
     fell = rig.first("fallen")
-    assert np.degrees(tilt[fell]) > 30.0 and np.degrees(tilt[:fell]).max() < 31.0
+    assert np.degrees(tilt[fell]) > 25.0 and np.degrees(tilt[:fell]).max() < 26.0
     down = rig.first("ramping_down")
     assert rig.states() == ["ramping_up", "active", "fallen", "ramping_down", "off"]
     # Latched: the agent kept sending the stand pose; the servos got the safe pose at 0.3.
