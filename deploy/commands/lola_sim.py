@@ -52,7 +52,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(flag, type=float, default=None, metavar="X",
                             help=f"SensorNoise.{name} (default {getattr(defaults, name):g})")
     parser.add_argument("--accelerometer-signs", default=None, metavar="SX,SY,SZ",
-                        help="LoLA value = sign × specific force, per axis (default -1,1,-1)")
+                        help="LoLA value = sign × specific force, per axis, as --accelerometer-signs=-1,1,-1 (the default)")
     parser.add_argument("--battery-order", default=None, metavar="F,F,F,F",
                         help="the Battery array's fields in order (default charge,status,current,temperature)")
     parser.add_argument("--start-stiffness", type=float, default=1.0, metavar="S",

@@ -44,8 +44,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--deadline-ms", type=float, default=200.0, metavar="N",
                         help="--lockstep: how long a cycle waits for the agent (default 200)")
     parser.add_argument("--accelerometer-signs", default=None, metavar="SX,SY,SZ",
-                        help="this robot's LoLA accelerometer signs (default -1,1,-1; check with --check)")
-    parser.add_argument("--gyroscope-signs", default=None, metavar="SX,SY,SZ", help="likewise (default 1,1,1)")
+                        help="this robot's LoLA accelerometer signs, as --accelerometer-signs=-1,1,-1 (the default; check with --check)")
+    parser.add_argument("--gyroscope-signs", default=None, metavar="SX,SY,SZ", help="likewise, as --gyroscope-signs=1,1,1 (the default)")
     parser.add_argument("--battery-order", default=None, metavar="F,F,F,F",
                         help="this robot's Battery fields in order (default charge,status,current,temperature)")
     defaults = SafetySettings()

@@ -29,6 +29,7 @@ The session publishes `sensors/<robot>` and `body/<robot>`, subscribes `command/
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import math
 import signal
@@ -303,14 +304,15 @@ class Bridge:
         roll, pitch = packet.angles.tolist()
         battery = self.options.lola.battery(packet.battery)
         forces = packet.fsr * 9.81
-        print({"cycle": self.tick, "roll_deg": round(math.degrees(roll), 1), "pitch_deg": round(math.degrees(pitch), 1),
-               "accelerometer": np.round(self.options.lola.accelerometer(packet.accelerometer), 2).tolist(),
-               "expected_from_angles": np.round(gravity_from_angles(roll, pitch), 2).tolist(),
-               "gyroscope": np.round(self.options.lola.gyroscope(packet.gyroscope), 3).tolist(),
-               "battery": {"charge": battery.charge, "status": battery.status, "current": battery.current,
-                           "temperature": battery.temperature},
-               "foot_force_n": {"left": round(float(forces[:4].sum()), 1), "right": round(float(forces[4:].sum()), 1)},
-               "chest_button": packet.chest_button}, flush=True)
+        print(json.dumps({
+            "cycle": self.tick, "roll_deg": round(math.degrees(roll), 1), "pitch_deg": round(math.degrees(pitch), 1),
+            "accelerometer": np.round(self.options.lola.accelerometer(packet.accelerometer), 2).tolist(),
+            "expected_from_angles": np.round(gravity_from_angles(roll, pitch), 2).tolist(),
+            "gyroscope": np.round(self.options.lola.gyroscope(packet.gyroscope), 3).tolist(),
+            "battery": {"charge": battery.charge, "status": battery.status, "current": battery.current,
+                        "temperature": battery.temperature},
+            "foot_force_n": {"left": round(float(forces[:4].sum()), 1), "right": round(float(forces[4:].sum()), 1)},
+            "chest_button": packet.chest_button > 0.5}), flush=True)
 
     # --- telemetry ---------------------------------------------------------------------------
 

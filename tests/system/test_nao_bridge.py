@@ -74,6 +74,7 @@ class Rig:
     def test_agent(self, mode: str = "stand") -> None:
         self.start("agent", ["tests/lola_test_agent.py", "--connect", self.endpoint, "--session", self.session,
                              "--robot", "red", "--mode", mode], module=False)
+        self.wait_token("agent", "red")
 
     def bridge(self, *extra: str) -> None:
         self.start("bridge", ["nao-bridge", "--robot", "red", "--session", self.session, "--socket", self.socket,
@@ -109,8 +110,8 @@ class Rig:
         """Wait for ``name`` to end by itself; its return code, JSON summary and stderr."""
         process = self.processes[name]
         out, err = process.communicate(timeout=timeout)
-        lines = out.strip().splitlines()
-        return process.returncode, json.loads(lines[-1]) if lines else {}, err
+        self.printed = [json.loads(line) for line in out.strip().splitlines()]
+        return process.returncode, self.printed[-1] if self.printed else {}, err
 
     def close(self) -> None:
         for process in self.processes.values():
@@ -266,9 +267,10 @@ def test_a_pushed_robot_falls_into_the_safe_pose_latched_until_the_chest_button(
 
 
 def test_the_real_agent_stands_through_the_bridge(rig):
-    rig.lola_sim("--duration", "4")
     rig.start("agent", ["agent", "--name", "red", "--role", "pursuer", "--session", rig.session, "--fidelity",
                         "mujoco", "--connect", rig.endpoint])
+    rig.wait_token("agent", "red", timeout=60.0)  # so that the bridge waits for it from the first cycle
+    rig.lola_sim("--duration", "4")
     rig.bridge()
     code, summary, err = rig.finish("bridge", timeout=120)
     _, sim, _ = rig.finish("sim")
@@ -280,3 +282,25 @@ def test_the_real_agent_stands_through_the_bridge(rig):
     assert summary["interventions"]["holds"] == 0 and summary["interventions"]["safe_stops"] == 0
     assert agent["ticks"] > 150 and agent["dropped"] == {}, agent_err[-3000:]
     assert sim["fell"] is None and sim["max_tilt_deg"] < 10.0
+
+
+def test_check_mode_never_stiffens_and_a_wrong_accelerometer_sign_is_noticed(rig):
+    # This robot's accelerometer reads z as the specific force, not negated as the bridge's
+    # default assumes.
+    rig.lola_sim("--ideal-sensors", "--accelerometer-signs=-1,1,1", "--start-stiffness", "0", "--hang", "0.45")
+    rig.bridge("--check")
+    rig.wait_status(lambda s: s.tick > 100)
+    rig.signal("bridge", signal.SIGTERM)
+    code, summary, err = rig.finish("bridge")
+    assert code == 0, err[-3000:]
+    lines = rig.printed[:-1]  # what it printed before its summary
+    rig.finish("sim")
+    trace = np.load(rig.trace_path)
+    assert trace["stiffness"].max() == 0.0  # not one joint ever stiffened
+    assert {s.state for s in rig.statuses} == {"off"}
+    assert len(lines) >= 2 and all(line["chest_button"] is False for line in lines)
+    # Hanging upright: the angles say z is up; the misread accelerometer says down.
+    assert lines[-1]["expected_from_angles"][2] == pytest.approx(9.81, abs=0.05)
+    assert lines[-1]["accelerometer"][2] == pytest.approx(-9.81, abs=0.05)
+    assert lines[-1]["battery"]["charge"] == pytest.approx(0.9, abs=0.01)
+    assert "check the accelerometer signs" in err
