@@ -11,8 +11,10 @@ so the agent cannot tell the bodies apart:
   0.13 rad/s of noise unfiltered);
 - accelerometer: LoLA's, its signs turned into ours (the specific force in the torso
   frame: about (0, 0, +9.81) standing still) by the robot's `LolaConfig`; gyroscope
-  likewise (torso frame); torso angles: LoLA's roll and pitch as they are (both the IMU
-  filter's: roll about x, pitch about y, positive leaning forward);
+  likewise. The IMU board's axes are the torso's, and the world's simulated IMU reads at
+  the same point (`messages.nao.IMU_POSITION`), so signs are the whole conversion; torso
+  angles: LoLA's roll and pitch as they are (both the IMU filter's: roll about x, pitch
+  about y, positive leaning forward);
 - foot forces: LoLA's kilograms × g, in newtons, negative calibration residue kept
   (within the wire's bounds);
 - centre of pressure per foot: the FSR-weighted mean of the FSR positions

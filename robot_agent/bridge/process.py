@@ -126,7 +126,7 @@ class Bridge:
         self.converter = Converter(options.robot, options.lola, cycle_s=options.safety.cycle_s)
         self.notes = _NoteLog(options.robot)
         self.counts = dict.fromkeys(("bad_commands", "bad_packets", "skipped_packets", "slow_cycles",
-                                     "stale_commands"), 0)
+                                     "stale_commands", "failed_puts"), 0)
         self.published: dict[str, int] = {}
         self.cycles = 0
         self.tick = -1
@@ -196,8 +196,7 @@ class Bridge:
         packet = self._packet(raw, lola.malformed)
         if packet is not None:
             self._last_packet = packet
-            self._sensors.put(self.converter.proprioception(packet, tick).encode())
-            self._count_put(self._sensors)
+            self._put(self._sensors, lambda: self.converter.proprioception(packet, tick).encode())
             if len(self._imu_samples) < IMU_CHECK_CYCLES:
                 self._check_imu(packet)
         waited = self._wait_for_command(tick) if self.options.lockstep and packet is not None else 0.0
@@ -316,8 +315,16 @@ class Bridge:
 
     # --- telemetry ---------------------------------------------------------------------------
 
-    def _count_put(self, publisher: zenoh.Publisher) -> None:
+    def _put(self, publisher: zenoh.Publisher, payload: Callable[[], bytes]) -> None:
+        """Publish what ``payload`` makes; a failure (a bug, a closing session) is counted
+        and logged, never raised: LoLA's answer must go out whatever happens here."""
         key = str(publisher.key_expr)
+        try:
+            publisher.put(payload())
+        except Exception as exc:  # noqa: BLE001 - the loop must keep LoLA's cycle
+            self.counts["failed_puts"] += 1
+            self.notes(self.tick, "failed_put", f"{key}: {exc!r}"[:200])
+            return
         self.published[key] = self.published.get(key, 0) + 1
 
     def counters(self) -> dict[str, int]:
@@ -331,22 +338,21 @@ class Bridge:
         hot_joint, hot = hottest(packet)
         status_joint, status = worst_status(packet)
         battery = self.options.lola.battery(packet.battery)
-        message = BodyStatus(
+        self._put(self._status, lambda: BodyStatus(
             robot=self.robot, tick=tick, time=tick * self.options.safety.cycle_s, state=state,
             reason=("check mode: reading only, no stiffness" if self.options.check else self.safety.reason)[:160],
             ramp=0.0 if self.options.check else self.safety.ramp,
             command_age=self.safety.command_age, cycle_ms=max(cycle_ms, 0.0), **self.counters(),
             hottest_joint=hot_joint, hottest_temperature=hot, worst_status_joint=status_joint, worst_status=status,
-            battery_charge=min(max(battery.charge, 0.0), 1.0) if math.isfinite(battery.charge) else None,
-            battery_current=battery.current, battery_temperature=min(max(battery.temperature, -50.0), 200.0))
-        self._status.put(message.encode())
-        self._count_put(self._status)
+            battery_charge=min(max(battery.charge, 0.0), 1.0),
+            battery_current=battery.current, battery_temperature=min(max(battery.temperature, -50.0), 200.0)).encode())
 
     def summary(self, cpu_start: float, wall_start: float, error: str | None = None) -> dict[str, Any]:
         cpu = time.process_time() - cpu_start
         return {
             "robot": self.robot, "cycles": self.cycles, "last_tick": self.tick, "final_state": self.safety.state,
             "states": dict(self.states), "interventions": self.counters(), "stale_commands": self.counts["stale_commands"],
+            "failed_puts": self.counts["failed_puts"],
             "clipped_readings": self.converter.clipped, "published": dict(self.published),
             "cycle_ms": _percentiles(self.cycle_ms), "lockstep_wait_ms": _percentiles(self.wait_ms),
             "cpu_per_cycle_ms": round(1e3 * cpu / self.cycles, 4) if self.cycles else None,
