@@ -63,6 +63,47 @@ def _answer(session: zenoh.Session, robot: str, stop: threading.Event, answered:
     token.undeclare()
 
 
+def _stage_costs(cycles: int) -> dict[str, float]:
+    """The bridge's own work per cycle without sockets or Zenoh, stage by stage (µs, p50),
+    on a standing robot's packets: what its CPU share is made of."""
+    import time
+
+    from deploy.lip_walker import percentiles
+    from messages.lola import SensorPacket, pack_actuators, pack_sensors, unpack_sensors
+    from robot_agent.bridge.convert import Converter
+    from robot_agent.bridge.safety import Command, SafetyLayer
+
+    stand = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+    rng = np.random.default_rng(0)
+    converter, layer = Converter("red"), SafetyLayer()
+    stages: dict[str, list[float]] = {name: [] for name in
+                                      ("unpack", "proprioception", "encode", "safety", "actuator_packet")}
+    for tick in range(cycles):
+        lola = np.concatenate([stand + rng.normal(0, 1e-3, N_JOINTS), [0.0, 0.0]])
+        payload = pack_sensors(SensorPacket(
+            position=lola, stiffness=np.ones(25), temperature=np.full(25, 40.0), current=np.full(25, 0.3),
+            status=np.zeros(25, dtype=int), battery=np.array([0.9, 0.0, -1.5, 32.0]),
+            accelerometer=np.array([0.1, 0.0, -9.81]), gyroscope=rng.normal(0, 0.01, 3), angles=np.zeros(2),
+            sonar=np.full(2, 5.0), fsr=np.full(8, 0.67), touch=np.zeros(14),
+            robot_config=("P0000073A03S83I00011", "6.0.0", "P0000074A03S84F00006", "6.0.0")))
+        t0 = time.perf_counter()
+        packet = unpack_sensors(payload)
+        t1 = time.perf_counter()
+        sensed = converter.proprioception(packet, tick)
+        t2 = time.perf_counter()
+        sensed.encode()
+        t3 = time.perf_counter()
+        targets = layer.step(tick, converter.reading(packet), Command(tick, stand, np.ones(N_JOINTS)))
+        t4 = time.perf_counter()
+        pack_actuators(Converter.actuators(targets, packet, layer.state, 0.9))
+        t5 = time.perf_counter()
+        for name, (a, b) in zip(stages, ((t0, t1), (t1, t2), (t2, t3), (t3, t4), (t4, t5))):
+            stages[name].append((b - a) * 1e6)
+    costs = {name: round(percentiles(values[100:])["p50"], 1) for name, values in stages.items()}
+    costs["total"] = round(sum(costs.values()), 1)
+    return costs
+
+
 def bench_bridge(ticks: int) -> dict:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     processes: list[subprocess.Popen] = []
@@ -115,6 +156,7 @@ def bench_bridge(ticks: int) -> dict:
         "final_state": summary["final_state"],
         "answers_sent": answered[0],
         "lola_sim_missed_answers": simulated["missed"],
+        "in_process_us_p50": _stage_costs(ticks),
         "atom_estimate": {"slowdown": ATOM_SLOWDOWN, "budget_ms_here": round(budget, 2),
                           "p99_ms_on_atom": round(cycle["p99"] * ATOM_SLOWDOWN, 3),
                           "cpu_per_cycle_ms_on_atom": round(summary["cpu_per_cycle_ms"] * ATOM_SLOWDOWN, 3),

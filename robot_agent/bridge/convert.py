@@ -73,8 +73,7 @@ class Converter:
         self._last_position: np.ndarray | None = None
         self._last_tick = -1
         self._velocity = np.zeros(N_JOINTS)
-        points = [np.array(nao.FSR_POSITIONS[foot]) for foot in FOOT_NAMES]
-        self._fsr_points = points  # per foot: (4, 2) m in the sole frame
+        self._fsr_points = tuple(nao.FSR_POSITIONS[foot] for foot in FOOT_NAMES)  # per foot: 4 × (x, y) m, sole frame
 
     # --- LoLA → wire ------------------------------------------------------------------------
 
@@ -97,7 +96,7 @@ class Converter:
             joint_current=wire_joints(packet.current),
             joint_temperature=self._bounded(wire_joints(packet.temperature), *_TEMPERATURE_RANGE),
             joint_status=wire_joints(packet.status).astype(float),
-            battery_charge=float(self._bounded(np.array([battery.charge]), 0.0, 1.0)[0]),
+            battery_charge=self._bounded_number(battery.charge, 0.0, 1.0),
         )
 
     def reading(self, packet: SensorPacket) -> Reading:
@@ -107,14 +106,18 @@ class Converter:
                        chest_button=packet.chest_button > 0.5)
 
     def center_of_pressure(self, forces: np.ndarray) -> np.ndarray:
-        """Rows left, right: the FSR-weighted mean of the FSR positions (sole frame, m)."""
-        cop = np.zeros((2, 2))
+        """Rows left, right: the FSR-weighted mean of the FSR positions (sole frame, m).
+        On Python floats: eight numbers, where numpy's per-call cost would dominate."""
+        cop = [0.0, 0.0, 0.0, 0.0]
+        values = forces.tolist()
         for row, points in enumerate(self._fsr_points):
-            f = np.clip(forces[4 * row:4 * row + 4], 0.0, None)
-            total = float(f.sum())
+            f = [v if v > 0.0 else 0.0 for v in values[4 * row:4 * row + 4]]
+            total = f[0] + f[1] + f[2] + f[3]
             if total >= COP_MIN_FORCE_N:
-                cop[row] = f @ points / total
-        return np.clip(cop, -CENTER_OF_PRESSURE_BOUND, CENTER_OF_PRESSURE_BOUND)
+                cop[2 * row] = sum(w * x for w, (x, _) in zip(f, points)) / total
+                cop[2 * row + 1] = sum(w * y for w, (_, y) in zip(f, points)) / total
+        bound = CENTER_OF_PRESSURE_BOUND
+        return np.array([min(max(c, -bound), bound) for c in cop]).reshape(2, 2)
 
     def _joint_velocity(self, position: np.ndarray, tick: int) -> np.ndarray:
         """Filtered differences of the encoder readings, over the cycles between them."""
@@ -128,10 +131,17 @@ class Converter:
         return self._velocity
 
     def _bounded(self, values: np.ndarray, lo: float, hi: float) -> np.ndarray:
-        clipped = np.clip(values, lo, hi)
-        if not np.array_equal(clipped, values):
-            self.clipped += 1
-        return clipped
+        """``values`` within [lo, hi]: as they are in the common case, else clipped and counted."""
+        if lo <= values.min() and values.max() <= hi:
+            return values
+        self.clipped += 1
+        return np.clip(values, lo, hi)
+
+    def _bounded_number(self, value: float, lo: float, hi: float) -> float:
+        if lo <= value <= hi:
+            return value
+        self.clipped += 1
+        return min(max(value, lo), hi)
 
     # --- wire → safety layer → LoLA --------------------------------------------------------
 
