@@ -169,6 +169,7 @@ class SafetyLayer:
         self._phase_tick = 0  # ramping_down, safe_stop: when the second phase (stiffness) began
         self._hold: np.ndarray | None = None  # the posture held while commands are late
         self._following = False  # under the ramp: whether the command is on time (else held)
+        self._followed_once = False  # a command has been followed since the start or the last reset
         self._hold_stiffness = np.ones(N_JOINTS)
         self._armed = False  # a command has been on time since the start or the last reset
         self._last_on_time = -1  # tick of the last cycle with a command on time
@@ -248,6 +249,7 @@ class SafetyLayer:
         self._blend = _Blend(self._tick, measured.copy(), applied)
         self._hold = measured.copy()
         self._following = False
+        self._followed_once = False
         self._hold_stiffness = np.ones(N_JOINTS)
         self._armed = False
         self._last_on_time = -1
@@ -347,9 +349,10 @@ class SafetyLayer:
         """ramping_up, active, holding: the command when on time, else the posture held;
         under the start ramp, blended from where the ramp began."""
         if command is not None:
-            if not self._following and self._armed and self.state != "ramping_up":
-                self._note("resume", "commands on time again")
+            if not self._following and self.state != "ramping_up":
+                self._note("resume", "commands on time again" if self._followed_once else "the agent's first command")
             self._following = True
+            self._followed_once = True
             goal, stiffness = np.asarray(command.position, dtype=float), np.asarray(command.stiffness, dtype=float)
         else:
             if self._following:  # the first late cycle: hold the posture measured now
