@@ -17,6 +17,7 @@ import numpy as np
 from messages.codec import Message, message
 from messages.fields import Array, Float, Int, Name, Optional, wire
 from messages.frames import ROLL_PITCH, XY, XYZ
+from messages.lola import JOINT_STATUS_MAX
 from messages.robot import FOOT_NAMES, FSR_NAMES, JOINT_NAMES, N_JOINTS
 
 # Sanity bounds, not joint limits (those are the safety layer's job): a value outside them
@@ -36,7 +37,8 @@ JOINT_STIFFNESS = Array(N_JOINTS, lo=0.0, hi=1.0)
 class Proprioception(Message):
     """What a body measured at one control tick (body → agent).
 
-    A real NAO's bridge fills it from LoLA's sensor packet, converting to SI (FSR kg × g).
+    A real NAO's bridge fills it from LoLA's sensor packet, converting to SI (FSR kg × g),
+    the accelerometer to this sign convention, and the centre of pressure from the FSRs.
     """
 
     robot: str = wire(Name(), doc="the robot measured (the robot of its key)")
@@ -63,6 +65,9 @@ class Proprioception(Message):
                                             doc="motor currents")
     joint_temperature: np.ndarray | None = wire(Optional(Array(N_JOINTS, lo=-50.0, hi=200.0)), unit="degC",
                                                 axes=(JOINT_NAMES,), doc="motor temperatures")
+    joint_status: np.ndarray | None = wire(Optional(Array(N_JOINTS, lo=0.0, hi=JOINT_STATUS_MAX)), unit="1",
+                                           axes=(JOINT_NAMES,), doc="LoLA's motor status per joint (whole numbers): "
+                                                                    "0 normal … 3 critical; a simulated body has none")
     battery_charge: float | None = wire(Optional(Float(lo=0.0, hi=1.0)), unit="1", doc="fraction of a full charge")
 
 

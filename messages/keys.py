@@ -23,9 +23,11 @@ from typing import NamedTuple
 from messages.body import JointCommand, Proprioception
 from messages.codec import Message
 from messages.names import name_problem
+from messages.safety import BodyStatus
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from messages.telemetry import Plan, Status
 from messages.template import TEMPLATE_FIDELITIES, BodyVelocityCommand, LipCommand, TemplateSensors
+from messages.tracking import TrackedPose
 from messages.version import SCHEMA_VERSION
 from messages.world import FIDELITIES, EpisodeEvent, EpisodeInfo, WorldState
 
@@ -43,6 +45,8 @@ PARTICIPANTS: dict[str, str] = {
              "and reports `robot_lost` when one goes",
     "body": "a robot's body run as a process of its own, such as a real NAO's bridge (name: the robot); "
             "a simulated robot's body is the world itself",
+    "tracker": "a pose source for a robot the world does not simulate: a tracker's relay, or lola-sim's "
+               "ground truth (name: the robot)",
     "recorder": "a recorder (name: its own); a world started to wait for one does not begin before it is up",
     "launcher": "the launcher of a local run (name: `launcher`)",
 }
@@ -118,6 +122,12 @@ class Kind(StrEnum):
     STATUS = "status", Route(
         "the agent's health and behaviour", per_robot=True,
         carries=(Carried(Status),), publishers=("agent",), readers=("recorder", "launcher"))
+    BODY = "body", Route(
+        "a real body's safety state (a NAO's bridge): what it overrides and why, motors and battery",
+        per_robot=True, carries=(Carried(BodyStatus),), publishers=("body",), readers=("recorder",))
+    POSE = "pose", Route(
+        "a robot's pose measured from outside, for a robot the world does not simulate; no agent may read it",
+        per_robot=True, carries=(Carried(TrackedPose),), publishers=("tracker",), readers=("world", "recorder"))
     LOS = "los", Route(
         "the line-of-sight sensor: does the robot see its opponent, in its own frame", per_robot=True,
         query=Query(LineOfSightRequest, LineOfSightReply, askers=("agent",), answerers=("world",)))
@@ -202,6 +212,12 @@ class Keys:
 
     def status(self, robot: str) -> str:
         return self._robot_key(Kind.STATUS, robot)
+
+    def body(self, robot: str) -> str:
+        return self._robot_key(Kind.BODY, robot)
+
+    def pose(self, robot: str) -> str:
+        return self._robot_key(Kind.POSE, robot)
 
     def los_query(self, robot: str) -> str:
         return self._robot_key(Kind.LOS, robot)

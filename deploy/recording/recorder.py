@@ -172,6 +172,8 @@ class SessionLog:
         if kind is Kind.EPISODE:
             self._episode(m)
             return
+        if kind is Kind.POSE:
+            return  # a tracker's pose: counted; the world state draws the robots
         if kind is Kind.COMMAND:
             period = self.info.control_period if self.info is not None else None
             t = m.tick * period if period is not None else self.sim_time
@@ -191,6 +193,8 @@ class SessionLog:
             self.logs.status(m)
         elif kind is Kind.WORLD_EVENTS:
             self.logs.event(m)
+        elif kind is Kind.BODY:
+            self.logs.body(m)
         elif kind is Kind.SENSORS and isinstance(m, Proprioception):
             self.series.log_sensors(m)  # template bodies have no foot forces to plot
         # Commands are counted (and their ticks advance the timelines); nothing to draw.

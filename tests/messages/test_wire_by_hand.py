@@ -79,6 +79,7 @@ RULES: dict[str, Callable[[dict[str, Any], bool], None]] = {
     "TemplateSensors": _template_sensors,
     "LipCommand": _as_built,
     "RobotState": _robot_state,
+    "TrackedPose": _robot_state,
     "Obstacle": _obstacle_record,
     "WorldState": _as_built,
     "EpisodeInfo": _as_built,
