@@ -44,6 +44,9 @@ from typing import Any
 
 import numpy as np
 
+from messages.angles import wrap_angle
+from messages.runtime import MSGPACK, percentiles
+
 REPO = Path(__file__).resolve().parents[1]
 OPEN_SCENARIO = REPO / "deploy" / "scenarios" / "open.toml"
 DEFAULT_DURATION_S = 10.0
@@ -63,7 +66,7 @@ def circle_scenario(n: int, duration_s: float, seed: int = 1) -> str:
     for i in range(n):
         angle = 2 * math.pi * i / n
         role = "pursuer" if i % 2 == 0 else "evader"
-        yaw = math.atan2(math.sin(angle + math.pi), math.cos(angle + math.pi))
+        yaw = wrap_angle(angle + math.pi)
         lines += ["[[robots]]", f'name = "{role[0]}{i}"', f'role = "{role}"', f"x = {radius * math.cos(angle)!r}",
                   f"y = {radius * math.sin(angle)!r}", f"yaw = {yaw!r}", ""]
     lines += ["[sensing]", "field_of_view_rad = 6.283185307179586", "max_range_m = 1.5", "",
@@ -71,14 +74,14 @@ def circle_scenario(n: int, duration_s: float, seed: int = 1) -> str:
     return "\n".join(lines)
 
 
-def _pooled_round_trip(world_commands: dict[str, Any]) -> dict[str, float] | None:
-    """p50/p99 over the robots' world-side round trips (each robot's median and p99; the
-    pooled figures are their mean for p50 and their max for p99)."""
-    entries = [c.get("round_trip_ms") for c in world_commands.values() if c.get("round_trip_ms")]
-    if not entries:
+def _pooled(entries: list[dict[str, float] | None]) -> dict[str, float] | None:
+    """Several robots' timings ({"p50", "p99", "max"} each, None for a robot without
+    samples) as one: the mean of their p50s, the largest p99 and max."""
+    present = [entry for entry in entries if entry]
+    if not present:
         return None
-    return {"p50": round(float(np.mean([e["median"] for e in entries])), 3),
-            "p99": round(float(max(e["p99"] for e in entries)), 3)}
+    return {"p50": round(float(np.mean([e["p50"] for e in present])), 4),
+            "p99": max(e["p99"] for e in present), "max": max(e["max"] for e in present)}
 
 
 CPU_SAMPLE_S = 0.02
@@ -149,17 +152,14 @@ def system_run(scenario_path: Path, fidelity: str, out: Path, duration_s: float,
     with _CpuMeter(launcher) as meter:
         summary = launcher.run()
     robots = summary["robots"]
-    commands = {name: {"round_trip_ms": robot.get("round_trip_ms")} for name, robot in robots.items()}
-    ticks = [robot["tick_ms"] for robot in robots.values() if robot.get("tick_ms")]
     return {
         "scenario": scenario.name, "robots": len(robots), "fidelity": fidelity, "clock": "lockstep", "recorder": record,
         "topology": topology,
         "end": summary.get("end"), "failure": summary.get("failure"),
         "sim_time_s": summary.get("sim_time_s"), "wall_time_s": summary.get("wall_time_s"),
         "real_time_factor": summary.get("real_time_factor"),
-        "tick_latency_ms": _pooled_round_trip(commands),
-        "agent_tick_ms": {"p50": round(float(np.mean([t["p50"] for t in ticks])), 3),
-                          "p99": round(float(max(t["p99"] for t in ticks)), 3)} if ticks else None,
+        "tick_latency_ms": _pooled([robot.get("round_trip_ms") for robot in robots.values()]),
+        "agent_tick_ms": _pooled([robot.get("tick_ms") for robot in robots.values()]),
         "world_tick_cost_ms": (summary.get("world") or {}).get("tick_cost_ms"),
         "cpu_ms_per_tick": meter.per_tick_ms(round((summary.get("sim_time_s") or 0.0) / scenario.control_period_s)),
         "late_commands": sum(robot.get("late_commands") or 0 for robot in robots.values()),
@@ -192,7 +192,7 @@ def transport_echo(samples: int = ECHO_SAMPLES, topology: str = "star", pause_s:
                                "--listen", endpoint], cwd=REPO,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     keys = Keys("bench-echo")
-    fast = dict(encoding=zenoh.Encoding("application/msgpack"), congestion_control=zenoh.CongestionControl.DROP,
+    fast = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP,
                 priority=zenoh.Priority.REAL_TIME, express=True)
     world = agent = None
     try:
@@ -229,10 +229,8 @@ def transport_echo(samples: int = ECHO_SAMPLES, topology: str = "star", pause_s:
                 continue
             if tick >= 100:
                 round_trips.append((time.perf_counter() - t0) * 1e3)
-        ordered = np.asarray(round_trips)
         path = ("client -> router -> client -> router -> client" if topology == "star" else "peer -> peer -> peer")
-        return {"samples": len(round_trips), "lost": lost,
-                "p50": round(float(np.percentile(ordered, 50)), 3), "p99": round(float(np.percentile(ordered, 99)), 3),
+        return {"samples": len(round_trips), "lost": lost, **(percentiles(round_trips) or {}),
                 "pause_ms": round(pause_s * 1e3, 3), "path": path + ", both ends in this process"}
     finally:
         for session in (world, agent):

@@ -3,7 +3,7 @@
     router   python -m deploy.cli router --listen tcp/127.0.0.1:<free port>
     world    python -m deploy.cli world  --fidelity F --connect ... (lockstep or real time)
     agents   python -m deploy.cli agent  --name R --role ... one per robot of the scenario
-    recorder python -m deploy.cli record ... only when deploy.commands.record exists
+    recorder python -m deploy.cli record ... unless RunOptions.record is false
 
 Each child runs in its own process group (its own session), so Ctrl-C in the terminal
 reaches only the launcher, which then stops the children in order: the world first (it
@@ -22,7 +22,6 @@ each; the events (a few per run) come on a callback.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import logging
 import os
@@ -42,6 +41,7 @@ import zenoh
 from deploy.metrics import RunMetrics
 from messages.errors import WireError
 from messages.keys import Keys, Kind
+from messages.runtime import stop_on_signals
 from messages.telemetry import Status
 from messages.world import EpisodeEvent, WorldState
 from world_sim.scenario import Scenario
@@ -104,7 +104,7 @@ class RunOptions:
     sensor_rate_hz: float = 50.0
     wait_agents_s: float = 60.0
     progress: TextIO | None = sys.stderr
-    record: bool | None = None  # None: when deploy.commands.record exists
+    record: bool = True  # also start the recorder (the session's .rrd)
     topology: str = "star"  # one of TOPOLOGY_CONFIGS
 
     def __post_init__(self) -> None:
@@ -199,8 +199,7 @@ class Launcher:
                  "--fidelity", o.fidelity, f"--{o.clock}", "--seed", str(o.scenario.seed),
                  "--duration", repr(o.scenario.duration_s), "--deadline-ms", repr(o.deadline_ms),
                  "--wait-agents", repr(o.wait_agents_s)]
-        record = o.record if o.record is not None else importlib.util.find_spec("deploy.commands.record") is not None
-        if record:
+        if o.record:
             world.append("--wait-recorder")  # lossless: the first tick waits for the recorder too
             recorder = ["record", *zenoh_config, "--session", self.session_name, "--connect", endpoint,
                         "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
@@ -428,25 +427,12 @@ class Launcher:
                 "malformed": counts.get("malformed")}
 
 
-def stop_on_signals(stop: threading.Event):
-    """SIGINT/SIGTERM stop the run cleanly (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-
-    def handler(signum: int, _frame: object) -> None:
-        stop.set()
-
-    return {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-
-
 def run_session(options: RunOptions) -> dict[str, Any]:
+    """The whole run; SIGINT/SIGTERM stop it cleanly (the children in order, the summary
+    still written)."""
     stop = threading.Event()
-    previous = stop_on_signals(stop)
-    try:
+    with stop_on_signals(stop):
         return Launcher(options, stop).run()
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
 
 
 __all__ = ["Launcher", "RunOptions", "run_session"]

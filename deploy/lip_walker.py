@@ -13,13 +13,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from messages.angles import wrap_angle
+from messages.runtime import percentiles
 from robot_agent.footsteps import ObstacleSighting
 from robot_agent.gait import GaitGenerator, GaitOutput
 from robot_agent.lip import LipState
 from robot_agent.params import ControllerParams
 from robot_agent.support_polygon import distance_outside, support_region
 from robot_agent.timeline import Footstep
-from robot_agent.velocity import Role, VelocityCommand, wrap_angle
+from robot_agent.velocity import Role, VelocityCommand
 
 
 @dataclass(frozen=True)
@@ -100,13 +102,6 @@ class LipWalker:
         for _ in range(int(round(duration / self.params.mpc.delta))):
             self.tick(VelocityCommand(v, omega, 0.0, False))
         return self.log
-
-
-def percentiles(values: list[float]) -> dict[str, float]:
-    arr = np.asarray(values, dtype=float)
-    if arr.size == 0:
-        return {"p50": math.nan, "p99": math.nan}
-    return {"p50": float(np.percentile(arr, 50)), "p99": float(np.percentile(arr, 99))}
 
 
 def summarize(walker: LipWalker, v: float, omega: float, settle: float = 3.0) -> dict:

@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from messages.angles import yaw_of_quaternion
+from messages.runtime import percentiles
 from messages.telemetry import Status
 from messages.world import WorldState
 
@@ -40,18 +42,6 @@ MAX_SAMPLES = 2_000_000
 # statuses' clock.
 TRACK_WORLD_ARRAYS = {"time": None, "torso_xy": 2, "yaw": None, "com_xy": 2, "left_sole": 3, "right_sole": 3}
 TRACK_STATUS_ARRAYS = {"status_time": None, "speed": None, "turn_rate": None, "evading": None}
-
-
-def yaw_of_quaternion(q: np.ndarray) -> float:
-    w, x, y, z = (float(v) for v in q)
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
-def percentiles(values: list[float]) -> dict[str, float] | None:
-    if not values:
-        return None
-    array = np.asarray(values, dtype=float)
-    return {"p50": round(float(np.percentile(array, 50)), 4), "p99": round(float(np.percentile(array, 99)), 4)}
 
 
 @dataclass

@@ -28,9 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from messages.angles import wrap_angle
 from robot_agent.linalg import solve_spd
 from robot_agent.params import FootstepParams
-from robot_agent.velocity import Role, wrap_angle
+from robot_agent.velocity import Role
 
 
 @dataclass(frozen=True)

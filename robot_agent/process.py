@@ -48,19 +48,17 @@ channels itself, so no Python callback runs between the network and the loop; on
 world's liveliness comes on a callback.
 
 Nothing from the wire is trusted: bad payloads and bad replies are counted and logged
-(`WireDrops`), never raised. SIGINT/SIGTERM end the loop; the session is closed by whoever
+(`messages.runtime.DropCounter`), never raised. SIGINT/SIGTERM end the loop; the session is closed by whoever
 opened it (`run_agent` does, in every case).
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import signal
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Iterator
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import zenoh
@@ -68,22 +66,26 @@ import zenoh
 from messages.body import Proprioception
 from messages.codec import Message
 from messages.errors import WireError
+from messages.angles import wrap_angle
 from messages.keys import Keys
+from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, stop_on_signals
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from messages.telemetry import Plan, Status
 from messages.template import MAX_SPEED, MAX_TURN_RATE, MAX_ZMP_SPEED, BodyVelocityCommand, LipCommand, TemplateSensors
-from robot_agent.bodies import Body, SimulatedBody, WireDrops
+from robot_agent.bodies import Body, SimulatedBody
 from robot_agent.footsteps import ObstacleSighting
 from robot_agent.gait import GaitGenerator
 from robot_agent.lip import LipState
 from robot_agent.params import ControllerParams
 from robot_agent.support_polygon import support_region
 from robot_agent.timeline import Footstep
-from robot_agent.velocity import LineOfSight, VelocityCommand, VelocityLaw, wrap_angle
+from robot_agent.velocity import LineOfSight, VelocityCommand, VelocityLaw
+
+if TYPE_CHECKING:
+    from robot_agent.joint_level import JointLevelController
 
 log = logging.getLogger("agent")
 
-MSGPACK = zenoh.Encoding("application/msgpack")
 FIDELITIES = ("unicycle", "lip", "mujoco")
 SENSORS_TYPES: dict[str, type[Message]] = {"unicycle": TemplateSensors, "lip": TemplateSensors, "mujoco": Proprioception}
 READ_TIMEOUT_S = 0.2
@@ -94,32 +96,6 @@ REPLIES_HELD = 64  # per query
 STATUS_EVERY = 10
 FLUSH_GRACE_S = 0.1
 TIMING_SAMPLES = 100_000
-
-
-class NoWalkingController(RuntimeError):
-    """The `mujoco` fidelity needs a joint-level walking controller that is not plugged in."""
-
-
-# The plug for the `mujoco` fidelity, the one place to connect the NAO walking controller
-# (robot_agent.walking) to the agent: a factory (params, role, first Proprioception) ->
-# an object with `tick(proprioception, velocity_command, obstacle_sighting | None) ->
-# (JointCommand, GaitOutput | None)`, i.e. a thin adapter from the wire's Proprioception
-# to the controller's reading and from its joint targets to a JointCommand. Set it here
-# (the agent runs in its own process, so it must be set at import): it is
-# `robot_agent.joint_level`'s adapter. Set to None, `pursuit agent` and `pursuit run` refuse
-# `--fidelity mujoco` with a clear message.
-JointControllerFactory = Callable[[ControllerParams, str, Proprioception], object]
-
-
-def _walking_controller(params: ControllerParams, role: str, first: Proprioception) -> object:
-    """robot_agent.joint_level's adapter, imported only when a mujoco agent starts (it loads
-    the robot model)."""
-    from robot_agent.joint_level import make_joint_controller
-
-    return make_joint_controller(params, role, first)
-
-
-joint_controller_factory: JointControllerFactory | None = _walking_controller
 
 
 @dataclass(frozen=True)
@@ -157,13 +133,6 @@ def _clip(value: float, bound: float) -> float:
     return max(-bound, min(bound, value))
 
 
-def _percentiles(samples: list[float]) -> dict[str, float] | None:
-    if not samples:
-        return None
-    ordered = np.sort(np.asarray(samples))
-    return {"p50": round(float(np.percentile(ordered, 50)), 4), "p99": round(float(np.percentile(ordered, 99)), 4)}
-
-
 @dataclass(frozen=True)
 class _PlanSource:
     """What `_publish_plan` reads of a tick's sensors: the `mujoco` fidelity's CoM is the
@@ -199,11 +168,11 @@ class Agent:
         self.stop = stop
         self.keys = Keys(options.session)
         self.name = options.name
-        self.drops = WireDrops(options.name)
+        self.drops = DropCounter(log, f"agent {options.name}")
         self.subscriptions: list[str] = []
         self.law = VelocityLaw(options.role, options.params.velocity)  # type: ignore[arg-type]
         self.gait: GaitGenerator | None = None
-        self.joint_controller: object | None = None
+        self.joint_controller: JointLevelController | None = None
         self.command = VelocityCommand(0.0, 0.0, 0.0, False)
         self.obstacle: ObstacleSighting | None = None
         self._sighted = False  # a valid line-of-sight answer has come at least once
@@ -220,9 +189,7 @@ class Agent:
         self.world_seen = threading.Event()
         self.world_gone = threading.Event()
         self.body: Body | None = None
-        self._publishers: dict[str, zenoh.Publisher] = {}
-        self.published: dict[str, int] = {}  # per key, so a recording can be checked for losses
-        self._published_keys: dict[str, str] = {}  # publisher name -> its key
+        self.publishers = CountedPublishers(session)
         self._status_evading = False  # as the last status said
         self._last_mpc_ms = 0.0
         self._token = None
@@ -252,8 +219,8 @@ class Agent:
         s, k, name = self.session, self.keys, self.name
         self.body = body or SimulatedBody(s, k, name, SENSORS_TYPES[self.options.fidelity], self.subscribe, self.drops)
         telemetry = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP)
-        self._publishers["status"] = s.declare_publisher(k.status(name), **telemetry)
-        self._publishers["plan"] = s.declare_publisher(k.plan(name), **telemetry)
+        self.publishers.declare("status", k.status(name), **telemetry)
+        self.publishers.declare("plan", k.plan(name), **telemetry)
         # Declared once: a querier resolves its key and route once, not per question. Not
         # express: sent express, right after the command, the questions made the loaded
         # machine drop about 3 % of the statuses behind them (DROP congestion) on their way
@@ -449,23 +416,23 @@ class Agent:
         return command, (sensed, out) if sensed.tick % self.options.plan_every == 0 else None
 
     def _joint_command(self, sensed: Proprioception) -> tuple[Message, tuple | None]:
-        """`mujoco`: the walking controller's joint targets (plugged in by its module), and
-        the plan to publish after them (or None)."""
+        """`mujoco`: the walking controller's joint targets, and the plan to publish after
+        them (or None)."""
         if self.joint_controller is None:
-            if joint_controller_factory is None:
-                raise NoWalkingController("the mujoco fidelity needs the NAO walking controller, which is not "
-                                          "plugged in yet (robot_agent.process.joint_controller_factory)")
-            self.joint_controller = joint_controller_factory(self.options.params, self.options.role, sensed)
+            # Imported here: it loads the robot model (pinocchio), which only this fidelity needs.
+            from robot_agent.joint_level import JointLevelController
+
+            self.joint_controller = JointLevelController(self.options.params, self.options.role, sensed)
         controller = self.joint_controller
-        command, out = controller.tick(sensed, self.command, self.obstacle)  # type: ignore[attr-defined]
+        command, out = controller.tick(sensed, self.command, self.obstacle)
         plan = None
         if out is not None:  # a GaitOutput: the same telemetry as the lip fidelity's
             self._note_gait(out)
-            gait = getattr(controller, "gait", None)
+            gait = controller.gait
             if gait is not None:
                 self.gait = gait  # the status's gait state
                 self.qp_fallbacks = gait.stats.fallbacks
-            last = getattr(controller, "last", None)
+            last = controller.last
             if sensed.tick % self.options.plan_every == 0 and last is not None:
                 # The plan's frame is the controller's gait frame; its CoM estimate, mapped there.
                 measured = None if last.zmp is None else np.asarray(last.zmp[:2], dtype=float)
@@ -491,12 +458,13 @@ class Agent:
                     else np.concatenate([out.obstacle.normal, out.obstacle.point]),
                     support_region=support_region(out.window, self._footstep_ahead_of_sole()),
                     measured_zmp=getattr(sensed, "measured_zmp", None))
-        self._put("plan", plan.encode())
+        self.publishers.put("plan", plan.encode())
 
     def _footstep_ahead_of_sole(self) -> float:
         """Where the gait's footstep point sits on the foot (see `support_polygon`)."""
-        controller = getattr(self.joint_controller, "controller", None)
-        return controller.settings.sole_offset if controller is not None else 0.0
+        if self.joint_controller is None:
+            return 0.0
+        return self.joint_controller.controller.settings.sole_offset
 
     def _publish_status(self, sensed: Message, tick_ms: float) -> None:
         c = self.command
@@ -511,19 +479,11 @@ class Agent:
                         heading_error=wrap_angle(c.heading_error), tick_ms=tick_ms, mpc_solve_ms=self._last_mpc_ms,
                         qp_fallbacks=self.qp_fallbacks, late_ticks=0, missed_ticks=self.body.skipped,  # type: ignore[union-attr]
                         fell=False, state=state)
-        self._put("status", status.encode())
+        self.publishers.put("status", status.encode())
         self._status_evading = c.evading
 
-    def _put(self, name: str, payload: bytes) -> None:
-        publisher = self._publishers[name]
-        publisher.put(payload)
-        key = self._published_keys.get(name)
-        if key is None:
-            key = self._published_keys[name] = str(publisher.key_expr)
-        self.published[key] = self.published.get(key, 0) + 1
-
     def summary(self) -> dict[str, object]:
-        published = dict(self.published)
+        published = dict(self.publishers.published)
         if self.body is not None:
             published.update(self.body.published)
         return {
@@ -532,28 +492,9 @@ class Agent:
             "ticks": self.ticks, "last_tick": self.last_tick, "subscriptions": list(self.subscriptions),
             "queries": dict(self.queries), "sensing_tick": self.sensing_tick, "dropped": self.drops.counts(),
             "skipped_sensors": self.body.skipped if self.body is not None else 0,
-            "tick_ms": _percentiles(self.tick_ms), "mpc_solve_ms": _percentiles(self.mpc_ms),
+            "tick_ms": percentiles(self.tick_ms), "mpc_solve_ms": percentiles(self.mpc_ms),
             "qp_fallbacks": self.qp_fallbacks, "evading": self.law.evading,
         }
-
-
-@contextlib.contextmanager
-def stop_on_signals(stop: threading.Event) -> Iterator[None]:
-    """SIGINT/SIGTERM set ``stop`` (main thread only; elsewhere this does nothing)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, _frame: object) -> None:
-        log.info("agent: %s, stopping", signal.Signals(signum).name)
-        stop.set()
-
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
 
 
 def run_agent(options: AgentOptions, open_session: Callable[[threading.Event], zenoh.Session],
@@ -561,7 +502,7 @@ def run_agent(options: AgentOptions, open_session: Callable[[threading.Event], z
     """Open a session (``open_session(stop)``, the caller's config), run until the world
     leaves or a signal, close the session; the agent's summary."""
     stop = stop or threading.Event()
-    with stop_on_signals(stop):
+    with stop_on_signals(stop, log):
         session = open_session(stop)
         try:
             agent = Agent(options, session, stop)
@@ -571,4 +512,4 @@ def run_agent(options: AgentOptions, open_session: Callable[[threading.Event], z
             session.close()
 
 
-__all__ = ["Agent", "AgentOptions", "NoWalkingController", "run_agent"]
+__all__ = ["Agent", "AgentOptions", "run_agent"]

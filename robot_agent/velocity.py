@@ -17,15 +17,11 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from messages.angles import wrap_angle
 from robot_agent.params import VelocityParams
 
 Role = Literal["pursuer", "evader"]
 ROLES: tuple[Role, ...] = ("pursuer", "evader")
-
-
-def wrap_angle(angle: float) -> float:
-    """Angle in [−π, π)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)

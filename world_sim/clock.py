@@ -3,16 +3,16 @@
 The world loop drives a clock the same way in both modes, once per tick:
 
     clock.open(tick)              # proprioception for ``tick`` has just been published
-    clock.wait(stop)              # lockstep: until every robot answered or the deadline;
-                                  # real time: until the tick's wall-clock slot ends
+    clock.offer(command)          # for every command taken from the inbox, for as long as
+                                  # not clock.complete() and clock.remaining() > 0
+                                  # (lockstep: until every robot answered or the deadline;
+                                  # real time: until the tick's wall-clock slot ends)
     outcome = clock.close()       # the command to apply per robot, and who missed
     ... apply outcome.commands, step the physics ...
 
-and ``clock.offer(command)`` is called for every command that arrives. The world's loop
-does not use ``wait``: it takes the commands from its inbox itself, offering each, for as
-long as ``complete()`` is false and ``remaining()`` is left (world_sim.process); ``wait``
-serves callers whose commands arrive on other threads. The clocks hold no sockets, so
-their bookkeeping is tested by feeding them events.
+The waiting is the world's (world_sim.process): it takes the commands from its inbox itself.
+The clocks hold no sockets and take their time from an injected clock, so their
+bookkeeping is tested by feeding them events.
 
 Lockstep: a command answering the open tick is on time. One answering an older tick is
 late: it arrived after its tick was stepped, so it is counted and, being the agent's
@@ -37,6 +37,7 @@ from enum import StrEnum
 from typing import Callable, Iterable
 
 from messages.body import JointCommand
+from messages.runtime import percentiles
 
 LATENCY_SAMPLES = 10_000  # per robot, for percentiles; the counts are exact
 
@@ -64,14 +65,9 @@ class CommandStats:
     latencies: deque = field(default_factory=lambda: deque(maxlen=LATENCY_SAMPLES))
 
     def summary(self) -> dict[str, object]:
-        ordered = sorted(self.latencies)
-        counts = {name: getattr(self, name) for name in ("on_time", "late", "missed", "duplicate", "stale", "early")}
-        if ordered:
-            counts["round_trip_ms"] = {
-                "median": round(1e3 * ordered[len(ordered) // 2], 3),
-                "p99": round(1e3 * ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))], 3),
-                "max": round(1e3 * ordered[-1], 3),
-            }
+        counts: dict[str, object] = {name: getattr(self, name)
+                                     for name in ("on_time", "late", "missed", "duplicate", "stale", "early")}
+        counts["round_trip_ms"] = percentiles(self.latencies, scale=1e3)
         return counts
 
 
@@ -84,14 +80,14 @@ class TickOutcome:
 
 
 class _Clock:
-    """What both clocks share: the held commands, the statistics and the waiting."""
+    """What both clocks share: the held commands and the statistics."""
 
     mode = ""
 
     def __init__(self, robots: Iterable[str], clock: Callable[[], float]) -> None:
         self.robots = tuple(robots)
         self._clock = clock
-        self._condition = threading.Condition()
+        self._lock = threading.Lock()  # `offer` may come from another thread than `open`, `close`
         self._held: dict[str, JointCommand | None] = dict.fromkeys(self.robots)
         self._stats = {robot: CommandStats() for robot in self.robots}
         self._fresh: set[str] = set()  # robots with a command counted for the open tick
@@ -106,7 +102,7 @@ class _Clock:
         return self._tick
 
     def stats(self) -> dict[str, dict[str, object]]:
-        with self._condition:
+        with self._lock:
             return {robot: stats.summary() for robot, stats in self._stats.items()}
 
     def counts(self, robot: str) -> CommandStats:
@@ -114,16 +110,16 @@ class _Clock:
 
     def answered(self) -> frozenset[str]:
         """The robots whose command for the open tick has come."""
-        with self._condition:
+        with self._lock:
             return frozenset(self._fresh)
 
     def held(self, robot: str) -> JointCommand | None:
-        with self._condition:
+        with self._lock:
             return self._held[robot]
 
     def open(self, tick: int, now: float | None = None) -> None:
         now = self._clock() if now is None else now
-        with self._condition:
+        with self._lock:
             if tick <= self._tick:
                 raise ValueError(f"tick {tick} opened after tick {self._tick}")
             self._tick = tick
@@ -142,18 +138,8 @@ class _Clock:
         now = self._clock() if now is None else now
         return max(0.0, self._deadline - now)
 
-    def wait(self, stop: threading.Event | None = None, poll: float = 0.05) -> None:
-        """Block until the tick may close: its deadline passed, or (lockstep) every robot
-        answered, or ``stop`` was set (checked every ``poll`` seconds)."""
-        with self._condition:
-            while not self.complete():
-                remaining = self.remaining()
-                if remaining <= 0.0 or (stop is not None and stop.is_set()):
-                    return
-                self._condition.wait(min(remaining, poll))
-
     def close(self) -> TickOutcome:
-        with self._condition:
+        with self._lock:
             self._open = False
             missed = tuple(robot for robot in self.robots if robot not in self._fresh)
             for robot in missed:
@@ -167,7 +153,7 @@ class _Clock:
 
     def offer(self, command: JointCommand, now: float | None = None) -> Arrival:
         now = self._clock() if now is None else now
-        with self._condition:
+        with self._lock:
             robot = command.robot
             if robot not in self._held:
                 return Arrival.UNKNOWN
@@ -179,8 +165,6 @@ class _Clock:
                     stats.latencies.append(now - self._opened_at)
                 self._fresh.add(robot)
                 self._held[robot] = command
-                if self.complete():
-                    self._condition.notify_all()
             elif arrival is Arrival.DUPLICATE:
                 stats.duplicate += 1
                 self._held[robot] = command

@@ -31,17 +31,12 @@ from typing import Sequence
 
 import numpy as np
 
+from messages.angles import FULL_CIRCLE, wrap_angle
 from world_sim.scene import Obstacle
 
-FULL_CIRCLE = 2 * math.pi
 # Rounding slack for "on the edge of the field of view is inside", so that answers do not
 # flip when the whole world is rotated and translated.
 _EDGE_SLACK = 1e-12
-
-
-def wrap_angle(angle: float) -> float:
-    """The same direction in [-π, π)."""
-    return (angle + math.pi) % FULL_CIRCLE - math.pi
 
 
 @dataclass(frozen=True)

@@ -41,17 +41,15 @@ counted, with a log line for the first few of each kind, and the world keeps run
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import queue
-import signal
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, Mapping
+from typing import Mapping
 
 import numpy as np
 import zenoh
@@ -59,6 +57,7 @@ import zenoh
 from messages.errors import WireError
 from messages.inbox import Inbox
 from messages.keys import Keys, Kind
+from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, stop_on_signals
 from messages.sensing import LineOfSightRequest, ObstacleRequest
 from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry
 from world_sim.clock import LockstepClock, RealtimeClock
@@ -70,12 +69,9 @@ from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("world")
 
-MSGPACK = zenoh.Encoding("application/msgpack")
 WORLD_NAME = "world"
 # Before closing the session: lets the last events leave the process.
 FLUSH_GRACE_S = 0.2
-DROPS_LOGGED_FIRST = 5
-DROPS_LOGGED_EVERY = 100
 STOP_POLL_S = 0.05  # while waiting for commands, how often the world looks at its stop flag
 # How often it looks for an expected question that is late (the common case: the agents ask
 # after their commands, and the world has often stepped on by then): every QUESTION_POLL_S
@@ -103,25 +99,6 @@ class WorldOptions:
     fidelity: str = "mujoco"  # or "unicycle", "lip": see world_sim.templates
 
 
-class DropLog:
-    """Counts what the world refused from the wire, and says so without flooding the log."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._counts: dict[str, int] = {}
-
-    def drop(self, what: str, key: str, reason: str) -> None:
-        with self._lock:
-            count = self._counts.get(what, 0) + 1
-            self._counts[what] = count
-        if count <= DROPS_LOGGED_FIRST or count % DROPS_LOGGED_EVERY == 0:
-            log.warning("world: dropped %s on %s: %s (%d so far)", what, key, reason, count)
-
-    def counts(self) -> dict[str, int]:
-        with self._lock:
-            return dict(self._counts)
-
-
 def episode_info(scenario: Scenario, clock: str, link_names: tuple[str, ...], fidelity: str) -> EpisodeInfo:
     obstacles = []
     for o in scenario.obstacles:
@@ -133,15 +110,6 @@ def episode_info(scenario: Scenario, clock: str, link_names: tuple[str, ...], fi
         control_period=scenario.control_period_s, capture_radius=scenario.capture_radius_m,
         robots=tuple(RobotEntry(name=r.name, role=r.role) for r in scenario.robots),
         obstacles=tuple(obstacles), link_names=link_names)
-
-
-def _milliseconds(samples: deque) -> dict[str, float]:
-    if not samples:
-        return {}
-    ordered = sorted(samples)
-    return {"median": round(1e3 * ordered[len(ordered) // 2], 3),
-            "p99": round(1e3 * ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))], 3),
-            "max": round(1e3 * ordered[-1], 3)}
 
 
 def judge(scenario: Scenario, tick: int, poses: Mapping[str, Pose],
@@ -214,7 +182,7 @@ class World:
         else:
             raise ValueError(f"clock must be lockstep or realtime, got {options.clock!r}")
         self.info = episode_info(self.scenario, self.clock.mode, self.physics.link_names, self.physics.fidelity)
-        self.drops = DropLog()
+        self.drops = DropCounter(log, "world")
         self.presence = _Presence(frozenset(robots))
         self.recorder_up = threading.Event()  # a recorder announced itself (see wait_recorder)
         # refused: every request answered with an error; not_held: of those, the ones naming
@@ -223,9 +191,7 @@ class World:
         self._queries_lock = threading.Lock()
         self.tick_costs: deque = deque(maxlen=100_000)
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
-        self._publishers: dict[str, zenoh.Publisher] = {}
-        self.published: dict[str, int] = {}  # per key, so a recording can be checked for losses
-        self._published_keys: dict[str, str] = {}  # publisher name -> its key
+        self.publishers = CountedPublishers(session)
         self._asked: dict[tuple[str, str], tuple[int, int]] = {}  # (kind, robot) -> last two ticks asked
         self._awaited: dict[tuple[str, str], int] = {}  # (kind, robot) -> tick of a question expected, not come
 
@@ -243,16 +209,16 @@ class World:
         self._command_robots = {k.command(robot): robot for robot in self.physics.robots}
         self._commands = Inbox(s, k.every(Kind.COMMAND), k.command(self.physics.robots[0]))
         for robot in self.physics.robots:
-            self._publishers[f"sensors/{robot}"] = s.declare_publisher(k.sensors(robot), **fast)
+            self.publishers.declare(f"sensors/{robot}", k.sensors(robot), **fast)
         # The sensing questions wait in Zenoh's channels for the loop (see `_serve_questions`).
         self._question_robots = {k.los_query(robot): robot for robot in self.physics.robots}
         self._question_robots.update({k.obstacle_query(robot): robot for robot in self.physics.robots})
         self._questions = [(s.declare_queryable(k.every(Kind.LOS), zenoh.handlers.FifoChannel(QUESTIONS_HELD)), "los"),
                            (s.declare_queryable(k.every(Kind.OBSTACLE), zenoh.handlers.FifoChannel(QUESTIONS_HELD)),
                             "obstacle")]
-        self._publishers["state"] = s.declare_publisher(k.world_state(), encoding=MSGPACK, congestion_control=congestion)
-        self._publishers["events"] = s.declare_publisher(k.world_events(), **sure)
-        self._publishers["episode"] = s.declare_publisher(k.episode(), **sure)
+        self.publishers.declare("state", k.world_state(), encoding=MSGPACK, congestion_control=congestion)
+        self.publishers.declare("events", k.world_events(), **sure)
+        self.publishers.declare("episode", k.episode(), **sure)
         s.declare_queryable(k.episode(), self._on_episode_query)
         s.liveliness().declare_subscriber(k.every_token(), self._on_token, history=True)
         # Held: a token is undeclared when its object goes, and agents leave when it does.
@@ -442,7 +408,7 @@ class World:
         log.info("world: session %s, scenario %s, %s, robots %s", self.options.session, self.scenario.name,
                  self.clock.mode, ", ".join(self.physics.robots))
         self.wait_for_agents()
-        self._put("episode", self.info.encode())
+        self.publishers.put("episode", self.info.encode())
         self._event("start", 0, f"{self.scenario.name}: {self.scenario.n_ticks} ticks of "
                                 f"{self.scenario.control_period_s * 1e3:g} ms, {self.clock.mode}")
         verdict, tick = None, 0
@@ -459,7 +425,7 @@ class World:
             detail = kind
         summary = self.summary(tick, detail)
         self._event("end", tick, self._end_text(summary))
-        summary["published"] = dict(self.published)  # the end event included
+        summary["published"] = dict(self.publishers.published)  # the end event included
         return summary
 
     def _observe(self, tick: int) -> tuple[str, str, str | None] | None:
@@ -479,7 +445,7 @@ class World:
         # Open before publishing: a quick agent's answer may arrive before put returns.
         self.clock.open(tick)
         for robot in self.physics.robots:
-            self._put(f"sensors/{robot}", self.physics.proprioception(robot, tick).encode())
+            self.publishers.put(f"sensors/{robot}", self.physics.proprioception(robot, tick).encode())
         self._serve_questions()
         self._prepare_answers(tick)
         busy = time.perf_counter() - started
@@ -501,7 +467,7 @@ class World:
         """The ground truth of ``tick`` out (every `state_every`-th tick, and the last), and
         its obstacle contacts counted."""
         if tick == self.scenario.n_ticks or tick % self.options.state_every == 0:
-            self._put("state", self.physics.world_state(tick).encode())
+            self.publishers.put("state", self.physics.world_state(tick).encode())
         self._track_obstacles()
 
     def _track_obstacles(self) -> None:
@@ -524,16 +490,8 @@ class World:
         if len(detail) > MAX_DETAIL_TEXT:
             detail = detail[: MAX_DETAIL_TEXT - 3] + "..."
         log.info("world: %s at tick %d: %s", kind, tick, detail)
-        self._put("events", EpisodeEvent(kind=kind, tick=tick, time=self.physics.time,
+        self.publishers.put("events", EpisodeEvent(kind=kind, tick=tick, time=self.physics.time,
                                          detail=detail, robot=robot).encode())
-
-    def _put(self, name: str, payload: bytes) -> None:
-        publisher = self._publishers[name]
-        publisher.put(payload)
-        key = self._published_keys.get(name)
-        if key is None:
-            key = self._published_keys[name] = str(publisher.key_expr)
-        self.published[key] = self.published.get(key, 0) + 1
 
     def summary(self, tick: int, reason: str) -> dict[str, object]:
         with self._queries_lock:
@@ -547,8 +505,8 @@ class World:
             "scenario": self.scenario.name, "session": self.options.session, "clock": self.clock.mode,
             "end": reason, "last_tick": tick, "sim_time_s": round(self.physics.time, 6),
             "commands": self.clock.stats(), "dropped": self.drops.counts(), "queries": queries,
-            "tick_cost_ms": _milliseconds(self.tick_costs), "obstacles": obstacles,
-            "published": dict(self.published),
+            "tick_cost_ms": percentiles(self.tick_costs, scale=1e3), "obstacles": obstacles,
+            "published": dict(self.publishers.published),
         }
 
     @staticmethod
@@ -559,30 +517,11 @@ class World:
         return "; ".join(parts)
 
 
-@contextlib.contextmanager
-def _stop_on_signals(stop: threading.Event) -> Iterator[None]:
-    """SIGINT and SIGTERM end the episode cleanly (the loop sees ``stop``); only the main
-    thread may install handlers, so elsewhere (an in-process test) this does nothing."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, _frame: object) -> None:
-        log.info("world: %s, ending the episode", signal.Signals(signum).name)
-        stop.set()
-
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
-
-
 def run_world(options: WorldOptions, stop: threading.Event | None = None) -> dict[str, object]:
     """Run one episode; returns its summary (the command prints it as JSON)."""
     stop = stop or threading.Event()
-    with _stop_on_signals(stop):
+    # SIGINT and SIGTERM end the episode cleanly: the loop sees ``stop``.
+    with stop_on_signals(stop, log):
         config = load_config(options.config, connect=options.connect, listen=options.listen)
         session = open_session(config, options.connect_retry_s, stop)
         try:

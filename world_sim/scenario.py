@@ -51,10 +51,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from messages.angles import FULL_CIRCLE, wrap_angle
 from messages.names import name_problem
 from messages.telemetry import ROLES
 from messages.world import MAX_OBSTACLES, MAX_ROBOTS
-from world_sim.oracle import FULL_CIRCLE, wrap_angle
 from world_sim.scene import Obstacle, RobotPlacement
 
 MAX_NAME_TEXT = 64  # EpisodeInfo.scenario's bound

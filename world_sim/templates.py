@@ -37,11 +37,12 @@ from typing import Mapping, Protocol
 
 import numpy as np
 
+from messages.angles import wrap_angle
 from messages.body import JointCommand
 from messages.codec import Message
 from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
 from messages.world import RobotState, WorldState
-from world_sim.oracle import Pose, wrap_angle
+from world_sim.oracle import Pose
 from world_sim.scenario import Scenario
 from world_sim.scene import Obstacle
 

@@ -19,8 +19,9 @@ from pathlib import Path
 
 from deploy.errors import UsageError
 from messages.names import name_problem
+from messages.runtime import stop_on_signals
 from robot_agent.params import ControllerParams, ParamsError
-from robot_agent.process import AgentOptions, run_agent, stop_on_signals
+from robot_agent.process import AgentOptions, run_agent
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
 
 DEFAULT_CLIENT_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "local-client.json5"

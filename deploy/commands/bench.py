@@ -10,7 +10,8 @@ import os
 import platform
 import time
 
-from deploy.lip_walker import Cylinder, LipWalker, percentiles
+from deploy.lip_walker import Cylinder, LipWalker
+from messages.runtime import percentiles
 from robot_agent.params import ControllerParams
 from robot_agent.velocity import VelocityCommand
 
@@ -118,7 +119,6 @@ def bench_record(ticks: int) -> dict:
         rec.disconnect()
         size = out.stat().st_size
     n = len(per_message)
-    us = lambda values: {k: round(v * 1e6, 1) for k, v in percentiles(values).items()}  # noqa: E731
     return {
         "benchmark": "record",
         "ticks": ticks,
@@ -127,8 +127,8 @@ def bench_record(ticks: int) -> dict:
         "messages_per_s": round(n / wall, 1),
         "ticks_per_s": round(n / wall / 9, 1),
         "realtime_factor": round(n / wall / 9 * synthetic.PERIOD, 2),
-        "per_message_us": us(per_message),
-        "per_kind_us": {kind: us(values) for kind, values in sorted(by_kind.items())},
+        "per_message_us": percentiles(per_message, scale=1e6),
+        "per_kind_us": {kind: percentiles(values, scale=1e6) for kind, values in sorted(by_kind.items())},
         "mean_message_us": round(1e6 * sum(per_message) / n, 1),
         "cpu_per_tick_us": round(1e6 * cpu / ticks, 1),
         "main_thread_cpu_per_tick_us": round(1e6 * main_cpu / ticks, 1),
@@ -144,7 +144,7 @@ def bench_walk(ticks: int) -> dict:
     controller in-process (`deploy.mujoco_walker`): per tick the kinematic controller's step,
     the whole controller tick (estimator + footstep QP + MPC + kinematic control + servo
     compensation), and the physics' real-time factor (10 ms of MuJoCo at 2 ms steps)."""
-    from deploy.mujoco_walker import MujocoWalker, Segment, percentiles as walk_percentiles
+    from deploy.mujoco_walker import MujocoWalker, Segment
 
     warmup = 100  # the first second: standing, then the first steps
     walker = MujocoWalker()
@@ -159,12 +159,12 @@ def bench_walk(ticks: int) -> dict:
         "ticks": ticks,
         "scenario": "MuJoCo, one NAO, v=0.1 m/s, omega=0.15 rad/s, controller in-process",
         "fell": log.fell is not None,
-        "kinematic_control_ms": walk_percentiles(log.kinematics_ms[warmup:]),
-        "compensation_ms": walk_percentiles(log.compensation_ms[warmup:]),
-        "estimator_ms": walk_percentiles(log.estimator_ms[warmup:]),
-        "gait_ms": walk_percentiles(log.gait_ms[warmup:]),
-        "controller_tick_ms": walk_percentiles(log.tick_ms[warmup:]),
-        "physics_tick_ms": walk_percentiles(log.physics_ms[warmup:]),
+        "kinematic_control_ms": percentiles(log.kinematics_ms[warmup:]),
+        "compensation_ms": percentiles(log.compensation_ms[warmup:]),
+        "estimator_ms": percentiles(log.estimator_ms[warmup:]),
+        "gait_ms": percentiles(log.gait_ms[warmup:]),
+        "controller_tick_ms": percentiles(log.tick_ms[warmup:]),
+        "physics_tick_ms": percentiles(log.physics_ms[warmup:]),
         "physics_real_time_factor": sim_s / physics_s if physics_s > 0 else None,
         "loop_real_time_factor": walker.sim_s / walker.wall_s if walker.wall_s > 0 else None,
         "qp_fallbacks": int(sum(1 for f in log.fallback[warmup:] if f)),

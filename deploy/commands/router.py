@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 import threading
 from pathlib import Path
 
 from deploy.errors import UsageError
+from messages.runtime import stop_on_signals
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
 
 DEFAULT_ROUTER_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "router.json5"
@@ -43,13 +43,7 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     stop = stop or threading.Event()
     # Handlers first: a client may connect, and a launcher send SIGTERM, as soon as the
     # router listens, which is before `open_session` returns.
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        def handler(signum: int, _frame: object) -> None:
-            stop.set()
-
-        previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with stop_on_signals(stop):
         try:
             config = load_config(args.config, mode="router", listen=tuple(args.listen))
             session = open_session(config)
@@ -62,7 +56,4 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             log.info("router: stopping")
         finally:
             session.close()
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
     return 0

@@ -44,11 +44,6 @@ def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
     return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
 
 
-def yaw_of(q: np.ndarray) -> float:
-    w, x, y, z = (float(c) for c in q)
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
 @dataclass(frozen=True)
 class Planar:
     """A planar rigid transform [x, y, theta]: maps a frame's coordinates into its parent's."""

@@ -14,7 +14,6 @@ their robot are counted but not drawn. Constraint (9)'s forbidden half-plane is 
 from __future__ import annotations
 
 import logging
-import math
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import partial
@@ -26,6 +25,7 @@ import rerun as rr
 from deploy.recording.columns import Entity, Fields, strips_array
 from deploy.recording.geometry import SOLE_HALF, Planar, sole_boxes
 from deploy.recording.style import Styles, rgba
+from messages.angles import wrap_angle
 from messages.telemetry import Plan
 from messages.world import WorldState
 
@@ -171,8 +171,7 @@ def plan_rows(base: str, plots: str, plans: list[Plan]) -> Iterable[Entity]:
     rows = [i for i, p in enumerate(plans) if len(p.footsteps)]
     if rows:
         turn = np.array([plans[i].footsteps[0, 2] for i in rows]) - np.array([plans[i].support_foot[2] for i in rows])
-        # math.remainder (IEEE, exact) has no numpy twin: one call per plan.
-        turns = np.array([math.remainder(t, 2 * math.pi) for t in turn.tolist()])
+        turns = np.array([wrap_angle(t) for t in turn.tolist()])
         yield f"{plots}/next_step_turn", rr.Scalars, {"scalars": (turns, np.ones(len(rows), dtype=int))}, np.array(rows)
 
 

@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import logging
 import queue
-import signal
 import threading
 import time
 from dataclasses import dataclass, field
@@ -44,6 +43,7 @@ from deploy.recording.series import SeriesView
 from messages.body import JointCommand, Proprioception
 from messages.errors import WireError
 from messages.keys import Keys, Kind
+from messages.runtime import DropCounter, percentiles, stop_on_signals
 from messages.schema import decode
 from messages.telemetry import Plan, Status
 from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
@@ -61,8 +61,6 @@ EXPECTED: dict[Kind, tuple[type, ...]] = {
     Kind.PLAN: (Plan,), Kind.STATUS: (Status,),
     Kind.WORLD_STATE: (WorldState,), Kind.WORLD_EVENTS: (EpisodeEvent,), Kind.EPISODE: (EpisodeInfo,),
 }
-REFUSALS_LOGGED_FIRST = 5
-REFUSALS_LOGGED_EVERY = 100
 EPISODE_QUERY_TIMEOUT_S = 1.0
 EPISODE_RETRY_S = 1.0
 # After a stop, what is queued is still logged for at most this long (a launcher waits
@@ -96,7 +94,7 @@ class SessionLog:
         self.series = SeriesView(self.sink)
         self.logs = LogsView(self.sink)
         self.received: dict[str, int] = {}
-        self.malformed: dict[str, int] = {}
+        self.refused = DropCounter(log, "recorder", by_key=True)
         self.info: EpisodeInfo | None = None
         self.info_from_query = False
         self.sim_time = 0.0
@@ -211,22 +209,20 @@ class SessionLog:
         log.info("recorder: episode %s (%s, %s), robots %s", info.scenario, info.fidelity, info.clock,
                  ", ".join(r.name for r in info.robots))
 
+    @property
+    def malformed(self) -> dict[str, int]:
+        """Refused payloads per key."""
+        return self.refused.counts()
+
     def _refuse(self, key: str, reason: str) -> None:
-        count = self.malformed.get(key, 0) + 1
-        self.malformed[key] = count
-        if count <= REFUSALS_LOGGED_FIRST or count % REFUSALS_LOGGED_EVERY == 0:
-            log.warning("recorder: refused a payload on %s: %s (%d so far)", key, reason, count)
+        count = self.refused.drop("a payload", key, reason)
+        if DropCounter.logs(count):  # the recording's text log shows the same ones as the log
             self._at(self.sim_time, self.tick)
             self.logs.refused(key, reason[:200], count)
 
     # --- the end -----------------------------------------------------------------------
 
     def summary(self) -> dict[str, Any]:
-        ordered = sorted(self.handle_s)
-
-        def pct(q: float) -> float | None:
-            return round(1e6 * ordered[min(len(ordered) - 1, int(q * len(ordered)))], 1) if ordered else None
-
         return {
             "session": self.keys.session,
             "received": dict(sorted(self.received.items())),
@@ -236,7 +232,7 @@ class SessionLog:
             "episode": None if self.info is None else self.info.scenario,
             "episode_from_query": self.info_from_query,
             "plans_not_anchored": dict(self.plans.unanchored),
-            "handle_us": {"p50": pct(0.5), "p99": pct(0.99)},
+            "handle_us": percentiles(self.handle_s, scale=1e6),
         }
 
 
@@ -367,16 +363,8 @@ class Recorder:
 
 
 def run_recorder(options: RecorderOptions, stop: threading.Event | None = None) -> dict[str, Any]:
+    """Record until ``stop`` is set or SIGINT/SIGTERM, then close the recording so that it
+    verifies; the counts."""
     stop = stop or threading.Event()
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        def handler(signum: int, _frame: object) -> None:
-            log.info("recorder: %s, closing the recording", signal.Signals(signum).name)
-            stop.set()
-
-        previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with stop_on_signals(stop, log):
         return Recorder(options, stop).run()
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)

@@ -26,8 +26,9 @@ import numpy as np
 import rerun as rr
 
 from deploy.recording.geometry import SOLE_HALF, AllShapes, circle, nao_link_shapes, quat_rotate, sole_boxes, \
-    wedge, wxyz_to_xyzw, yaw_of
+    wedge, wxyz_to_xyzw
 from deploy.recording.style import Styles, rgba
+from messages.angles import wrap_angle, yaw_of_quaternion
 from messages.world import EpisodeInfo, RobotState, WorldState
 from world_sim.oracle import Pose, SensingOracle
 from world_sim.scene import Obstacle as SceneObstacle
@@ -143,7 +144,7 @@ class RobotsView:
         poses: dict[str, Pose] = {}
         for robot_state in state.robots:
             pose = Pose(float(robot_state.base_pose[0]), float(robot_state.base_pose[1]),
-                        yaw_of(robot_state.base_pose[3:]))
+                        yaw_of_quaternion(robot_state.base_pose[3:]))
             poses[robot_state.name] = pose
             self._log_robot(robot_state, pose, overlays)
         self._log_pairs(poses, {r.name: float(r.base_pose[2]) for r in state.robots}, overlays)
@@ -238,7 +239,7 @@ class RobotsView:
                 continue
             placed = robot.last_placed[side]
             if placed is None or math.hypot(sole[0] - placed[0], sole[1] - placed[1]) > NEW_STEP_M \
-                    or abs(math.remainder(sole[2] - placed[2], 2 * math.pi)) > NEW_STEP_RAD:
+                    or abs(wrap_angle(sole[2] - placed[2])) > NEW_STEP_RAD:
                 placed = robot.last_placed[side] = [*sole, side]
                 robot.placed.append(placed)
                 new = True

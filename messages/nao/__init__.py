@@ -22,7 +22,7 @@ Only the standard library here: `messages` must stay importable everywhere.
 
 from pathlib import Path
 
-from messages.robot import FOOT_NAMES
+from messages.robot import FOOT_NAMES, JOINT_NAMES
 
 MODEL_PATH: Path = Path(__file__).resolve().parent / "nao_h25.xml"
 
@@ -57,6 +57,11 @@ STAND_POSE: dict[str, float] = {
     "LShoulderPitch": 1.50, "LShoulderRoll": 0.15, "LElbowRoll": -0.10,
     "RShoulderPitch": 1.50, "RShoulderRoll": -0.15, "RElbowRoll": 0.10,
 }
+
+
+def stand_pose() -> tuple[float, ...]:
+    """The standing pose's joint angles in wire order (`messages.robot.JOINT_NAMES`)."""
+    return tuple(STAND_POSE.get(name, 0.0) for name in JOINT_NAMES)
 
 
 def sole_rectangle(foot: str) -> tuple[float, float, float, float]:
@@ -110,7 +115,7 @@ STAND_KEYFRAME = "stand"
 __all__ = [
     "MODEL_PATH", "HIP_OFFSET_Y", "HIP_OFFSET_Z", "THIGH_LENGTH", "TIBIA_LENGTH", "FOOT_HEIGHT",
     "SOLE_FRONT", "SOLE_BACK", "SOLE_INNER", "SOLE_OUTER", "IMU_POSITION", "FSR_POSITIONS",
-    "STAND_POSE", "sole_rectangle", "position_actuator_name", "velocity_actuator_name",
+    "STAND_POSE", "stand_pose", "sole_rectangle", "position_actuator_name", "velocity_actuator_name",
     "sole_site_name", "sole_geom_name", "foot_contact_sensor_name", "fsr_site_name",
     "TORSO_BODY", "IMU_SITE", "IMU_ACCELEROMETER", "IMU_GYRO", "IMU_ORIENTATION",
     "STAND_KEYFRAME", "COLLIDE_ENVIRONMENT", "COLLIDE_BODY", "COLLIDE_FOOT",

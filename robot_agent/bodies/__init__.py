@@ -5,10 +5,11 @@
 
 `SimulatedBody` speaks to the world process over Zenoh (`sensors/<robot>`,
 `command/<robot>`); a NAO's LoLA body is for later. A body validates everything it reads:
-a malformed payload is counted (`WireDrops`) and skipped, never raised into the loop.
+a malformed payload is counted (`messages.runtime.DropCounter`) and skipped, never raised
+into the loop.
 """
 
-from robot_agent.bodies.base import Body, WireDrops
+from robot_agent.bodies.base import Body
 from robot_agent.bodies.simulated import SimulatedBody
 
-__all__ = ["Body", "SimulatedBody", "WireDrops"]
+__all__ = ["Body", "SimulatedBody"]

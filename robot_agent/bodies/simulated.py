@@ -20,9 +20,7 @@ from messages.codec import Message
 from messages.errors import WireError
 from messages.inbox import Inbox
 from messages.keys import Keys
-from robot_agent.bodies.base import WireDrops
-
-MSGPACK = zenoh.Encoding("application/msgpack")
+from messages.runtime import MSGPACK, CountedPublishers, DropCounter
 
 # subscribe(key, handler): the agent's one way to declare a subscriber (a callback or a
 # Zenoh channel), so that what it listens to is recorded and can be checked.
@@ -31,24 +29,27 @@ Subscribe = Callable[[str, object], object]
 
 class SimulatedBody:
     def __init__(self, session: zenoh.Session, keys: Keys, robot: str, sensors_type: type[Message],
-                 subscribe: Subscribe, drops: WireDrops) -> None:
+                 subscribe: Subscribe, drops: DropCounter) -> None:
         self.robot = robot
         self.sensors_type = sensors_type
         self.drops = drops
         self._key = keys.sensors(robot)
         self._skipped = 0
         self._newest_tick = -1
-        self._command_key = keys.command(robot)
-        self.published: dict[str, int] = {}
+        self._out = CountedPublishers(session)
         # A command is small and the world may be waiting for it (lockstep): never drop it.
-        self._publisher = session.declare_publisher(
-            keys.command(robot), encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK,
-            priority=zenoh.Priority.REAL_TIME, express=True)
+        self._out.declare("command", keys.command(robot), encoding=MSGPACK,
+                          congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.REAL_TIME,
+                          express=True)
         self._inbox = Inbox(session, self._key, self._key, subscribe=subscribe)
 
     @property
     def skipped(self) -> int:
         return self._skipped
+
+    @property
+    def published(self) -> dict[str, int]:
+        return self._out.published
 
     def _accept(self, sample: zenoh.Sample) -> Message | None:
         """The sample's measurement if it is a valid one for this robot, newer than any
@@ -89,5 +90,4 @@ class SimulatedBody:
         return newest
 
     def send(self, command: Message) -> None:
-        self._publisher.put(command.encode())
-        self.published[self._command_key] = self.published.get(self._command_key, 0) + 1
+        self._out.put("command", command.encode())

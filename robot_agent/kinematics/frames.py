@@ -35,10 +35,6 @@ def rotation_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return yaw_rotation(yaw) @ tilt
 
 
-def wrap_angle(angle: float) -> float:
-    return math.remainder(angle, 2.0 * math.pi)
-
-
 @dataclass(frozen=True)
 class FlatPose:
     """A frame lying flat on the floor z = 0: position (x, y) and heading."""

@@ -1,4 +1,4 @@
-"""The run's metrics: the limit-cycle fit and the percentiles of summary.json."""
+"""The run's metrics: the limit-cycle fit, and the controller table the agents get as TOML."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from deploy.launcher import toml_text
-from deploy.metrics import fit_limit_cycle, percentiles
+from deploy.metrics import fit_limit_cycle
 from robot_agent.params import ControllerParams
 
 
@@ -34,11 +34,6 @@ def test_no_cycle_from_straight_lines_or_a_short_arc():
     assert fit_limit_cycle(line, line + [0.0, 0.5]) is None
     arc = on_circle((0, 0), 1.0, 0.0, 0.3)
     assert fit_limit_cycle(arc, on_circle((0, 0), 1.0, 1.0, 0.3)) is None
-
-
-def test_percentiles_and_empty():
-    assert percentiles([]) is None
-    assert percentiles([1.0, 2.0, 3.0]) == {"p50": 2.0, "p99": pytest.approx(2.98)}
 
 
 def test_the_scenarios_controller_table_reaches_the_agents_as_toml(tmp_path):

@@ -3,8 +3,9 @@ import math
 import numpy as np
 import pytest
 
+from messages.angles import wrap_angle
 from robot_agent.params import VelocityParams
-from robot_agent.velocity import LineOfSight, VelocityLaw, wrap_angle
+from robot_agent.velocity import LineOfSight, VelocityLaw
 
 
 def test_pursuer_steers_at_the_line_of_sight_with_gain_k():

@@ -1,17 +1,14 @@
 """The lockstep and real-time clocks, fed events without any network."""
 
-import threading
-import time
-
 import numpy as np
 import pytest
 
 from messages import nao
 from messages.body import JointCommand
-from messages.robot import JOINT_NAMES, N_JOINTS
+from messages.robot import N_JOINTS
 from world_sim.clock import Arrival, LockstepClock, RealtimeClock
 
-STAND = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+STAND = np.array(nao.stand_pose())
 
 
 def command(robot: str, tick: int, offset: float = 0.0) -> JointCommand:
@@ -38,13 +35,12 @@ def test_lockstep_completes_when_everyone_answered_and_measures_the_round_trip()
     now.now += 0.001
     assert clock.offer(command("blue", 0)) is Arrival.ON_TIME
     assert clock.complete()
-    clock.wait()  # returns at once
     outcome = clock.close()
     assert outcome.tick == 0 and outcome.missed == () and outcome.started_missing == ()
     assert clock.answered() == frozenset()  # nobody has answered tick 1, not opened yet
     assert outcome.commands["red"].tick == 0 and outcome.commands["blue"].tick == 0
     stats = clock.stats()
-    assert stats["red"]["on_time"] == 1 and stats["red"]["round_trip_ms"]["median"] == pytest.approx(2.0)
+    assert stats["red"]["on_time"] == 1 and stats["red"]["round_trip_ms"]["p50"] == pytest.approx(2.0)
     assert stats["blue"]["round_trip_ms"]["max"] == pytest.approx(3.0)
 
 
@@ -89,28 +85,6 @@ def test_lockstep_late_early_duplicate_and_stale_commands():
     assert (counts.on_time, counts.late, counts.missed, counts.duplicate, counts.stale, counts.early) == (1, 1, 2, 1, 1, 1)
     with pytest.raises(ValueError, match="after tick 2"):
         clock.open(2)
-
-
-def test_lockstep_wait_wakes_on_the_last_answer_and_gives_up_at_the_deadline():
-    clock = LockstepClock(["red", "blue"], deadline_s=0.5)
-    clock.open(0)
-    clock.offer(command("red", 0))
-    threading.Timer(0.02, clock.offer, args=(command("blue", 0),)).start()
-    started = time.monotonic()
-    clock.wait()
-    assert time.monotonic() - started < 0.3 and clock.close().missed == ()
-    short = LockstepClock(["red"], deadline_s=0.03)
-    short.open(0)
-    started = time.monotonic()
-    short.wait()
-    assert 0.025 <= time.monotonic() - started < 0.3 and short.close().missed == ("red",)
-    stop = threading.Event()
-    stop.set()
-    stopped = LockstepClock(["red"], deadline_s=10.0)
-    stopped.open(0)
-    started = time.monotonic()
-    stopped.wait(stop)
-    assert time.monotonic() - started < 0.1
 
 
 def test_realtime_keeps_to_the_wall_clock_and_uses_the_newest_command():

@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
+from messages.angles import FULL_CIRCLE, wrap_angle
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
-from world_sim.oracle import FULL_CIRCLE, Pose, SensingOracle, SensorNoise, wrap_angle
+from world_sim.oracle import Pose, SensingOracle, SensorNoise
 from world_sim.scenario import scenario_from_mapping
 from world_sim.scene import Obstacle
 from world_sim.sensing import SensingError, SensingService

@@ -11,7 +11,7 @@ from toml_writer import toml_text
 
 from robot_agent.params import ControllerParams
 
-from world_sim.oracle import FULL_CIRCLE
+from messages.angles import FULL_CIRCLE
 from world_sim.scenario import ScenarioError, load_scenario, scenario_from_mapping
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "deploy" / "scenarios"

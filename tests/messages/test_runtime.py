@@ -1,0 +1,133 @@
+"""What every process shares at run time: percentiles, drop counting, counted publishing,
+stopping on signals; and the one angle wrap."""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from loopback import client, router  # noqa: F401 (a fixture)
+from messages.angles import wrap_angle
+from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, stop_on_signals
+
+
+def test_percentiles_of_samples_and_of_none():
+    assert percentiles([]) is None
+    assert percentiles(iter(())) is None
+    # Linear between order statistics: p99 of 1, 2, 3 lies 98 % of the way from 1 to 3.
+    assert percentiles([3.0, 1.0, 2.0]) == {"p50": 2.0, "p99": pytest.approx(2.98), "max": 3.0}
+    # Any iterable (the world keeps a deque), in the caller's unit.
+    from collections import deque
+    assert percentiles(deque([0.001, 0.002, 0.004]), scale=1e3) == {"p50": 2.0, "p99": pytest.approx(3.96),
+                                                                     "max": 4.0}
+    one = percentiles([0.123456789])
+    assert one == {"p50": 0.1235, "p99": 0.1235, "max": 0.1235}  # rounded to 4 decimals
+
+
+def test_drops_are_counted_per_kind_and_logged_first_then_every_hundredth(caplog):
+    drops = DropCounter(logging.getLogger("test-drops"), "world")
+    with caplog.at_level(logging.WARNING, logger="test-drops"):
+        for i in range(250):
+            assert drops.drop("command", f"k/{i % 3}", "garbage") == i + 1
+        drops.drop("request", "k/q", "no payload")
+    assert drops.counts() == {"command": 250, "request": 1} and drops.total() == 251
+    logged = [r.getMessage() for r in caplog.records]
+    # The 1st-5th, the 100th and the 200th command, and the one request.
+    assert len(logged) == 8
+    assert logged[0] == "world: dropped command on k/0: garbage (1 so far)"
+    assert logged[5] == "world: dropped command on k/0: garbage (100 so far)"
+    assert logged[-1] == "world: dropped request on k/q: no payload (1 so far)"
+    assert [DropCounter.logs(n) for n in (1, 5, 6, 99, 100, 101, 200)] == [True, True, False, False, True, False, True]
+
+
+def test_drops_by_key_count_each_key_apart():
+    drops = DropCounter(logging.getLogger("test-drops"), "recorder", by_key=True)
+    drops.drop("a payload", "s/plan/red", "bad")
+    drops.drop("a payload", "s/plan/red", "bad")
+    drops.drop("a payload", "s/status/blue", "bad")
+    assert drops.counts() == {"s/plan/red": 2, "s/status/blue": 1}
+
+
+def test_counted_publishers_count_what_they_put_per_key(router):  # noqa: F811
+    sender, receiver = client(router), client(router)
+    try:
+        got: list[bytes] = []
+        held = receiver.declare_subscriber("runtimetest/**", lambda s: got.append(s.payload.to_bytes()))  # noqa: F841
+        out = CountedPublishers(sender)
+        out.declare("a", "runtimetest/a", encoding=MSGPACK)
+        out.declare("b", "runtimetest/b", encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK)
+        assert out.published == {}  # a key counts once something is put on it
+        probes = 0
+        give_up = time.monotonic() + 5.0
+        while not got:  # until the subscription has reached the sender
+            assert time.monotonic() < give_up
+            out.put("a", b"probe")
+            probes += 1
+            time.sleep(0.02)
+        for i in range(3):
+            out.put("b", bytes([i]))
+        out.put("a", b"x")
+        assert out.published == {"runtimetest/a": probes + 1, "runtimetest/b": 3}
+        while got[-1] != b"x":
+            assert time.monotonic() < give_up + 5.0, got
+            time.sleep(0.01)
+        assert got[-4:] == [b"\x00", b"\x01", b"\x02", b"x"]
+        with pytest.raises(KeyError):
+            out.put("never declared", b"")
+    finally:
+        sender.close()
+        receiver.close()
+
+
+def test_signals_set_the_stop_flag_inside_the_block_only():
+    before = signal.getsignal(signal.SIGTERM)
+    stop = threading.Event()
+    with stop_on_signals(stop, logging.getLogger("test-signals")):
+        os.kill(os.getpid(), signal.SIGTERM)
+        give_up = time.monotonic() + 5.0
+        while not stop.is_set():  # the handler runs between bytecodes of this thread
+            assert time.monotonic() < give_up
+            time.sleep(0.01)
+        stop.clear()
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C: the same, no KeyboardInterrupt
+        while not stop.is_set():
+            assert time.monotonic() < give_up
+            time.sleep(0.01)
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_signals_are_left_alone_off_the_main_thread():
+    before = signal.getsignal(signal.SIGTERM)
+    seen = []
+
+    def body() -> None:
+        with stop_on_signals(threading.Event()):
+            seen.append(signal.getsignal(signal.SIGTERM))
+
+    worker = threading.Thread(target=body)
+    worker.start()
+    worker.join()
+    assert seen == [before]
+
+
+def test_the_angle_wrap_is_half_open_and_keeps_the_direction():
+    assert wrap_angle(math.pi) == -math.pi
+    assert wrap_angle(-math.pi) == -math.pi
+    assert wrap_angle(3 * math.pi) == pytest.approx(-math.pi)
+    # Just below −π the modulo rounds up to a full circle; the wrap still says −π, never +π.
+    assert wrap_angle(math.nextafter(-math.pi, -math.inf)) == -math.pi
+    assert wrap_angle(0.0) == 0.0 and wrap_angle(1.0) == 1.0 and wrap_angle(-1.0) == -1.0
+    rng = np.random.default_rng(3)
+    for angle in rng.uniform(-50.0, 50.0, 2000):
+        wrapped = wrap_angle(float(angle))
+        assert -math.pi <= wrapped < math.pi
+        assert math.cos(wrapped) == pytest.approx(math.cos(angle), abs=1e-9)
+        assert math.sin(wrapped) == pytest.approx(math.sin(angle), abs=1e-9)
