@@ -38,10 +38,13 @@ import mujoco
 import numpy as np
 
 from messages import nao
+from messages.angles import wrap_angle
 from messages.body import JointCommand
-from messages.robot import FOOT_NAMES, JOINT_NAMES, N_JOINTS
+from messages.robot import FOOT_NAMES, N_JOINTS
+from messages.runtime import percentiles
 from robot_agent.estimator import ProprioceptiveReading
 from robot_agent.footsteps import ObstacleSighting
+from robot_agent.joint_level import SETTLE_S, reading_of
 from robot_agent.params import ControllerParams
 from robot_agent.support_polygon import distance_outside, sole_corners
 from robot_agent.velocity import VelocityCommand
@@ -51,7 +54,6 @@ from world_sim.oracle import SensingOracle
 from world_sim.physics import MujocoWorld, yaw_of_matrix
 from world_sim.scenario import Scenario, scenario_from_mapping
 
-SETTLE_S = 0.2  # the body holds the stand pose this long before the controller starts
 COP_MARGIN = 0.002  # m: a CoP closer than this to the sole's edge means the foot is tipping
 TOUCH_FORCE = 0.5  # N: a swing sole pressing the floor harder than this scuffs it
 
@@ -185,7 +187,7 @@ class MujocoWalker:
         mujoco.mj_forward(model, self.world.data)
 
     def _settle(self) -> None:
-        stand = np.array([nao.STAND_POSE.get(n, 0.0) for n in JOINT_NAMES])
+        stand = np.array(nao.stand_pose())
         for _ in range(round(SETTLE_S / self.scenario.control_period_s)):
             self.world.apply(self.name, JointCommand(robot=self.name, tick=0, joint_position=stand,
                                                      joint_velocity=np.zeros(N_JOINTS), stiffness=np.ones(N_JOINTS)))
@@ -205,9 +207,7 @@ class MujocoWalker:
     # -- sensing and acting ------------------------------------------------------------
 
     def _reading(self) -> ProprioceptiveReading:
-        sensed = self.world.proprioception(self.name, self.tick)
-        return ProprioceptiveReading(sensed.joint_position, sensed.torso_angles, sensed.foot_force,
-                                     sensed.accelerometer, sensed.gyroscope)
+        return reading_of(self.world.proprioception(self.name, self.tick))
 
     def _send(self, joints) -> None:
         self.world.apply(self.name, JointCommand(robot=self.name, tick=self.tick, joint_position=joints.position,
@@ -334,7 +334,7 @@ class MujocoWalker:
         """The torso's ground projection and heading now (world), and how far it turned."""
         pose = self.world.robot_pose(self.name)
         start = self.scenario.robots[0]
-        return {"x": pose.x, "y": pose.y, "yaw": pose.yaw, "turned_rad": _wrap(pose.yaw - start.yaw)}
+        return {"x": pose.x, "y": pose.y, "yaw": pose.yaw, "turned_rad": wrap_angle(pose.yaw - start.yaw)}
 
     def _track_slip(self, window) -> None:
         """A foot's contact period: from the touchdown that made it support to its lift-off.
@@ -418,7 +418,7 @@ class MujocoWalker:
             "feet_touched": log.feet_touched_ticks > 0,
             "footsteps": log.touchdowns,
             "single_support_ticks": single_ticks,
-            "fsr_zmp_error_p50_m": _p(log.fsr_zmp_error, 50),
+            "fsr_zmp_error_m": percentiles(log.fsr_zmp_error),
             "max_tilt_rad": log.max_tilt,
             "final_pose": self._final_pose(),
             "qp_fallbacks": int(np.count_nonzero(log.fallback)),
@@ -439,10 +439,6 @@ class MujocoWalker:
         return summary
 
 
-def _wrap(angle: float) -> float:
-    return math.remainder(angle, 2.0 * math.pi)
-
-
 def _relative(x: float, y: float, bx: float, by: float, yaw: float) -> np.ndarray:
     """(x, y) in the frame at (bx, by) turned by yaw."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -460,12 +456,3 @@ def _margin(point: np.ndarray, corners: np.ndarray) -> float:
     return float(np.min(np.abs(cross) / np.linalg.norm(edges, axis=1)))
 
 
-def _p(values, q):
-    return float(np.percentile(values, q)) if len(values) else None
-
-
-def percentiles(values) -> dict[str, float]:
-    arr = np.asarray(values, dtype=float)
-    if arr.size == 0:
-        return {"p50": math.nan, "p99": math.nan}
-    return {"p50": float(np.percentile(arr, 50)), "p99": float(np.percentile(arr, 99))}

@@ -1,6 +1,6 @@
 """The `mujoco` fidelity's joint-level controller in the agent: a thin adapter between the
-wire and `robot_agent.walking.WalkingController`, plugged into the agent as
-`robot_agent.process.joint_controller_factory`.
+wire and `robot_agent.walking.WalkingController`, which the agent (`robot_agent.process`)
+imports when its first proprioception comes (it loads the robot model).
 
 Per tick: the body's `Proprioception` becomes the controller's `ProprioceptiveReading`
 (encoders, IMU angles and rates, FSRs: what a NAO gives), the controller steps with the
@@ -9,7 +9,7 @@ joint targets go back as a `JointCommand` (positions, velocity feed-forward, sti
 answering that tick.
 
 Start, as the in-process harness does (`deploy.mujoco_walker`): the body first holds the
-NAO's stand pose for `settle_s` (the world starts from the stand keyframe; its servos need
+NAO's stand pose for `SETTLE_S` (the world starts from the stand keyframe; its servos need
 a moment to carry the load), then the controller resets on the reading of that instant and
 walks from there. While settling, `tick` returns no GaitOutput.
 """
@@ -20,7 +20,7 @@ import numpy as np
 
 from messages import nao
 from messages.body import JointCommand, Proprioception
-from messages.robot import JOINT_NAMES, N_JOINTS
+from messages.robot import N_JOINTS
 from robot_agent.estimator import ProprioceptiveReading
 from robot_agent.footsteps import ObstacleSighting
 from robot_agent.gait import GaitOutput
@@ -28,7 +28,7 @@ from robot_agent.params import ControllerParams
 from robot_agent.velocity import VelocityCommand
 from robot_agent.walking import WalkingController, WalkingOutput, WalkingSettings
 
-SETTLE_S = 0.2  # as deploy.mujoco_walker.SETTLE_S
+SETTLE_S = 0.2  # s: the body holds the stand pose this long before the controller starts
 
 
 def reading_of(sensed: Proprioception) -> ProprioceptiveReading:
@@ -37,14 +37,14 @@ def reading_of(sensed: Proprioception) -> ProprioceptiveReading:
 
 
 class JointLevelController:
-    """One robot's WalkingController behind the agent's joint-level plug."""
+    """One robot's WalkingController behind the wire's joint-level messages."""
 
     def __init__(self, params: ControllerParams, role: str, first: Proprioception,
                  settings: WalkingSettings | None = None, settle_s: float = SETTLE_S) -> None:
         self.name = first.robot
         self.controller = WalkingController(params, role, settings)  # type: ignore[arg-type]
         self.settle_ticks = max(0, round(settle_s / params.mpc.delta))
-        self.stand = np.array([nao.STAND_POSE.get(n, 0.0) for n in JOINT_NAMES])
+        self.stand = np.array(nao.stand_pose())
         self.stiffness = np.ones(N_JOINTS)
         self.ticks = 0
         self.started = False
@@ -72,8 +72,4 @@ class JointLevelController:
         return self._command(sensed.tick, out.joints.position, out.joints.velocity), out.gait
 
 
-def make_joint_controller(params: ControllerParams, role: str, first: Proprioception) -> JointLevelController:
-    return JointLevelController(params, role, first)
-
-
-__all__ = ["JointLevelController", "make_joint_controller", "reading_of"]
+__all__ = ["JointLevelController", "SETTLE_S", "reading_of"]

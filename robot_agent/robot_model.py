@@ -146,7 +146,7 @@ def load_robot_model(path: str | Path = nao.MODEL_PATH) -> RobotModel:
         speed=_speed_limits(path),
         sole_frames={name: model.getFrameId(nao.sole_site_name(name)) for name in FOOT_NAMES},
         imu_frame=model.getFrameId(nao.IMU_SITE),
-        stand=np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES]),
+        stand=np.array(nao.stand_pose()),
     )
     for array in (robot.q_index, robot.v_index, robot.selection, robot.lower, robot.upper, robot.speed, robot.stand):
         array.flags.writeable = False  # shared by every user of the model

@@ -96,12 +96,6 @@ class GaitWindow:
     single_support: bool
     swing_progress: float  # 0..1 through the current single support (0 in double support)
 
-    def segment_at(self, t: float) -> Segment:
-        for seg in self.segments:
-            if t <= seg.end:
-                return seg
-        return self.segments[-1]
-
 
 class GaitTimeline:
     """The gait's clock, advanced once per control tick."""

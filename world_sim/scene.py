@@ -245,9 +245,6 @@ class RobotHandles:
     def joint_positions(self, data: mujoco.MjData) -> np.ndarray:
         return data.qpos[self.qpos_adr]
 
-    def joint_velocities(self, data: mujoco.MjData) -> np.ndarray:
-        return data.qvel[self.qvel_adr]
-
     def root_pose(self, data: mujoco.MjData) -> np.ndarray:
         return data.qpos[self.root_qpos_adr : self.root_qpos_adr + 7].copy()
 

@@ -77,6 +77,3 @@ def _first_line(exc: Exception) -> str:
     # Zenoh appends the Rust source location; the reason alone reads better in a log line.
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     return text.split(" at /")[0].strip()
-
-
-# --- Inbox ---------------------------------------------------------------------------------

@@ -13,13 +13,13 @@ import numpy as np
 from messages import nao
 from messages.body import JointCommand, Proprioception
 from messages.keys import Keys
-from messages.robot import FSR_NAMES, JOINT_NAMES, N_JOINTS
+from messages.robot import FSR_NAMES, N_JOINTS
 from messages.telemetry import Plan, Status
 from messages.world import EpisodeEvent, EpisodeInfo, Obstacle, RobotEntry, RobotState, WorldState
 
 PERIOD = 0.01
 ROBOTS = (("red", "pursuer", (-0.6, 0.1, 0.0)), ("blue", "evader", (0.9, 0.2, math.pi)))
-STAND = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+STAND = np.array(nao.stand_pose())
 N_FOOTSTEPS = 6
 N_PREVIEW = 200
 

@@ -421,7 +421,7 @@ def build_xml() -> str:
 
     qpos = [0.0, 0.0, stand_root_height(), 1.0, 0.0, 0.0, 0.0]
     qpos += [nao.STAND_POSE.get(link.joint, 0.0) for link in walk(tree) if link.joint is not None]
-    ctrl = [nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES] + [0.0] * len(JOINT_NAMES)
+    ctrl = list(nao.stand_pose()) + [0.0] * len(JOINT_NAMES)
     keyframe = ET.SubElement(root, "keyframe")
     ET.SubElement(keyframe, "key", {"name": nao.STAND_KEYFRAME, "qpos": fmt(*qpos), "ctrl": fmt(*ctrl)})
 

@@ -115,7 +115,6 @@ class IsMpc:
             offset += fam.n_rows
             entries += len(r)
         self._a_template, self._csc_perm = _csc_pattern(np.concatenate(rows), np.concatenate(cols), (offset, self.lay.size))
-        self._n_rows = offset
         self._values = np.zeros(len(self._csc_perm))
         self._lower = np.zeros(offset)
         self._upper = np.zeros(offset)

@@ -74,7 +74,7 @@ def test_odometry_drift_is_reported_and_small(straight):
     _, summary = straight
     # The estimator's frame is carried from sole to sole: it loses only what slips.
     assert summary["odometry_drift_m"] < 0.05 * summary["distance_m"]
-    assert summary["fsr_zmp_error_p50_m"] < 0.02
+    assert summary["fsr_zmp_error_m"]["p50"] < 0.02
 
 
 def test_walks_backwards():

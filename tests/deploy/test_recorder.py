@@ -285,9 +285,9 @@ def test_a_real_world_episode_is_recorded_without_loss(tmp_path, router):
     agents: every world state it published is in the file."""
     from messages import nao
     from messages.body import JointCommand, Proprioception
-    from messages.robot import JOINT_NAMES, N_JOINTS
+    from messages.robot import N_JOINTS
 
-    stand = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+    stand = np.array(nao.stand_pose())
     scenario = tmp_path / "record-test.toml"
     scenario.write_text(WORLD_SCENARIO)
     keys = Keys("worldrec")

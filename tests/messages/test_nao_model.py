@@ -10,8 +10,6 @@ from messages import nao
 from messages.nao import build_mjcf
 from messages.robot import COUPLED_JOINT, COUPLED_TO, FOOT_NAMES, FSR_NAMES, JOINT_NAMES, MODEL_JOINT_NAMES
 
-G = 9.81
-
 # Published NAO H25 link masses (kg), hands included in the wrist links.
 PUBLISHED_MASSES = {
     "torso": 1.04956, "Neck": 0.07842, "Head": 0.65973,
@@ -229,3 +227,13 @@ def test_feet_touching_each_other_make_a_contact(model):
     pairs = {frozenset((int(c.geom1), int(c.geom2))) for c in data.contact[: data.ncon]}
     assert frozenset(soles) in pairs
     assert all(pair == frozenset(soles) for pair in pairs)  # the crossed legs themselves do not collide
+
+
+def test_the_stand_pose_in_wire_order_names_each_joint_it_bends():
+    pose = nao.stand_pose()
+    assert len(pose) == len(JOINT_NAMES) == 23
+    by_name = dict(zip(JOINT_NAMES, pose))
+    assert by_name["LKneePitch"] == by_name["RKneePitch"] == 1.10
+    assert by_name["LHipPitch"] + by_name["LKneePitch"] + by_name["LAnklePitch"] == pytest.approx(0.0)
+    assert by_name["RShoulderRoll"] == -0.15 and by_name["HeadYaw"] == 0.0 and by_name["LHipRoll"] == 0.0
+    assert sum(1 for angle in pose if angle != 0.0) == 12

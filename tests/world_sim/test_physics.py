@@ -9,7 +9,7 @@ import pytest
 
 from messages import nao
 from messages.body import JointCommand, Proprioception
-from messages.robot import FOOT_NAMES, JOINT_NAMES, N_JOINTS
+from messages.robot import FOOT_NAMES, N_JOINTS
 from messages.sensing import LineOfSightRequest, ObstacleRequest
 from messages.world import WorldState
 from world_sim.contacts import foot_pressures, fsr_values
@@ -17,7 +17,7 @@ from world_sim.physics import MujocoWorld
 from world_sim.scenario import scenario_from_mapping
 from world_sim.sensing import SensingService
 
-STAND = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+STAND = np.array(nao.stand_pose())
 
 
 def scenario(obstacles=(), **changes):

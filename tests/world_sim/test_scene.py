@@ -66,7 +66,7 @@ def test_robots_start_standing_at_their_placements(scene):
         torso = data.xpos[h.torso_body]
         assert torso[:2] == pytest.approx([placement.x, placement.y], abs=1e-12)
         assert yaw_of(data.xquat[h.torso_body]) == pytest.approx(placement.yaw, abs=1e-12)
-        expected = [nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES]
+        expected = list(nao.stand_pose())
         np.testing.assert_allclose(h.joint_positions(data), expected)
         np.testing.assert_allclose(data.ctrl[h.position_actuators], expected)
         np.testing.assert_allclose(data.ctrl[h.velocity_actuators], 0.0)

@@ -18,7 +18,7 @@ import zenoh
 from messages import nao
 from messages.body import JointCommand, Proprioception
 from messages.keys import Keys
-from messages.robot import JOINT_NAMES, N_JOINTS
+from messages.robot import N_JOINTS
 from messages.schema import (
     EpisodeEvent, EpisodeInfo, LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest, WorldState,
 )
@@ -31,7 +31,7 @@ from world_sim.zenoh_session import SessionConfigError, load_config, open_sessio
 from loopback import client, free_port, router  # noqa: F401 - router is a fixture
 
 REPO = Path(__file__).resolve().parents[2]
-STAND = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+STAND = np.array(nao.stand_pose())
 
 SCENARIO = """
 name = "process-test"
