@@ -44,11 +44,11 @@ from typing import Any
 
 import numpy as np
 
+from deploy.paths import REPO, SCENARIO_DIR
 from messages.angles import wrap_angle
 from messages.runtime import MSGPACK, percentiles
 
-REPO = Path(__file__).resolve().parents[1]
-OPEN_SCENARIO = REPO / "deploy" / "scenarios" / "open.toml"
+OPEN_SCENARIO = SCENARIO_DIR / "open.toml"
 DEFAULT_DURATION_S = 10.0
 ECHO_SAMPLES = 2000
 CONTROL_PERIOD_S = 0.01

@@ -39,6 +39,7 @@ from typing import Any, TextIO
 import zenoh
 
 from deploy.metrics import RunMetrics
+from deploy.paths import CLIENT_CONFIG, PEER_CONFIG, PEER_ROUTER_CONFIG, REPO, ROUTER_CONFIG
 from messages.errors import WireError
 from messages.keys import Keys, Kind
 from messages.runtime import stop_on_signals
@@ -49,14 +50,9 @@ from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("launcher")
 
-REPO = Path(__file__).resolve().parents[1]
-CLIENT_CONFIG = REPO / "deploy" / "zenoh" / "local-client.json5"
 # Per topology, the configs of the router and of the session's processes (the launcher's own
 # observer stays a client of the router).
-TOPOLOGY_CONFIGS = {
-    "star": (REPO / "deploy" / "zenoh" / "router.json5", CLIENT_CONFIG),
-    "peer": (REPO / "deploy" / "zenoh" / "peer-router.json5", REPO / "deploy" / "zenoh" / "local-peer.json5"),
-}
+TOPOLOGY_CONFIGS = {"star": (ROUTER_CONFIG, CLIENT_CONFIG), "peer": (PEER_ROUTER_CONFIG, PEER_CONFIG)}
 STOP_GRACE_S = 5.0
 PROGRESS_EVERY_S = 0.5
 DRAIN_EVERY_S = 0.05

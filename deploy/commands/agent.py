@@ -11,20 +11,16 @@ SIGINT or SIGTERM); logs go to stderr.
 from __future__ import annotations
 
 import argparse
-import json
-import logging
-import sys
 import threading
 from pathlib import Path
 
+from deploy.commands.common import add_zenoh_options, check_names, log_to_stderr, print_summary
 from deploy.errors import UsageError
-from messages.names import name_problem
+from deploy.paths import CLIENT_CONFIG
 from messages.runtime import stop_on_signals
 from robot_agent.params import ControllerParams, ParamsError
 from robot_agent.process import AgentOptions, run_agent
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
-
-DEFAULT_CLIENT_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "local-client.json5"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -33,10 +29,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--name", required=True, metavar="ROBOT", help="the robot, as the scenario names it")
     parser.add_argument("--role", required=True, choices=("pursuer", "evader"))
     parser.add_argument("--session", required=True, metavar="NAME", help="the session name in every key")
-    parser.add_argument("--config", type=Path, default=DEFAULT_CLIENT_CONFIG, metavar="FILE",
-                        help="zenoh JSON5 config (default: deploy/zenoh/local-client.json5)")
-    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                        help="replace the config's connect endpoints (repeatable)")
+    add_zenoh_options(parser, CLIENT_CONFIG)
     parser.add_argument("--fidelity", required=True, choices=("unicycle", "lip", "mujoco"),
                         help="what body the world simulates: the agent runs the layers that body needs")
     parser.add_argument("--params", type=Path, default=None, metavar="FILE",
@@ -48,18 +41,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--status-every", type=int, default=10, metavar="N",
                         help="publish the status every N ticks (default 10: 10 Hz at the 100 Hz control rate)")
     parser.add_argument("--plan-every", type=int, default=5, metavar="N", help="lip: publish the plan every N ticks")
-    parser.add_argument("--connect-retry", type=float, default=10.0, metavar="S",
-                        help="keep trying to reach the router for S seconds")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    if not logging.getLogger().handlers:
-        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
-    for flag, value in (("--name", args.name), ("--session", args.session)):
-        problem = name_problem(value)
-        if problem is not None:
-            raise UsageError(f"{flag}: {problem}")
+    log_to_stderr()
+    check_names(name=args.name, session=args.session)
     try:
         params = ControllerParams.from_toml(args.params) if args.params else ControllerParams()
     except ParamsError as exc:
@@ -89,5 +76,5 @@ def run(args: argparse.Namespace) -> int:
             summary = run_agent(options, opener, stop)
         except SessionConfigError as exc:
             raise UsageError(str(exc)) from None
-        print(json.dumps(summary), flush=True)
+        print_summary(summary, as_json=True)
     return 0

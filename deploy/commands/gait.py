@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
 
+from deploy.commands.common import print_summary
 from deploy.errors import UsageError
 from deploy.lip_walker import Cylinder, LipWalker, summarize
 from robot_agent.params import ControllerParams, ParamsError
@@ -47,11 +47,7 @@ def run(args: argparse.Namespace) -> int:
     walker = LipWalker(load_params(args.params, args.tail), args.role, tuple(args.obstacle))
     walker.walk(args.vx, args.omega, args.duration)
     summary = summarize(walker, args.vx, args.omega)
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        for key, value in summary.items():
-            print(f"{key:>24}: {value}")
+    print_summary(summary, args.json, width=24)
     return 0
 
 

@@ -13,16 +13,14 @@ are drawn (full turn, 2 m).
 from __future__ import annotations
 
 import argparse
-import json
-import logging
-import sys
 from pathlib import Path
 
+from deploy.commands.common import add_zenoh_options, check_names, log_to_stderr, print_summary
+from deploy.commands.world import resolve_scenario
 from deploy.errors import UsageError
-from deploy.commands.world import DEFAULT_CLIENT_CONFIG, DEPLOY_DIR, resolve_scenario
+from deploy.paths import CLIENT_CONFIG
 from deploy.recording.recorder import RecorderOptions, run_recorder
 from deploy.recording.robots import Sensing
-from messages.names import name_problem
 from robot_agent.params import VelocityParams
 from world_sim.zenoh_session import SessionConfigError
 
@@ -32,14 +30,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "recording on the sim_time and tick timelines, until SIGINT or SIGTERM.")
     parser.add_argument("--out", required=True, type=Path, metavar="FILE.rrd", help="the recording to write")
     parser.add_argument("--session", required=True, metavar="NAME", help="the session name in every key")
-    parser.add_argument("--config", type=Path, default=DEFAULT_CLIENT_CONFIG, metavar="FILE",
-                        help=f"zenoh JSON5 config (default: {DEFAULT_CLIENT_CONFIG.relative_to(DEPLOY_DIR.parent)})")
-    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                        help="replace the config's connect endpoints, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    add_zenoh_options(parser, CLIENT_CONFIG)
     parser.add_argument("--scenario", default=None, metavar="NAME|PATH",
                         help="the run's scenario, for the fields of view and obstacle range the drawings show")
-    parser.add_argument("--connect-retry", type=float, default=10.0, metavar="S",
-                        help="keep trying to reach the router for S seconds (default 10)")
     parser.add_argument("--name", default="recorder", metavar="NAME", help="this recorder's liveliness name")
     parser.set_defaults(run=run)
 
@@ -54,12 +47,8 @@ def sensing_of(scenario_name: str | None) -> Sensing:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not logging.getLogger().handlers:
-        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
-    for option, value in (("--session", args.session), ("--name", args.name)):
-        problem = name_problem(value)
-        if problem is not None:
-            raise UsageError(f"{option}: {problem}")
+    log_to_stderr()
+    check_names(session=args.session, name=args.name)
     options = RecorderOptions(out=args.out, session=args.session, config=args.config,
                               connect=tuple(args.connect), name=args.name, sensing=sensing_of(args.scenario),
                               connect_retry_s=args.connect_retry)
@@ -67,5 +56,5 @@ def run(args: argparse.Namespace) -> int:
         summary = run_recorder(options)
     except SessionConfigError as exc:
         raise UsageError(str(exc)) from None
-    print(json.dumps(summary), flush=True)
+    print_summary(summary, as_json=True)
     return 0

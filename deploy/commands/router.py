@@ -15,31 +15,26 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 import threading
-from pathlib import Path
 
+from deploy.commands.common import add_zenoh_options, log_to_stderr
 from deploy.errors import UsageError
+from deploy.paths import ROUTER_CONFIG
 from messages.runtime import stop_on_signals
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
-
-DEFAULT_ROUTER_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "router.json5"
 
 log = logging.getLogger("router")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = "A zenoh session in router mode, running until SIGINT or SIGTERM."
-    parser.add_argument("--config", type=Path, default=DEFAULT_ROUTER_CONFIG, metavar="FILE",
-                        help="zenoh JSON5 config (default: deploy/zenoh/router.json5); its mode is forced to router")
-    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                        help="replace the config's listen endpoints, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    add_zenoh_options(parser, ROUTER_CONFIG, connect=False, listen=True, retry=False,
+                      config_note="; its mode is forced to router")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
-    if not logging.getLogger().handlers:
-        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
+    log_to_stderr()
     stop = stop or threading.Event()
     # Handlers first: a client may connect, and a launcher send SIGTERM, as soon as the
     # router listens, which is before `open_session` returns.

@@ -13,14 +13,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import sys
 from pathlib import Path
 
-from deploy.errors import UsageError
+from deploy.commands.common import check_names, log_to_stderr
 from deploy.commands.world import find_scenario, resolve_scenario, with_overrides
 from deploy.launcher import RunOptions, run_session
-from messages.names import name_problem
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -47,10 +45,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not logging.getLogger().handlers:
-        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
-    if args.session is not None and name_problem(args.session):
-        raise UsageError(f"--session: {name_problem(args.session)}")
+    log_to_stderr()
+    check_names(session=args.session)
     path = find_scenario(args.scenario)
     scenario = with_overrides(resolve_scenario(str(path)), args.seed, args.duration)
     options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,

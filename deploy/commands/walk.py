@@ -13,9 +13,9 @@ the end), then stands. Prints a summary (one JSON object with --json).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
+from deploy.commands.common import print_summary
 from deploy.errors import UsageError
 from deploy.mujoco_walker import MujocoWalker, Perturbation, Push, Segment, single_robot_scenario
 from robot_agent.params import ControllerParams, ParamsError
@@ -115,11 +115,7 @@ def run(args: argparse.Namespace) -> int:
         walker.run(segments(args), args.duration)
     summary = walker.summary()
     summary["command"] = {"v": args.vx, "omega": args.omega, "start_s": args.start, "stop_s": args.stop}
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        for key, value in summary.items():
-            print(f"{key:>28}: {value}")
+    print_summary(summary, args.json)
     return 0
 
 

@@ -10,21 +10,14 @@ Prints the episode's summary as one JSON line on stdout; logs go to stderr.
 from __future__ import annotations
 
 import argparse
-import json
-import logging
-import sys
 from pathlib import Path
 
+from deploy.commands.common import add_zenoh_options, check_names, log_to_stderr, print_summary
 from deploy.errors import UsageError
-from messages.names import name_problem
+from deploy.paths import CLIENT_CONFIG, SCENARIO_DIR
 from world_sim.process import WorldOptions, run_world
 from world_sim.scenario import Scenario, ScenarioError, load_scenario
 from world_sim.zenoh_session import SessionConfigError
-
-DEPLOY_DIR = Path(__file__).resolve().parents[1]
-SCENARIO_DIR = DEPLOY_DIR / "scenarios"
-ZENOH_DIR = DEPLOY_DIR / "zenoh"
-DEFAULT_CLIENT_CONFIG = ZENOH_DIR / "local-client.json5"
 
 
 def find_scenario(name_or_path: str) -> Path:
@@ -66,12 +59,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", required=True, metavar="NAME|PATH",
                         help="a TOML file, or the name of one under deploy/scenarios")
     parser.add_argument("--session", required=True, metavar="NAME", help="the session name in every key")
-    parser.add_argument("--config", type=Path, default=DEFAULT_CLIENT_CONFIG, metavar="FILE",
-                        help=f"zenoh JSON5 config (default: {DEFAULT_CLIENT_CONFIG.relative_to(DEPLOY_DIR.parent)})")
-    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                        help="replace the config's connect endpoints, e.g. tcp/127.0.0.1:7447 (repeatable)")
-    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                        help="replace the config's listen endpoints (repeatable)")
+    add_zenoh_options(parser, CLIENT_CONFIG, listen=True)
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", dest="clock", action="store_const", const="lockstep",
                       help="each tick waits for every robot's command, up to the deadline (default)")
@@ -94,11 +82,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not logging.getLogger().handlers:
-        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
-    problem = name_problem(args.session)
-    if problem is not None:
-        raise UsageError(f"--session: {problem}")
+    log_to_stderr()
+    check_names(session=args.session)
     if not args.deadline_ms > 0:
         raise UsageError("--deadline-ms must be positive")
     if args.state_every < 1:
@@ -107,10 +92,11 @@ def run(args: argparse.Namespace) -> int:
     options = WorldOptions(
         scenario=scenario, session=args.session, config=args.config, connect=tuple(args.connect),
         listen=tuple(args.listen), clock=args.clock, deadline_s=args.deadline_ms / 1e3,
-        wait_agents_s=args.wait_agents, wait_recorder=args.wait_recorder, state_every=args.state_every, fidelity=args.fidelity)
+        wait_agents_s=args.wait_agents, wait_recorder=args.wait_recorder, state_every=args.state_every,
+        fidelity=args.fidelity, connect_retry_s=args.connect_retry)
     try:
         summary = run_world(options)
     except SessionConfigError as exc:
         raise UsageError(str(exc)) from None
-    print(json.dumps(summary), flush=True)
+    print_summary(summary, as_json=True)
     return 0

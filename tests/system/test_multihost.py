@@ -25,7 +25,6 @@ import json
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -227,12 +226,6 @@ def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, 
             "poses": json.loads((out / "poses.json").read_text())}
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.parametrize("fidelity", ["unicycle", "lip"])
 def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path, fidelity):
 
@@ -257,6 +250,8 @@ def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path, fid
         remote = session_run(tmp_path / "netns", scenario, fidelity, duration_s, router_ns=hosts.router, world_ns=world_ns,
                              agent_ns={"red": red_ns, "blue": blue_ns}, router_listen=None,
                              connect=f"tcp/{SUBNET}.1:{ROUTER_PORT}", processes=processes)
+        from deploy.launcher import free_port
+
         port = free_port()
         local = session_run(tmp_path / "loopback", scenario, fidelity, duration_s, router_ns=None, world_ns=None,
                             agent_ns={"red": None, "blue": None}, router_listen=f"tcp/127.0.0.1:{port}",
