@@ -40,6 +40,7 @@ import zenoh
 
 from deploy.metrics import RunMetrics
 from deploy.paths import CLIENT_CONFIG, PEER_CONFIG, PEER_ROUTER_CONFIG, REPO, ROUTER_CONFIG
+from deploy.toml_writer import toml_text
 from messages.errors import WireError
 from messages.keys import Keys, Kind
 from messages.runtime import stop_on_signals
@@ -65,27 +66,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def toml_text(table: dict[str, Any]) -> str:
-    """A TOML file of ``{section: {key: scalar}}`` (the controller's parameter tables)."""
-    lines = []
-    for section, values in table.items():
-        if not isinstance(values, dict):
-            raise ValueError(f"controller.{section}: expected a table")
-        lines.append(f"[{section}]")
-        for key, value in values.items():
-            if isinstance(value, bool):
-                text = "true" if value else "false"
-            elif isinstance(value, (int, float)):
-                text = repr(value)  # TOML spells inf, -inf and nan as Python does
-            elif isinstance(value, str):
-                text = json.dumps(value)
-            else:
-                raise ValueError(f"controller.{section}.{key}: unsupported value {value!r}")
-            lines.append(f"{key} = {text}")
-        lines.append("")
-    return "\n".join(lines)
 
 
 @dataclass(frozen=True)

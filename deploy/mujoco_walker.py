@@ -48,7 +48,7 @@ from robot_agent.joint_level import SETTLE_S, reading_of
 from robot_agent.params import ControllerParams
 from robot_agent.support_polygon import distance_outside, sole_corners
 from robot_agent.velocity import VelocityCommand
-from robot_agent.walking import WalkingController, WalkingOutput, WalkingSettings
+from robot_agent.walking import WalkingController, WalkingOutput
 from world_sim.contacts import foot_pressures
 from world_sim.oracle import SensingOracle
 from world_sim.physics import MujocoWorld, yaw_of_matrix
@@ -138,15 +138,17 @@ class WalkLog:
 
 class MujocoWalker:
     def __init__(self, scenario: Scenario | None = None, params: ControllerParams | None = None,
-                 settings: WalkingSettings | None = None, perturbation: Perturbation = Perturbation(),
-                 pushes: tuple[Push, ...] = (), clearance_every: int = 5) -> None:
+                 perturbation: Perturbation = Perturbation(), pushes: tuple[Push, ...] = (),
+                 clearance_every: int = 5) -> None:
+        """``params``: the controller's whole parameter set (walking settings included);
+        None: the scenario's [controller] table over the defaults."""
         scenario = only_robot(scenario if scenario is not None else single_robot_scenario())
         self.scenario = scenario
         self.world = MujocoWorld(scenario)
         self.name = scenario.robots[0].name
         self.handles = self.world.handles[self.name]
         self.params = params if params is not None else ControllerParams.from_mapping(dict(scenario.controller))
-        self.controller = WalkingController(self.params, scenario.robots[0].role, settings)
+        self.controller = WalkingController(self.params, scenario.robots[0].role)
         self.perturbation = perturbation
         self.pushes = pushes
         self.clearance_every = clearance_every

@@ -38,6 +38,7 @@ from messages import nao
 from messages.robot import FOOT_NAMES, FSR_NAMES, N_JOINTS
 from robot_agent.kinematics.configuration import Configuration
 from robot_agent.kinematics.frames import FlatPose, roll_pitch_of, rotation_from_euler
+from robot_agent.params import EstimatorSettings, MpcParams
 from robot_agent.robot_model import Foot, RobotModel, check_foot, load_robot_model, other_foot
 
 GRAVITY = 9.81
@@ -63,27 +64,6 @@ class ProprioceptiveReading:
             if array.shape != (size,) or not np.isfinite(array).all():
                 raise ValueError(f"ProprioceptiveReading.{name} must be {size} finite values")
             object.__setattr__(self, name, array)
-
-
-@dataclass(frozen=True)
-class EstimatorSettings:
-    dt: float = 0.01  # s between updates
-    tilt_time_constant: float = 0.5  # s, IMU correction of the kinematic tilt; 0: IMU only
-    contact_force: float = 5.0  # N on a foot's four FSRs for it to count as in contact (~10 % of weight)
-    detect_support: bool = True  # switch support from the FSRs when no switch is announced
-    switch_fraction: float = 0.8  # of the total load the other foot must carry to become support
-    com_noise: float = 1e-3  # m, standard deviation of the kinematic CoM
-    com_acceleration_noise: float = 1.0  # m/s², how far the CoM strays from the LIP per second
-
-    def __post_init__(self) -> None:
-        for name in ("dt", "contact_force", "com_noise", "com_acceleration_noise"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"EstimatorSettings.{name} must be > 0, got {value!r}")
-        if not self.tilt_time_constant >= 0.0:
-            raise ValueError(f"EstimatorSettings.tilt_time_constant must be >= 0, got {self.tilt_time_constant!r}")
-        if not 0.5 < self.switch_fraction <= 1.0:
-            raise ValueError(f"EstimatorSettings.switch_fraction must be in (0.5, 1], got {self.switch_fraction!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,12 +157,18 @@ def _fsr_points() -> dict[str, np.ndarray]:
 
 
 class ProprioceptiveEstimator:
-    def __init__(self, robot: RobotModel | None = None, settings: EstimatorSettings | None = None):
+    """``dt``: the time between updates, the control period (`mpc.delta`)."""
+
+    def __init__(self, robot: RobotModel | None = None, settings: EstimatorSettings | None = None,
+                 dt: float = MpcParams.delta):
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"the estimator's time step must be > 0, got {dt!r}")
         self.robot = robot if robot is not None else load_robot_model()
         self.settings = settings if settings is not None else EstimatorSettings()
+        self.dt = dt
         self._kinematics = Configuration(self.robot, self.robot.configuration(self.robot.stand), jacobians=False)
         self._soles_in_torso: dict[str, pin.SE3] = {}  # this tick's sole poses in the torso frame
-        self._com_filter = ComFilter(self.settings.dt, self.settings.com_noise, self.settings.com_acceleration_noise)
+        self._com_filter = ComFilter(dt, self.settings.com_noise, self.settings.com_acceleration_noise)
         self._fsr_points = _fsr_points()
         self._support: Foot | None = None
         self._anchor: FlatPose | None = None
@@ -232,7 +218,7 @@ class ProprioceptiveEstimator:
         return np.array([math.atan2(g[1], g[2]), math.asin(max(-1.0, min(1.0, -g[0])))])
 
     def _filter_tilt(self, reading: ProprioceptiveReading) -> None:
-        blend = self.settings.dt / (self.settings.tilt_time_constant + self.settings.dt)
+        blend = self.dt / (self.settings.tilt_time_constant + self.dt)
         self._sole_tilt += blend * (self._measured_sole_tilt(reading, self._support) - self._sole_tilt)
 
     def _estimate(self, reading: ProprioceptiveReading, support: Foot, anchor: FlatPose) -> EstimatedState:

@@ -26,7 +26,7 @@ from robot_agent.footsteps import ObstacleSighting
 from robot_agent.gait import GaitOutput
 from robot_agent.params import ControllerParams
 from robot_agent.velocity import VelocityCommand
-from robot_agent.walking import WalkingController, WalkingOutput, WalkingSettings
+from robot_agent.walking import WalkingController, WalkingOutput
 
 SETTLE_S = 0.2  # s: the body holds the stand pose this long before the controller starts
 
@@ -39,10 +39,9 @@ def reading_of(sensed: Proprioception) -> ProprioceptiveReading:
 class JointLevelController:
     """One robot's WalkingController behind the wire's joint-level messages."""
 
-    def __init__(self, params: ControllerParams, role: str, first: Proprioception,
-                 settings: WalkingSettings | None = None, settle_s: float = SETTLE_S) -> None:
+    def __init__(self, params: ControllerParams, role: str, first: Proprioception, settle_s: float = SETTLE_S) -> None:
         self.name = first.robot
-        self.controller = WalkingController(params, role, settings)  # type: ignore[arg-type]
+        self.controller = WalkingController(params, role)  # type: ignore[arg-type]
         self.settle_ticks = max(0, round(settle_s / params.mpc.delta))
         self.stand = np.array(nao.stand_pose())
         self.stiffness = np.ones(N_JOINTS)

@@ -62,73 +62,22 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from messages.robot import JOINT_NAMES
 from robot_agent.compliance import ComplianceCompensation
-from robot_agent.estimator import EstimatedState, EstimatorSettings, ProprioceptiveEstimator, ProprioceptiveReading
+from robot_agent.estimator import EstimatedState, ProprioceptiveEstimator, ProprioceptiveReading
 from robot_agent.footsteps import ObstacleSighting
 from robot_agent.gait import GaitGenerator, GaitOutput
-from robot_agent.kinematics import FlatPose, JointTargets, KinematicController, KinematicSettings, KinematicTargets
+from robot_agent.kinematics import FlatPose, JointTargets, KinematicController, KinematicTargets
 from robot_agent.kinematics.configuration import Configuration
 from robot_agent.lip import LipState
 from robot_agent.params import ControllerParams
 from robot_agent.robot_model import RobotModel, load_robot_model
 from robot_agent.timeline import Footstep
 from robot_agent.velocity import Role, VelocityCommand
-
-
-@dataclass(frozen=True)
-class DcmCorrection:
-    """The closed loop of the MPC state (see the module's docstring)."""
-
-    gain: float = 0.05  # per tick: fraction of the DCM error handed to the MPC state; 0 = open loop
-    bias_time_constant: float = 2.0  # s, of the slow bias removed from the DCM error
-    max_correction: float = 0.05  # m, bound on one tick's DCM error after bias removal
-    deadband: tuple[float, float] = (0.06, 0.035)  # m, semi-axes along and across the heading
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.gain <= 1.0:
-            raise ValueError(f"DcmCorrection.gain must be in [0, 1], got {self.gain!r}")
-        if not self.bias_time_constant > 0.0:
-            raise ValueError(f"DcmCorrection.bias_time_constant must be > 0, got {self.bias_time_constant!r}")
-        if not self.max_correction > 0.0:
-            raise ValueError(f"DcmCorrection.max_correction must be > 0, got {self.max_correction!r}")
-        if len(self.deadband) != 2 or not all(d > 0.0 for d in self.deadband):
-            raise ValueError(f"DcmCorrection.deadband must be two lengths > 0, got {self.deadband!r}")
-
-
-@dataclass(frozen=True)
-class WalkingSettings:
-    correction: DcmCorrection = field(default_factory=DcmCorrection)
-    kinematics: KinematicSettings = field(default_factory=KinematicSettings)
-    estimator: EstimatorSettings = field(default_factory=lambda: EstimatorSettings(detect_support=False))
-    # From the measured CoM to the MPC's (height h, midway between the feet) over this time.
-    height_ramp: float = 0.5  # s
-    # Servo sag compensation (see `robot_agent.compliance`): scale (0: off) and the time
-    # constant of the low-pass on the measured foot forces that share the load.
-    compliance: float = 1.0
-    compliance_time_constant: float = 0.02  # s
-    # The gait's swing sample is for the end of the tick; the kinematic controller reads its
-    # references as of the start of the tick and commands the end-of-tick configuration one
-    # tick ahead of them. swing_lead (ticks, 0..1) is how far ahead of the timeline the
-    # commanded swing foot runs: 1 leaves the gait's sample as it is.
-    swing_lead: float = 0.0
-    # Extra lift of the swing foot over the single support, reached in its first tenth and
-    # dropped at touchdown: what the loaded support sole sinks into the floor plus what the
-    # swing leg's servos trail, so that the foot does not graze the floor in the last ticks
-    # (where the gait's profile is below a millimetre) and lands at the end of the swing.
-    swing_clearance: float = 0.0015  # m
-    # Where the gait's footsteps are on the sole: this far ahead of the sole frame (the point
-    # below the ankle). The MPC keeps its ZMP in a ±1 cm box about the footstep; the sole
-    # reaches 10 cm ahead of the ankle and 5 cm behind it, so a footstep at the ankle leaves
-    # the box 4 cm from the heel, and the ZMP excursions the LIP does not model (the swing
-    # leg's reaction, 2-5 cm here) put the CoP on the heel when walking backwards.
-    sole_offset: float = 0.025  # m: the sole's centre
-    # Ankle roll and pitch targets of the feet on the floor += gain · torso roll / pitch rate.
-    gyro_feedback: tuple[float, float] = (0.05, 0.03)  # s
 
 
 @dataclass(frozen=True, eq=False)
@@ -174,16 +123,18 @@ class _PlanarMap:
 
 
 class WalkingController:
+    """One robot's controller, every setting from one parameter set: the gait's (`velocity`,
+    `footsteps`, `mpc`, `swing`) and its own (`walking`, also `settings` here)."""
+
     def __init__(self, params: ControllerParams | None = None, role: Role = "pursuer",
-                 settings: WalkingSettings | None = None, robot: RobotModel | None = None) -> None:
+                 robot: RobotModel | None = None) -> None:
         self.params = params if params is not None else ControllerParams()
         self.role = role
-        self.settings = settings if settings is not None else WalkingSettings()
-        if abs(self.settings.kinematics.dt - self.params.mpc.delta) > 1e-12:
-            raise ValueError("WalkingSettings.kinematics.dt must equal the MPC's delta")
+        self.settings = self.params.walking
         self.robot = robot if robot is not None else load_robot_model()
-        self.estimator = ProprioceptiveEstimator(self.robot, self.settings.estimator)
-        self.kinematics = KinematicController(self.robot, self.settings.kinematics)
+        # Both step once per control tick: their time step is the MPC's δ.
+        self.estimator = ProprioceptiveEstimator(self.robot, self.settings.estimator, self.params.mpc.delta)
+        self.kinematics = KinematicController(self.robot, self.settings.kinematics, self.params.mpc.delta)
         self.compliance = ComplianceCompensation(self.robot)
         self._ankles = {foot: (JOINT_NAMES.index(prefix + "AnkleRoll"), JOINT_NAMES.index(prefix + "AnklePitch"))
                         for foot, prefix in (("left", "L"), ("right", "R"))}

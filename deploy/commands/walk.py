@@ -19,7 +19,6 @@ from deploy.commands.common import print_summary
 from deploy.errors import UsageError
 from deploy.mujoco_walker import MujocoWalker, Perturbation, Push, Segment, single_robot_scenario
 from robot_agent.params import ControllerParams, ParamsError
-from robot_agent.walking import DcmCorrection, WalkingSettings
 
 
 def _floats(text: str, counts: tuple[int, ...], what: str) -> tuple[float, ...]:
@@ -78,26 +77,15 @@ def build_walker(args: argparse.Namespace) -> MujocoWalker:
     else:
         scenario = single_robot_scenario()
     try:
-        params = ControllerParams.from_mapping(dict(scenario.controller))
+        params = ControllerParams.from_mapping(dict(scenario.controller), f"{args.scene or scenario.name} [controller]")
         if args.params:
-            params = params.with_overrides(_toml(args.params), args.params)
-    except (ParamsError, OSError, ValueError) as exc:
+            params = params.with_toml(args.params)
+        if args.dcm_gain is not None:  # the command line over the files
+            params = params.with_overrides({"walking": {"correction": {"gain": args.dcm_gain}}}, "--dcm-gain")
+    except ParamsError as exc:
         raise UsageError(str(exc)) from None
-    settings = WalkingSettings()
-    if args.dcm_gain is not None:
-        try:
-            settings = WalkingSettings(correction=DcmCorrection(gain=args.dcm_gain))
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
     perturbation = Perturbation(tuple(args.torso_com), args.mass_scale, args.mass_noise, args.seed)
-    return MujocoWalker(scenario, params, settings, perturbation, tuple(args.push))
-
-
-def _toml(path: str) -> dict:
-    import tomllib
-
-    with open(path, "rb") as handle:
-        return tomllib.load(handle)
+    return MujocoWalker(scenario, params, perturbation, tuple(args.push))
 
 
 def segments(args: argparse.Namespace) -> tuple[Segment, ...]:

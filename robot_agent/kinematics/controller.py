@@ -15,7 +15,6 @@ announced rates over the tick, so the configuration at the end of the tick is th
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -25,68 +24,32 @@ from robot_agent.kinematics.com_task import ComTask
 from robot_agent.kinematics.configuration import Configuration
 from robot_agent.kinematics.foot_task import FootTask
 from robot_agent.kinematics.frames import FlatPose, rebase
-from robot_agent.kinematics.limits import JointLimits
+from robot_agent.kinematics.limits import RobotLimits
 from robot_agent.kinematics.posture_task import ARM_AND_HEAD_JOINTS, PostureTask
 from robot_agent.kinematics.solver import solve_box_least_squares, stack
 from robot_agent.kinematics.targets import JointTargets, KinematicTargets
 from robot_agent.kinematics.task import Task
 from robot_agent.kinematics.torso_task import TorsoTask
+from robot_agent.params import KinematicSettings, MpcParams
 from robot_agent.robot_model import Foot, RobotModel, check_foot, load_robot_model, other_foot
 
 
-@dataclass(frozen=True)
-class TaskWeights:
-    """Relative weights of the task rows (errors in m and rad). The support foot dominates
-    by four orders of magnitude so it acts as a constraint; the CoM and the swing foot
-    follow; torso tilt matters more than torso heading, which is the freedom the coupled
-    hip yaw-pitch takes away; the posture only settles arms and head."""
-
-    support_foot: float = 1000.0
-    swing_foot: float = 100.0
-    com: float = 100.0
-    torso_tilt: float = 10.0
-    torso_yaw: float = 1.0
-    posture: float = 0.1
-
-    def __post_init__(self) -> None:
-        for name in ("support_foot", "swing_foot", "com", "torso_tilt", "torso_yaw", "posture"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"TaskWeights.{name} must be finite and >= 0, got {value!r}")
-
-
-@dataclass(frozen=True)
-class KinematicSettings:
-    dt: float = 0.01  # s, one control tick
-    substeps: int = 1
-    gain: float = 50.0  # 1/s, K of the error feedback
-    damping: float = 1e-3  # λ on |u|^2
-    weights: TaskWeights = field(default_factory=TaskWeights)
-    limits: JointLimits = field(default_factory=JointLimits)
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.dt) and self.dt > 0.0):
-            raise ValueError(f"KinematicSettings.dt must be > 0, got {self.dt!r}")
-        if not (isinstance(self.substeps, int) and self.substeps >= 1):
-            raise ValueError(f"KinematicSettings.substeps must be an integer >= 1, got {self.substeps!r}")
-        if not (math.isfinite(self.gain) and self.gain >= 0.0):
-            raise ValueError(f"KinematicSettings.gain must be >= 0, got {self.gain!r}")
-        # Beyond K·dt = 2 the discrete error feedback itself diverges; 1 is already deadbeat.
-        if self.gain * self.dt / self.substeps > 1.0:
-            raise ValueError("KinematicSettings: gain * dt / substeps must be <= 1")
-        if not (math.isfinite(self.damping) and self.damping > 0.0):
-            raise ValueError(f"KinematicSettings.damping must be > 0, got {self.damping!r}")
-
-
 class KinematicController:
-    def __init__(self, robot: RobotModel | None = None, settings: KinematicSettings | None = None):
+    """``dt``: the control period (`mpc.delta`), one `step` each."""
+
+    def __init__(self, robot: RobotModel | None = None, settings: KinematicSettings | None = None,
+                 dt: float = MpcParams.delta):
         self.robot = robot if robot is not None else load_robot_model()
         self.settings = settings if settings is not None else KinematicSettings()
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"the kinematic control's time step must be > 0, got {dt!r}")
+        self.settings.check_period(dt)
+        self.dt = dt
         self._configuration: Configuration | None = None
         self._anchor: tuple[Foot, FlatPose] | None = None
         self._support_cache: tuple[tuple[Foot, FlatPose], FootTask] | None = None
         self._posture = PostureTask.from_pose(ARM_AND_HEAD_JOINTS, self.robot.stand, self.settings.weights.posture)
-        self.limits = self.settings.limits.of(self.robot)
+        self.limits = RobotLimits.of(self.settings.limits, self.robot)
         w = self.settings.weights
         self._torso_weights = np.array([w.torso_tilt, w.torso_tilt, w.torso_yaw])
 
@@ -106,7 +69,7 @@ class KinematicController:
         if self._anchor != (targets.support, targets.support_pose):
             self._anchor_to(targets.support, targets.support_pose)
         settings = self.settings
-        dt = settings.dt / settings.substeps
+        dt = self.dt / settings.substeps
         start = configuration.joints
         q = configuration.q
         for i in range(settings.substeps):
@@ -120,7 +83,7 @@ class KinematicController:
         # With Jacobians: the next tick starts here, and the servo compensation reads them.
         configuration.update(q, jacobians=True)
         joints = configuration.joints
-        position, velocity = self.limits.clamp(joints, (joints - start) / settings.dt)
+        position, velocity = self.limits.clamp(joints, (joints - start) / self.dt)
         return JointTargets(position, velocity)
 
     def tasks(self, targets: KinematicTargets, elapsed: float = 0.0) -> list[Task]:

@@ -8,42 +8,25 @@ moves with LHipYawPitch and has the same range.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from robot_agent.params import JointLimits
 from robot_agent.robot_model import BASE_DOF, REDUCED_DOF, RobotModel
 
 
-@dataclass(frozen=True)
-class JointLimits:
-    speed_fraction: float = 1.0  # of the no-load speed that a command may ask for
-    position_margin: float = 1e-4  # rad kept clear of each end of the range
-
-    def __post_init__(self) -> None:
-        if not 0.0 < self.speed_fraction <= 1.0:
-            raise ValueError(f"JointLimits.speed_fraction must be in (0, 1], got {self.speed_fraction!r}")
-        if not self.position_margin >= 0.0:
-            raise ValueError(f"JointLimits.position_margin must be >= 0, got {self.position_margin!r}")
-
-    def position_range(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
-        return robot.lower + self.position_margin, robot.upper - self.position_margin
-
-    def speed(self, robot: RobotModel) -> np.ndarray:
-        return self.speed_fraction * robot.speed
-
-    def of(self, robot: RobotModel) -> RobotLimits:
-        """These limits as arrays for one robot, computed once (the controller asks every tick)."""
-        low, high = self.position_range(robot)
-        return RobotLimits(low, high, self.speed(robot))
-
-
 class RobotLimits:
-    """`JointLimits` evaluated for one robot: wire-order ranges (margin included) and speeds."""
+    """`JointLimits` (the settings) evaluated for one robot: wire-order ranges (margin
+    included) and speeds."""
 
     def __init__(self, low: np.ndarray, high: np.ndarray, speed: np.ndarray) -> None:
         self.low, self.high, self.speed = low, high, speed
         self._unbounded = (np.full(REDUCED_DOF, -np.inf), np.full(REDUCED_DOF, np.inf))
+
+    @classmethod
+    def of(cls, limits: JointLimits, robot: RobotModel) -> RobotLimits:
+        """The limits as arrays for one robot, computed once (the controller asks every tick)."""
+        return cls(robot.lower + limits.position_margin, robot.upper - limits.position_margin,
+                   limits.speed_fraction * robot.speed)
 
     def velocity_bounds(self, joints: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) bounds on u for wire joint angles `joints` held over dt. A joint

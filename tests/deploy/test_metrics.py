@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from deploy.launcher import toml_text
+from deploy.toml_writer import toml_text
 from deploy.metrics import fit_limit_cycle
 from robot_agent.params import ControllerParams
 
@@ -44,3 +44,19 @@ def test_the_scenarios_controller_table_reaches_the_agents_as_toml(tmp_path):
     params = ControllerParams.from_toml(path)
     assert params.velocity.k == 0.2 and params.velocity.release_radius == math.inf
     assert params.mpc.tail == "anticipative" and params.mpc.solver_max_iter == 100 and params.mpc.footstep_box_halved
+
+
+def test_nested_tables_arrays_and_arrays_of_tables_round_trip_through_toml(tmp_path):
+    import tomllib
+
+    table = {"name": "x y", "seed": 3, "gain": 1e-06, "nothing": float("-inf"), "flags": [True, False],
+             "walking": {"gyro_feedback": [0.05, 0.03], "correction": {"gain": 0.0, "deadband": (0.06, 0.035)},
+                         "kinematics": {"weights": {"com": 50.0}}},
+             "robots": [{"name": "red", "x": -1.2, "fov": {"pursuer": 6.28}}, {"name": "blue", "x": 0.0}],
+             "empty": {}, "odd key": 1}
+    text = toml_text(table)
+    parsed = tomllib.loads(text)
+    table["walking"]["correction"]["deadband"] = [0.06, 0.035]  # TOML has arrays, not tuples
+    assert parsed == table
+    params = ControllerParams.from_mapping(tomllib.loads(toml_text({"walking": table["walking"]})))
+    assert params.walking.correction.deadband == (0.06, 0.035) and params.walking.kinematics.weights.com == 50.0

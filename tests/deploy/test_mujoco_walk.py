@@ -9,6 +9,7 @@ names them (stand 30 s, straight 60 s); the circle is one full turn at ω = 0.2 
 
 from __future__ import annotations
 
+import argparse
 import math
 
 import pytest
@@ -124,3 +125,30 @@ def test_a_wall_deflects_the_walk_without_being_touched():
     # Walking straight would have met the wall about 0.95 m ahead; it turned along it instead.
     assert abs(summary["final_pose"]["turned_rad"]) > 0.3
     assert summary["path_m"] > 1.2
+
+
+def test_the_walk_takes_its_settings_from_the_scene_the_file_and_the_command_line(tmp_path):
+    """`pursuit walk`: the scene's [controller], then --params, then --dcm-gain, each over
+    the last, all into the one parameter set the controller is built from."""
+    from deploy.commands.walk import build_walker
+    from deploy.errors import UsageError
+    from deploy.toml_writer import toml_text
+
+    params = tmp_path / "walk.toml"
+    params.write_text(toml_text({"walking": {"gyro_feedback": [0.02, 0.01], "correction": {"gain": 0.2},
+                                             "estimator": {"tilt_time_constant": 0.3}}}))
+    args = argparse.Namespace(duration=1.0, mass_scale=1.0, mass_noise=0.0, scene="wall-walk", params=str(params),
+                              dcm_gain=None, torso_com=(0.0, 0.0, 0.0), seed=0, push=[])
+    settings = build_walker(args).controller.settings
+    assert settings.gyro_feedback == (0.02, 0.01) and settings.correction.gain == 0.2
+    assert settings.estimator.tilt_time_constant == 0.3 and settings.estimator.detect_support is False
+    args.dcm_gain = 0.0
+    walker = build_walker(args)
+    assert walker.controller.settings.correction.gain == 0.0 and walker.controller.settings.gyro_feedback == (0.02, 0.01)
+    assert walker.controller.estimator.settings.tilt_time_constant == 0.3
+    args.dcm_gain = 2.0
+    with pytest.raises(UsageError, match=r"^--dcm-gain: walking.correction.gain: must be in \[0, 1\]$"):
+        build_walker(args)
+    args.dcm_gain, args.params = None, str(tmp_path / "absent.toml")
+    with pytest.raises(UsageError, match="absent.toml: cannot read"):
+        build_walker(args)

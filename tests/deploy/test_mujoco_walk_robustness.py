@@ -15,15 +15,16 @@ from __future__ import annotations
 import pytest
 
 from deploy.mujoco_walker import MujocoWalker, Perturbation, Push, Segment
-from robot_agent.walking import DcmCorrection, WalkingSettings
+from robot_agent.params import ControllerParams, DcmCorrection, WalkingSettings
 
 WALK = (Segment(0.0, 0.0, 0.0), Segment(1.0, 0.1, 0.0))
-MPC_OPEN_LOOP = WalkingSettings(correction=DcmCorrection(gain=0.0))
-NO_FEEDBACK = WalkingSettings(correction=DcmCorrection(gain=0.0), compliance=0.0, gyro_feedback=(0.0, 0.0))
+MPC_OPEN_LOOP = ControllerParams(walking=WalkingSettings(correction=DcmCorrection(gain=0.0)))
+NO_FEEDBACK = ControllerParams(walking=WalkingSettings(correction=DcmCorrection(gain=0.0), compliance=0.0,
+                                                       gyro_feedback=(0.0, 0.0)))
 
 
-def walk(duration, settings=None, pushes=(), perturbation=Perturbation()):
-    walker = MujocoWalker(settings=settings, pushes=pushes, perturbation=perturbation)
+def walk(duration, params=None, pushes=(), perturbation=Perturbation()):
+    walker = MujocoWalker(params=params, pushes=pushes, perturbation=perturbation)
     walker.run(WALK, duration)
     return walker.summary()
 

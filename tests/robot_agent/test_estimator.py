@@ -11,9 +11,10 @@ import pytest
 
 from messages import nao
 from messages.robot import FOOT_NAMES, N_JOINTS
-from robot_agent.estimator import GRAVITY, ComFilter, EstimatorSettings, ProprioceptiveEstimator, ProprioceptiveReading
+from robot_agent.estimator import GRAVITY, ComFilter, ProprioceptiveEstimator, ProprioceptiveReading
 from robot_agent.kinematics import Configuration, FlatPose, KinematicController, KinematicTargets
 from robot_agent.kinematics.frames import rebase, roll_pitch_of, rotation_from_euler, yaw_of, yaw_rotation
+from robot_agent.params import EstimatorSettings
 from robot_agent.robot_model import load_robot_model, other_foot
 from world_sim.contacts import foot_pressures, fsr_values
 from world_sim.scene import RobotHandles, RobotPlacement, build_scene, initial_data

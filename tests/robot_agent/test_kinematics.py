@@ -10,11 +10,12 @@ import pytest
 
 from messages.robot import COUPLED_JOINT, COUPLED_TO, JOINT_NAMES, N_JOINTS
 from robot_agent.kinematics import (
-    ARM_AND_HEAD_JOINTS, ComTask, Configuration, FlatPose, FootTask, KinematicController, KinematicSettings,
-    KinematicTargets, PostureTask, TorsoTask,
+    ARM_AND_HEAD_JOINTS, ComTask, Configuration, FlatPose, FootTask, KinematicController, KinematicTargets,
+    PostureTask, TorsoTask,
 )
 from robot_agent.kinematics.frames import roll_pitch_of, rotation_from_euler, yaw_of
 from robot_agent.kinematics.solver import solve_box_least_squares
+from robot_agent.params import KinematicSettings
 from robot_agent.robot_model import BASE_DOF, REDUCED_DOF, load_robot_model
 
 DT = 0.01
@@ -181,12 +182,12 @@ class Run:
 
     def check_limits(self):
         settings = self.controller.settings
-        speed = settings.limits.speed(self.robot)
+        speed = settings.limits.speed_fraction * self.robot.speed
         previous = self.commands[0].position
         for command in self.commands:
             assert np.all(command.position >= self.robot.lower) and np.all(command.position <= self.robot.upper)
             assert np.all(np.abs(command.velocity) <= speed + 1e-12)
-            assert np.all(np.abs(command.position - previous) <= speed * settings.dt + 1e-12)
+            assert np.all(np.abs(command.position - previous) <= speed * self.controller.dt + 1e-12)
             previous = command.position
 
 
@@ -273,7 +274,7 @@ def test_misuse_is_refused(robot):
     with pytest.raises(ValueError):
         KinematicTargets("left", FlatPose(0, 0, 0), np.array([0, 0, np.nan]), np.zeros(3), 0.0, 0.0)
     with pytest.raises(ValueError):
-        KinematicSettings(gain=200.0)  # K dt = 2: the discrete feedback would not converge
+        KinematicController(robot, KinematicSettings(gain=200.0))  # K dt = 2: the discrete feedback would not converge
     with pytest.raises(ValueError):
         controller.reset(np.zeros(N_JOINTS - 1), "left", FlatPose(0, 0, 0))
 

@@ -13,9 +13,10 @@ from messages.robot import JOINT_NAMES
 from robot_agent.compliance import ComplianceCompensation, servo_stiffness
 from robot_agent.estimator import ProprioceptiveReading
 from robot_agent.kinematics import Configuration, FlatPose
+from robot_agent.params import ControllerParams, DcmCorrection, WalkingSettings
 from robot_agent.robot_model import load_robot_model
 from robot_agent.velocity import VelocityCommand
-from robot_agent.walking import DcmCorrection, WalkingController, WalkingSettings
+from robot_agent.walking import WalkingController
 
 STAND_FORCES = np.full(8, 5.36 * 9.81 / 8)
 
@@ -60,7 +61,7 @@ def test_standing_commands_stay_near_the_stand_pose(robot):
 
 def test_the_dcm_correction_ignores_errors_inside_its_deadband(robot):
     settings = WalkingSettings(correction=DcmCorrection(gain=0.5, deadband=(0.06, 0.035), bias_time_constant=1e6))
-    controller = WalkingController(robot=robot, settings=settings)
+    controller = WalkingController(ControllerParams(walking=settings), robot=robot)
     controller.reset(reading(robot.stand))
     controller._bias = np.zeros(2)
     controller.ticks = 1
@@ -79,7 +80,7 @@ def test_the_dcm_correction_ignores_errors_inside_its_deadband(robot):
 
 def test_the_bias_filter_absorbs_a_persistent_offset(robot):
     settings = WalkingSettings(correction=DcmCorrection(gain=0.5, deadband=(0.01, 0.01), bias_time_constant=0.5))
-    controller = WalkingController(robot=robot, settings=settings)
+    controller = WalkingController(ControllerParams(walking=settings), robot=robot)
     controller.reset(reading(robot.stand))
     controller.ticks = 1
     controller._bias = np.zeros(2)

@@ -186,7 +186,7 @@ def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, 
                 processes: list[subprocess.Popen], timeout_s: float = 60.0) -> dict:
     """Router, observer, world and agents as separate processes (each in its namespace when
     given), lockstep; the world's summary, the agents' summaries and the observed poses."""
-    from deploy.launcher import toml_text
+    from deploy.toml_writer import toml_text
     from world_sim.scenario import load_scenario
 
     spec = load_scenario(scenario)

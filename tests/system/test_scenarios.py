@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from test_run import pursuit_run
-from toml_writer import toml_text
 
 from deploy.metrics import fit_circle
+from deploy.toml_writer import toml_text
 from robot_agent.params import ControllerParams
 from world_sim.scenario import load_scenario
 

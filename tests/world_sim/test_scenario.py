@@ -7,8 +7,8 @@ import re
 from pathlib import Path
 
 import pytest
-from toml_writer import toml_text
 
+from deploy.toml_writer import toml_text
 from robot_agent.params import ControllerParams
 
 from messages.angles import FULL_CIRCLE
