@@ -36,7 +36,9 @@
 
 Every key is checked: an unknown key, a wrong type or an out-of-range value raises
 `ScenarioError` naming the field (``robots[1].role: ...``), so a typo never silently
-falls back to a default. The world frame is the scenario's: z up, x and origin where the
+falls back to a default. So is the start: each robot's body (a disc of
+`messages.nao.FOOTPRINT_RADIUS` about its torso) must stand `START_MARGIN_M` clear of every
+obstacle and of every other robot's body, or it would start in contact and fall. The world frame is the scenario's: z up, x and origin where the
 file puts them; `Scenario.transformed` moves the whole world rigidly, which must change
 nothing any robot can observe.
 """
@@ -51,15 +53,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from messages import nao
 from messages.angles import FULL_CIRCLE, wrap_angle
 from messages.names import name_problem
 from messages.telemetry import ROLES
 from messages.world import MAX_OBSTACLES, MAX_ROBOTS
-from world_sim.scene import Obstacle, RobotPlacement
+from world_sim.scene import Obstacle, RobotPlacement, signed_distance
 
 MAX_NAME_TEXT = 64  # EpisodeInfo.scenario's bound
 HIGH_BOUND_SLACK = 1e-3
 DEFAULT_OBSTACLE_HEIGHT = 0.5  # m, taller than a NAO's camera would need to see over it
+# m, free space around each robot's body at the start: its first steps sway it by a few
+# centimetres, and MuJoCo's contact margins must not touch before it has moved.
+START_MARGIN_M = 0.05
 
 
 class ScenarioError(ValueError):
@@ -263,27 +269,35 @@ def _sensing(table: _Table | None, control_period: float) -> SensingSpec:
 
 
 def _check_robots(robots: tuple[RobotSpec, ...], obstacles: tuple[Obstacle, ...], capture_radius: float) -> None:
+    """Names unique; every robot's body clear of the obstacles and of the other bodies, by
+    `START_MARGIN_M`; no pursuer already within the capture radius of an evader."""
+    body = nao.FOOTPRINT_RADIUS
     seen: set[str] = set()
     for i, robot in enumerate(robots):
         if robot.name in seen:
             raise ScenarioError(f"robots[{i}].name: {robot.name!r} is not unique")
         seen.add(robot.name)
         for j, obstacle in enumerate(obstacles):
-            if _inside(obstacle, robot.x, robot.y):
+            distance = signed_distance(obstacle, robot.x, robot.y)
+            if distance < 0.0:
                 raise ScenarioError(f"robots[{i}]: starts inside obstacles[{j}]")
+            if distance < body + START_MARGIN_M:
+                raise ScenarioError(
+                    f"robots[{i}]: its body (radius {body:g} m about the torso) starts {distance:.3f} m from "
+                    f"obstacles[{j}] (torso to surface); keep at least {body + START_MARGIN_M:.3f} m "
+                    f"(the body and a {START_MARGIN_M:g} m margin)")
     for i, a in enumerate(robots):
-        for b in robots[i + 1:]:
-            if a.role != b.role and math.hypot(a.x - b.x, a.y - b.y) < capture_radius:
+        for k, b in enumerate(robots[i + 1:], start=i + 1):
+            distance = math.hypot(a.x - b.x, a.y - b.y)
+            if distance < 2 * body + START_MARGIN_M:
+                raise ScenarioError(
+                    f"robots[{k}]: its body (radius {body:g} m about the torso) starts {distance:.3f} m from "
+                    f"robots[{i}]'s (torso to torso); keep at least {2 * body + START_MARGIN_M:.3f} m "
+                    f"(two bodies and a {START_MARGIN_M:g} m margin)")
+            if a.role != b.role and distance < capture_radius:
                 raise ScenarioError(f"robots: {a.name} and {b.name} start within capture_radius_m "
                                     f"({capture_radius!r}): the episode would end at once")
 
-
-def _inside(obstacle: Obstacle, x: float, y: float) -> bool:
-    dx, dy = x - obstacle.x, y - obstacle.y
-    if obstacle.kind == "cylinder":
-        return math.hypot(dx, dy) < obstacle.radius
-    cos, sin = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
-    return abs(cos * dx + sin * dy) < obstacle.half_x and abs(-sin * dx + cos * dy) < obstacle.half_y
 
 
 # --- typed access to a TOML table, with the field path in every error -------------------

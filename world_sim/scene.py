@@ -89,6 +89,16 @@ class Obstacle:
                 raise ValueError(f"Obstacle.{field} does not apply to a {self.kind}")
 
 
+def signed_distance(obstacle: Obstacle, x: float, y: float) -> float:
+    """From the point (x, y) to the obstacle's outline in the floor plane, negative inside."""
+    dx, dy = x - obstacle.x, y - obstacle.y
+    if obstacle.kind == "cylinder":
+        return math.hypot(dx, dy) - obstacle.radius
+    c, s = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
+    qx, qy = abs(c * dx + s * dy) - obstacle.half_x, abs(-s * dx + c * dy) - obstacle.half_y
+    return math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+
+
 def _yaw_quat(yaw: float) -> list[float]:
     return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
 

@@ -44,7 +44,7 @@ from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
 from messages.world import RobotState, WorldState
 from world_sim.oracle import Pose
 from world_sim.scenario import Scenario
-from world_sim.scene import Obstacle
+from world_sim.scene import signed_distance
 
 BODY_RADIUS = 0.1  # m, a NAO's torso and arms seen from above
 TORSO_HEIGHT = 0.3  # m, for the ground truth's base pose
@@ -94,16 +94,6 @@ def relative(frame: Pose, pose: Pose) -> tuple[float, float, float]:
 
 def yaw_quaternion(yaw: float) -> np.ndarray:
     return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-
-
-def signed_distance(obstacle: Obstacle, x: float, y: float) -> float:
-    """From (x, y) to the obstacle's outline, negative inside."""
-    dx, dy = x - obstacle.x, y - obstacle.y
-    if obstacle.kind == "cylinder":
-        return math.hypot(dx, dy) - obstacle.radius
-    c, s = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
-    qx, qy = abs(c * dx + s * dy) - obstacle.half_x, abs(-s * dx + c * dy) - obstacle.half_y
-    return math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
 
 
 # --- the shared part ------------------------------------------------------------------------

@@ -71,13 +71,16 @@ def build_walker(args: argparse.Namespace) -> MujocoWalker:
     if not args.mass_scale > 0 or not 0 <= args.mass_noise < 1:
         raise UsageError("--mass-scale must be > 0 and --mass-noise in [0, 1)")
     if args.scene:
-        from deploy.commands.world import resolve_scenario  # imports zenoh: only when a scene is asked for
+        # Imports zenoh (the world process): only when a scene is asked for.
+        from deploy.commands.world import controller_params, find_scenario, resolve_scenario
 
-        scenario = resolve_scenario(args.scene)
+        path = find_scenario(args.scene)
+        scenario = resolve_scenario(str(path))
+        params = controller_params(scenario, path)
     else:
         scenario = single_robot_scenario()
+        params = ControllerParams()
     try:
-        params = ControllerParams.from_mapping(dict(scenario.controller), f"{args.scene or scenario.name} [controller]")
         if args.params:
             params = params.with_toml(args.params)
         if args.dcm_gain is not None:  # the command line over the files

@@ -15,6 +15,7 @@ from pathlib import Path
 from deploy.commands.common import add_zenoh_options, check_names, log_to_stderr, print_summary
 from deploy.errors import UsageError
 from deploy.paths import CLIENT_CONFIG, SCENARIO_DIR
+from robot_agent.params import ControllerParams, ParamsError
 from world_sim.process import WorldOptions, run_world
 from world_sim.scenario import Scenario, ScenarioError, load_scenario
 from world_sim.zenoh_session import SessionConfigError
@@ -34,9 +35,23 @@ def find_scenario(name_or_path: str) -> Path:
 
 
 def resolve_scenario(name_or_path: str) -> Scenario:
+    """The scenario, checked whole before any process starts: its own fields, and its
+    [controller] table as the agents will read it (the world never reads that table)."""
+    path = find_scenario(name_or_path)
     try:
-        return load_scenario(find_scenario(name_or_path))
+        scenario = load_scenario(path)
     except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+    controller_params(scenario, path)
+    return scenario
+
+
+def controller_params(scenario: Scenario, path: Path | str) -> ControllerParams:
+    """The agents' parameters from the scenario's [controller] table; a bad table is a
+    UsageError naming the file and the field."""
+    try:
+        return ControllerParams.from_mapping(dict(scenario.controller), f"{path} [controller]")
+    except ParamsError as exc:
         raise UsageError(str(exc)) from None
 
 

@@ -49,6 +49,12 @@ FSR_POSITIONS: dict[str, tuple[tuple[float, float], ...]] = {
     "right": ((0.07025, 0.0231), (0.07025, -0.0299), (-0.02965, 0.0191), (-0.03025, -0.0299)),
 }
 
+# The robot seen from above, in the stand pose: a disc of this radius about the torso's
+# vertical holds every part of it. The farthest parts are the hands, 0.154 m out in our
+# MJCF's stand pose (shoulders at ±98 mm, arms hanging a little outwards); the feet reach
+# 0.10 m ahead. Used to keep robots' bodies apart, and off obstacles, where they start.
+FOOTPRINT_RADIUS = 0.155
+
 # The standing pose of the `stand` keyframe; every joint not listed is at 0. Hip pitch
 # + knee + ankle pitch = 0 keeps the sole parallel to the torso.
 STAND_POSE: dict[str, float] = {
@@ -114,7 +120,7 @@ STAND_KEYFRAME = "stand"
 
 __all__ = [
     "MODEL_PATH", "HIP_OFFSET_Y", "HIP_OFFSET_Z", "THIGH_LENGTH", "TIBIA_LENGTH", "FOOT_HEIGHT",
-    "SOLE_FRONT", "SOLE_BACK", "SOLE_INNER", "SOLE_OUTER", "IMU_POSITION", "FSR_POSITIONS",
+    "SOLE_FRONT", "SOLE_BACK", "SOLE_INNER", "SOLE_OUTER", "IMU_POSITION", "FSR_POSITIONS", "FOOTPRINT_RADIUS",
     "STAND_POSE", "stand_pose", "sole_rectangle", "position_actuator_name", "velocity_actuator_name",
     "sole_site_name", "sole_geom_name", "foot_contact_sensor_name", "fsr_site_name",
     "TORSO_BODY", "IMU_SITE", "IMU_ACCELEROMETER", "IMU_GYRO", "IMU_ORIENTATION",

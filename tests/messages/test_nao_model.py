@@ -237,3 +237,32 @@ def test_the_stand_pose_in_wire_order_names_each_joint_it_bends():
     assert by_name["LHipPitch"] + by_name["LKneePitch"] + by_name["LAnklePitch"] == pytest.approx(0.0)
     assert by_name["RShoulderRoll"] == -0.15 and by_name["HeadYaw"] == 0.0 and by_name["LHipRoll"] == 0.0
     assert sum(1 for angle in pose if angle != 0.0) == 12
+
+
+def test_the_footprint_radius_holds_the_whole_robot_standing():
+    """Every geom of the MJCF in the stand keyframe, projected on the floor, lies within
+    FOOTPRINT_RADIUS of the torso's vertical, and the radius is not much larger than the
+    farthest one (computed here from the geoms' own shapes)."""
+    model = mujoco.MjModel.from_xml_path(str(nao.MODEL_PATH))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key(nao.STAND_KEYFRAME).id)
+    mujoco.mj_forward(model, data)
+    centre = data.xpos[model.body(nao.TORSO_BODY).id][:2]
+    farthest = 0.0
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] == 0:  # the world's (none in the robot's file, but to be sure)
+            continue
+        position, axes, size = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3), model.geom_size[g]
+        kind = mujoco.mjtGeom(int(model.geom_type[g]))
+        if kind in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):
+            ends = [position + side * size[1] * axes[:, 2] for side in (-1.0, 1.0)]
+            reach = max(np.linalg.norm(end[:2] - centre) for end in ends) + size[0]
+        elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            reach = np.linalg.norm(position[:2] - centre) + size[0]
+        elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+            corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * size[:3]
+            reach = np.max(np.linalg.norm((position + corners @ axes.T)[:, :2] - centre, axis=1))
+        else:
+            raise AssertionError(f"geom {g}: a shape this test does not measure ({kind})")
+        farthest = max(farthest, float(reach))
+    assert farthest <= nao.FOOTPRINT_RADIUS < farthest + 0.01, farthest

@@ -142,22 +142,46 @@ def test_ctrl_c_stops_every_process_and_still_writes_the_summary(tmp_path):
             os.killpg(pid, 0)
 
 
-def test_a_failing_agent_ends_the_run_at_once(tmp_path):
+def bad_controller_scenario(tmp_path: Path) -> Path:
     bad = tmp_path / "bad.toml"
     text = (REPO / "deploy" / "scenarios" / "open.toml").read_text()
     assert "velocity = { v_bar = 0.1, k = 0.2 }" in text  # the line this test breaks
     bad.write_text(text.replace("velocity = { v_bar = 0.1, k = 0.2 }", "velocity = { v_bar = 0.1, k = -1.0 }"))  # agents refuse it
+    return bad
+
+
+def test_a_failing_agent_ends_the_run_at_once(tmp_path, caplog):
+    """The launcher itself (`pursuit run` refuses a bad scenario before it starts anything,
+    see below), its agents handed an option they refuse while the world waits for them: an
+    agent exits with an error and the run ends at once, every child stopped."""
+    from deploy.launcher import Launcher, RunOptions
+    from world_sim.scenario import load_scenario
+
+    path = REPO / "deploy" / "scenarios" / "open.toml"
     started = time.monotonic()
-    process = subprocess.run([sys.executable, "-m", "deploy.cli", "run", "--out", str(tmp_path / "out"), "--quiet",
-                              "--scenario", str(bad), "--fidelity", "unicycle", "--duration", "30"],
-                             cwd=REPO, capture_output=True, text=True, timeout=60)
-    assert process.returncode == 1
-    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["failure"].startswith("agent-") and "velocity.k" in process.stderr
+    options = RunOptions(scenario=load_scenario(path).with_duration(30.0), scenario_path=path, fidelity="unicycle",
+                         out=tmp_path / "out", progress=None, sensor_rate_hz=-1.0)
+    with caplog.at_level("ERROR", logger="launcher"):
+        summary = Launcher(options).run()
+    assert summary["failure"] is not None  # `pursuit run` exits with 1
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["failure"] == summary["failure"]
+    assert summary["failure"].startswith("agent-") and "sensor_rate_hz must be positive" in caplog.text
     assert time.monotonic() - started < 30  # not the world's 60 s wait for agents
     for pid in summary["pids"].values():
         with pytest.raises(ProcessLookupError):
             os.killpg(pid, 0)
+
+
+@pytest.mark.parametrize("job", ["run", "world"])
+def test_a_bad_controller_table_is_refused_before_any_process_starts(tmp_path, job):
+    bad = bad_controller_scenario(tmp_path)
+    out = tmp_path / "out"
+    args = {"run": ["--out", str(out), "--fidelity", "unicycle"], "world": ["--session", "s1", "--fidelity", "unicycle"]}
+    process = subprocess.run([sys.executable, "-m", "deploy.cli", job, "--scenario", str(bad), *args[job]],
+                             cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert process.returncode == 2, process.stderr
+    assert process.stderr.strip() == f"pursuit {job}: error: {bad} [controller]: velocity.k: must be > 0"
+    assert not out.exists()  # no logs, no summary: nothing was started
 
 
 def test_the_peer_topology_runs_the_same_session(tmp_path):
@@ -175,3 +199,19 @@ def test_the_peer_topology_runs_the_same_session(tmp_path):
             assert robot["late_commands"] == robot["missed_commands"] == 0, (topology, name)
         tracks[topology] = load_tracks(out)
     assert_same_tracks(tracks["star"], tracks["peer"], ("red", "blue"), 301)
+
+
+def test_a_robot_starting_against_an_obstacle_is_refused_before_any_process_starts(tmp_path):
+    """The cylinder moved to 0.30 m from blue's torso (radius 0.25 m): blue would start with
+    its arm in it and fall."""
+    bad = tmp_path / "touching.toml"
+    text = (REPO / "deploy" / "scenarios" / "cylinder.toml").read_text()
+    assert "x = -0.05\ny = 0.72\n" in text  # the cylinder's centre, which this test moves
+    bad.write_text(text.replace("x = -0.05\ny = 0.72\n", "x = 0.0\ny = 0.30\n"))
+    out = tmp_path / "out"
+    process = subprocess.run([sys.executable, "-m", "deploy.cli", "run", "--scenario", str(bad), "--out", str(out),
+                              "--fidelity", "mujoco"], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert process.returncode == 2
+    assert process.stderr.startswith(f"pursuit run: error: {bad}: robots[1]: its body (radius 0.155 m about the "
+                                     "torso) starts 0.050 m from obstacles[0]"), process.stderr
+    assert not out.exists()

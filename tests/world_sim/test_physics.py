@@ -1,6 +1,7 @@
 """The MuJoCo backend: what the bodies sense standing, stiffness, falls, ground truth,
 obstacle contacts and clearance, and indifference to where the world is put."""
 
+import dataclasses
 import math
 
 import mujoco
@@ -15,6 +16,7 @@ from messages.world import WorldState
 from world_sim.contacts import foot_pressures, fsr_values
 from world_sim.physics import MujocoWorld
 from world_sim.scenario import scenario_from_mapping
+from world_sim.scene import Obstacle
 from world_sim.sensing import SensingService
 
 STAND = np.array(nao.stand_pose())
@@ -114,8 +116,9 @@ def test_obstacle_contacts_and_clearance():
     near = MujocoWorld(scenario([{"kind": "cylinder", "x": 0.4, "y": 0.0, "radius": 0.15}]))
     assert 0.05 < near.obstacle_clearance("red") < 0.25
     assert near.obstacle_contacts()["red"] == 0
-    # One standing on red's left foot (the torso point itself stays outside it).
-    touching = MujocoWorld(scenario([{"kind": "cylinder", "x": 0.05, "y": 0.09, "radius": 0.05}]))
+    # One standing on red's left foot (the torso point itself stays outside it). A scenario
+    # file may not start a robot there, so the obstacle is put into a loaded scenario.
+    touching = MujocoWorld(dataclasses.replace(scenario(), obstacles=(Obstacle("cylinder", 0.05, 0.09, radius=0.05),)))
     assert touching.obstacle_clearance("red") < 0.0
     contacts = touching.obstacle_contacts()
     assert contacts["red"] > 0 and contacts["blue"] == 0

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from deploy.toml_writer import toml_text
-from robot_agent.params import ControllerParams
-
+from messages import nao
 from messages.angles import FULL_CIRCLE
-from world_sim.scenario import ScenarioError, load_scenario, scenario_from_mapping
+from robot_agent.params import ControllerParams
+from world_sim.scenario import START_MARGIN_M, ScenarioError, load_scenario, scenario_from_mapping
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "deploy" / "scenarios"
 
@@ -137,7 +137,8 @@ def test_fields_defaults_and_field_of_view_by_role_and_robot():
     (lambda d: d["sensing"].update(max_range=1.0), r"sensing\.max_range: unknown key"),
     (lambda d: d.update(controller=3), r"controller: expected a table"),
     (lambda d: d["robots"][0].update(x=1.0, y=0.5), r"robots\[0\]: starts inside obstacles\[0\]"),
-    (lambda d: d["robots"][0].update(x=0.4, y=-0.4), r"red and blue start within capture_radius_m"),
+    (lambda d: (d.update(capture_radius_m=0.5), d["robots"][0].update(x=0.5, y=-0.1)),
+     r"red and blue start within capture_radius_m"),
     (lambda d: d.update(obstacles={"kind": "box"}), r"obstacles: expected an array of tables"),
 ])
 def test_a_bad_field_is_named(change, message):
@@ -174,3 +175,48 @@ def test_transformed_moves_everything_rigidly():
     back = t.transformed(-2.0, 1.0, 0.0).transformed(0.0, 0.0, -math.pi / 2)  # undoes it
     for a, b in zip(back.robots, s.robots):
         assert (a.x, a.y, math.cos(a.yaw), math.sin(a.yaw)) == pytest.approx((b.x, b.y, math.cos(b.yaw), math.sin(b.yaw)))
+
+
+def _written(tmp_path, data, name="start.toml"):
+    path = tmp_path / name
+    path.write_text(toml_text(data))
+    return path
+
+
+def test_a_cylinder_on_a_robots_body_is_refused_before_it_falls(tmp_path):
+    """The cylinder's surface 0.05 m from red's torso (its centre 0.30 m away, radius 0.25):
+    the torso point is outside it, but the robot's arms and feet are not."""
+    data = broken(lambda d: d.update(obstacles=[{"kind": "cylinder", "x": -0.7, "y": 0.0, "radius": 0.25}]))
+    path = _written(tmp_path, data)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    text = str(err.value)
+    assert text.startswith(f"{path}: robots[0]: its body (radius {nao.FOOTPRINT_RADIUS:g} m about the torso) "
+                           f"starts 0.050 m from obstacles[0]"), text
+    assert f"keep at least {nao.FOOTPRINT_RADIUS + START_MARGIN_M:.3f} m" in text
+
+
+def test_a_box_corner_near_a_robot_is_measured_to_its_outline(tmp_path):
+    # A box turned by 45°: its corner points at blue (0.5, -0.5), 0.18 m away.
+    half = 0.2
+    corner_reach = half * math.sqrt(2)
+    data = broken(lambda d: d.update(obstacles=[{"kind": "box", "x": 0.5 + 0.18 + corner_reach, "y": -0.5,
+                                                 "yaw": math.pi / 4, "half_x": half, "half_y": half}]))
+    with pytest.raises(ScenarioError, match=r"robots\[1\]: its body .* starts 0\.180 m from obstacles\[0\]"):
+        load_scenario(_written(tmp_path, data))
+    data["obstacles"][0]["x"] += 0.03  # 0.21 m: clear of the body and its margin
+    assert len(load_scenario(_written(tmp_path, data)).obstacles) == 1
+
+
+def test_two_robots_bodies_must_not_overlap_at_the_start(tmp_path):
+    clear = 2 * nao.FOOTPRINT_RADIUS + START_MARGIN_M
+    data = broken(lambda d: d["robots"].append({"name": "green", "role": "pursuer", "x": 0.5, "y": -0.5 + 0.3}))
+    path = _written(tmp_path, data)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert str(err.value) == (
+        f"{path}: robots[2]: its body (radius {nao.FOOTPRINT_RADIUS:g} m about the torso) starts 0.300 m from "
+        f"robots[1]'s (torso to torso); keep at least {clear:.3f} m (two bodies and a {START_MARGIN_M:g} m margin)")
+    data["robots"][2]["y"] = -0.5 + clear + 1e-6
+    assert [r.name for r in load_scenario(_written(tmp_path, data)).robots] == ["red", "blue", "green"]
+

@@ -10,8 +10,8 @@ import pytest
 from messages.schema import BodyVelocityCommand, JointCommand, LipCommand, TemplateSensors, WorldState
 from world_sim.oracle import Pose
 from world_sim.scenario import scenario_from_mapping
-from world_sim.templates import LipWorld, UnicycleWorld, compose, make_physics, relative, signed_distance
-from world_sim.scene import Obstacle
+from world_sim.scene import Obstacle, signed_distance
+from world_sim.templates import LipWorld, UnicycleWorld, compose, make_physics, relative
 
 
 def scenario(**controller):
