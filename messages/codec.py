@@ -30,7 +30,7 @@ _ENVELOPE_KEYS = frozenset((SCHEMA_KEY, TYPE_KEY))
 _UNKNOWN_TYPE = "message"
 _ABSENT = object()
 # Below this many fixed-shape arrays, checking them one by one is cheaper than the numpy
-# call overhead of checking them together (measured: break-even near three).
+# call overhead of checking them together.
 _BATCH_FROM = 3
 
 _MESSAGE_TYPES: dict[str, type[Message]] = {}

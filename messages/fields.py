@@ -14,9 +14,11 @@ has three duties:
 Arrays travel as msgpack ``bin`` holding little-endian float64, with the shape taken from
 the spec rather than from the payload: the receiver must know the shape to validate it
 anyway, and a free leading dimension (a list of footsteps) follows from the byte count.
-Raw bytes rather than float lists, measured on a Proprioception's eleven arrays: encode
-3.3 µs instead of 8.2, decode 9 µs instead of 14, 1330 bytes instead of 1465; and
-``frombuffer`` gives read-only arrays over msgpack's immutable bytes for free.
+Raw bytes rather than float lists: msgpack copies a ``bin`` in one piece where a list
+costs a Python float per element each way, so encoding and decoding take about half the
+time; a float takes 8 bytes instead of 9 (a Proprioception's eleven arrays: 1330 bytes
+instead of 1465); and ``frombuffer`` gives read-only arrays over msgpack's immutable bytes
+for free.
 """
 
 from __future__ import annotations
@@ -289,10 +291,10 @@ class FixedArrays:
     """Decodes (and, for a constructor, checks) every fixed-shape array field of one record
     type in a single numpy pass.
 
-    Checking arrays one by one costs about 2 µs each, mostly interpreter overhead, which
-    put a full Proprioception (eleven arrays) near 45 µs per round trip. Joining their
-    bytes and comparing against per-element bound vectors does them all in about 4 µs; the
-    per-field search then runs only to name the culprit of a failure.
+    Checked one by one, each array costs a few numpy calls, mostly interpreter overhead,
+    which made a full Proprioception (eleven arrays) the most expensive message to decode.
+    Joining their bytes and comparing against per-element bound vectors does them all in
+    the calls of one; the per-field search then runs only to name the culprit of a failure.
     """
 
     def __init__(self, arrays: dict[str, Array]) -> None:

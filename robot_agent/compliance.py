@@ -8,9 +8,9 @@ the joint torques that hold the commanded configuration while its CoM accelerate
 LIP says, c̈ = η²(c − z), against the ground reaction m(c̈, g) through the planned ZMP z.
 Sending q* = q + τ/kp makes the servos settle where the kinematic controller wanted them.
 
-Which foot carries how much is measured, not planned (the notes saw feed-forward from the
-planned contact state destabilise a walk whenever the real contacts differed): the load
-share comes from the FSRs. Each foot carries its share at a centre of pressure shifted from
+Which foot carries how much is measured, not planned (a feed-forward from the planned
+contact state destabilised the walk whenever the real contacts differed): the load share
+comes from the FSRs. Each foot carries its share at a centre of pressure shifted from
 its sole origin by the same offset, the one that puts the combined centre at the ZMP.
 Measured centres of pressure are not used: feeding them back made the walk oscillate.
 

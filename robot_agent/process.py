@@ -222,9 +222,9 @@ class Agent:
         self.publishers.declare("status", k.status(name), **telemetry)
         self.publishers.declare("plan", k.plan(name), **telemetry)
         # Declared once: a querier resolves its key and route once, not per question. Not
-        # express: sent express, right after the command, the questions made the loaded
-        # machine drop about 3 % of the statuses behind them (DROP congestion) on their way
-        # to the recorder; batched, none (a 20 s unicycle run, load 9).
+        # express: sent express, right after the command, the questions made a loaded
+        # machine drop some of the statuses behind them (DROP congestion) on their way to
+        # the recorder; batched with them, none.
         questions = dict(timeout=self.options.query_timeout_s)
         self._queriers["los"] = (s.declare_querier(k.los_query(name), **questions), LineOfSightRequest, LineOfSightReply)
         self._queriers["obstacle"] = (s.declare_querier(k.obstacle_query(name), **questions), ObstacleRequest,

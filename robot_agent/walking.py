@@ -33,8 +33,7 @@ velocity (a LIP filter driven by the FSR ZMP) swings ±10 mm in ξ at step frequ
 walking NAO's ZMP is not the LIP's (the swing leg alone moves it 2-5 cm). Re-initialising
 the MPC from the measurement hands these errors to the plan, the plan moves the commanded
 CoM by them, the servos trail the new command by the same again, and the plan integrates
-them into a drift (the probe in the notes fell within 0.35 s; here a per-tick gain of 0.1
-without a dead zone fell within 3 s of walking). A stiff position-controlled body also
+them into a drift (a per-tick gain of 0.1 without a dead zone fell within 3 s of walking). A stiff position-controlled body also
 rejects moderate pushes by itself, its servos pulling it back onto the plan; moving the
 plan with the push takes that restoring force away (with a 4 × 2.5 cm dead zone, gains of
 0.1-0.3 turned survived 15 N pushes into falls). So the dead zone is the ankle's own
@@ -43,12 +42,13 @@ across it before the foot tips, and only a DCM error beyond that needs the plan 
 footsteps through the stability constraint (7)). The bias filter keeps persistent offsets
 (model errors) out.
 
-What it measurably does here: nothing in normal walking (no acceptance walk leaves the dead
-zone); of the pushes the issue asks for (0.1 s, 10 N sideways, 15 N fore-aft) only the
-forward one reaches it, for 6 ticks, without a measurable effect; over a scan of 15-30 N
-pushes it moved the plan in the larger ones and changed the outcome once, for the worse
-(25 N to the left: survived open loop, fell with the correction). It is kept, low and
-dead-banded, as the brief asks; `gain = 0` is the MPC open loop and loses nothing measured.
+What it measurably does in MuJoCo: nothing in normal walking (no acceptance walk leaves the
+dead zone); of the pushes the robustness tests apply (0.1 s, 10 N sideways, 15 N fore-aft)
+only the forward one reaches it, for 6 ticks, without a measurable effect; over a scan of
+15-30 N pushes it moved the plan in the larger ones and changed the outcome once, for the
+worse (25 N to the left: survived open loop, fell with the correction). It is kept, low and
+dead-banded, because the loop through the MPC is the paper's (above); `gain = 0`
+(`walking.correction.gain`) is the MPC open loop and loses nothing measured.
 
 Kinematic control. Two proprioceptive loops that do make the walk more robust:
 - servo sag compensation (`robot_agent.compliance`): the targets are raised by τ/kp for the
@@ -236,8 +236,8 @@ class WalkingController:
     def _gated(self, command: VelocityCommand) -> VelocityCommand:
         """A stop asked for while a foot swings waits for it to land. The timeline makes the
         footstep in flight the final one (beside the other foot), so a stop mid-swing would
-        turn the swing round and replan the whole support at once: measured here, the
-        support foot then rolls onto its edges. Deferred to the touchdown, the stop makes
+        turn the swing round and replan the whole support at once: in MuJoCo the support
+        foot then rolled onto its edges. Deferred to the touchdown, the stop makes
         the next footstep final, before it lifts."""
         walking = abs(command.v) > 1e-9 or abs(command.omega) > 1e-9
         timeline = self.gait.timeline

@@ -1,8 +1,8 @@
 """Where the views draw: rows buffered per entity, sent to Rerun as columns.
 
-One `rr.log` call costs 40-80 µs of Python (archetype, Arrow arrays, the binding) plus a
-row in Rerun's batcher; at two robots' full rate the recorder made about 40 per 10 ms
-tick, most of its CPU. Here a view's `row` only appends that row's values to a buffer
+One `rr.log` call costs a good deal of Python (archetype, Arrow arrays, the binding) plus a
+row in Rerun's batcher, and at two robots' full rate the recorder made dozens of them per
+10 ms tick: most of its CPU. Here a view's `row` only appends that row's values to a buffer
 (one per entity path and set of components), and `flush` sends each buffer with one
 `send_columns`: the same entity paths and components, one row per former log call, at the
 `sim_time`, `tick` and `log_time` rr.log would have stamped (sim_time rounded to the
@@ -36,8 +36,8 @@ from rerun.components import LineStrip3DBatch
 
 log = logging.getLogger("recorder")
 
-# 1 s of simulation: each send has a fixed cost (~100 µs per entity, ~50 entities for two
-# robots) that this spreads thin; a send takes ~15 ms, and a SIGKILL loses at most this much.
+# 1 s of simulation: each send has a fixed cost per entity (about fifty entities for two
+# robots) that this spreads thin, and a SIGKILL loses at most this much.
 FLUSH_TICKS = 100
 MAX_BUFFERED = 5000  # values, whatever the ticks say (a stuck or wild tick)
 
@@ -185,7 +185,7 @@ class Sink:
 
 
 # (archetype, field) → the component's descriptor and batch type: what `Archetype.columns`
-# finds out on every call (with attrs and shape checks, about 100 µs), found once.
+# finds out on every call (with attrs and shape checks), found once.
 _KINDS: dict[tuple[type, str], tuple[Any, type]] = {}
 
 

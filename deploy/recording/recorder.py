@@ -67,10 +67,10 @@ EPISODE_RETRY_S = 1.0
 # 5 s before SIGKILL); the rest is counted as received but not logged.
 DRAIN_S = 3.0
 # Between batches of the queue, the loop sleeps this long. A blocking get per sample woke
-# the loop (and made the Zenoh thread that put it hand over) ~8 times a tick, each wake-up
-# on a cold cache among the world's and agents' processes: measured in two-NAO runs, the
-# recorder's CPU per tick fell ~15% at 5 ms and ~25% at 20 ms (50 ms: no better). Nobody
-# waits on the recorder, so drawing a sample 20 ms later costs nothing.
+# the loop (and made the Zenoh thread that put it hand over) several times a tick, each
+# wake-up on a cold cache among the world's and agents' processes; waking once per batch
+# costs the recorder less CPU, and in two-NAO runs 20 ms saved more than 5 ms and as much
+# as 50 ms. Nobody waits on the recorder, so drawing a sample 20 ms later costs nothing.
 BATCH_WAIT_S = 0.02
 PARSED_KEPT = 1024  # keys whose parse is remembered (a flood of made-up keys is parsed each time)
 _STOP = object()

@@ -8,9 +8,9 @@ Choices the published figures do not settle:
   (box, cylinder or sphere) of roughly the link's size at that mass. Geoms carry no mass
   (`inertiafromgeom="false"`), so collision shapes can be changed without moving mass.
 - Servo: `pos_<J>` (kp 150) + `vel_<J>` (kv 2.5) summed and clamped at the joint's
-  published torque by `actuatorfrcrange`. kp 150 is where a probe on this kind of model
-  kept standing knee sag below 0.01 rad without saturating the ankle (kp 300 saturated
-  15 % of a walk, kp 60 lagged 0.04 rad). The velocity servo is fed the commanded joint
+  published torque by `actuatorfrcrange`. kp 150 keeps this model's standing knee sag
+  below 0.01 rad without saturating the ankle (kp 300 saturated it in 15 % of a walk, kp 60
+  lagged 0.04 rad). The velocity servo is fed the commanded joint
   velocity: a position servo alone trails a moving target by about kv/kp, the feed-forward
   removes most of that lag. Its ctrlrange is the published no-load speed.
 - Armature 0.005 kg m² is about a rotor's inertia through a ~200:1 gearbox and keeps the

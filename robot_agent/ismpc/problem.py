@@ -152,8 +152,8 @@ class IsMpc:
             P=p_matrix, q=np.zeros(lay.size), A=self._with_values(np.ones(len(self._csc_perm))),
             l=-np.ones(offset), u=np.ones(offset),
             verbose=False, eps_abs=p.solver_eps, eps_rel=p.solver_eps, max_iter=p.solver_max_iter,
-            # A fixed ρ: adaptive ρ refactorises the KKT matrix (about 0.5 ms here) every few
-            # solves, and ρ = 1 took the fewest iterations on the turning-walk benchmark.
+            # A fixed ρ: adaptive ρ refactorises the KKT matrix, a tick's most costly step,
+            # every few solves; ρ = 1 took the fewest iterations on the turning-walk benchmark.
             polishing=False, warm_starting=True, adaptive_rho=False, rho=p.solver_rho, check_termination=5,
         )
 

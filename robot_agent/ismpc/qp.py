@@ -3,8 +3,8 @@ a warm start and a solve.
 
 osqp's Python wrapper, on every update and solve, looks its infinity constant up twice,
 keeps copies of the data for its derivative feature and builds a namespace of twenty-odd
-info fields: measured here at about 40 µs a tick, as much as the solve itself. So the
-problem is set up through the public API and then driven through the extension's solver
+info fields: that bookkeeping cost as much as the solve itself. So the problem is set up
+through the public API and then driven through the extension's solver
 object that the wrapper holds. That object is not part of osqp's documented API, hence
 the pin on osqp 1.1 and the check at construction, which fails loudly if it changes.
 """

@@ -3,7 +3,8 @@ joint targets, one tick at a time.
 
 The controller integrates its own commanded configuration, never the measured one: the
 servos lag their targets, and feeding that lag back into the next target turns it into
-drift (see the notes on the walk probe). Its torso pose lives in the odometry frame and is
+drift: every tick would start from where the servos trailed, and the lags would add up.
+Its torso pose lives in the odometry frame and is
 carried by the support foot: whenever the support foot or its announced pose changes, the
 whole commanded configuration is moved rigidly so that the support sole lies flat on that
 pose, and between such changes the support-foot task holds it there.

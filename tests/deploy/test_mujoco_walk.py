@@ -4,8 +4,8 @@ walking at a wall. Real physics, no mocks; the controller reads only propriocept
 
 Acceptance, every walk: no fall, the measured CoP inside the support sole (2 mm from its
 edges) in at least 99 % of single support, the feet never touch each other, the swing
-foot does not touch the floor while it is in the air. Durations are the issue's where it
-names them (stand 30 s, straight 60 s); the circle is one full turn at ω = 0.2 rad/s."""
+foot does not touch the floor while it is in the air. Standing lasts 30 s and the straight
+walk 60 s; the circle is one full turn at ω = 0.2 rad/s."""
 
 from __future__ import annotations
 

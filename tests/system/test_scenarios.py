@@ -271,7 +271,7 @@ def test_two_pursuers_three_agents_and_named_pairs(tmp_path):
 
 @pytest.mark.skipif(not os.environ.get("PURSUIT_ACCEPTANCE"), reason="MuJoCo acceptance: set PURSUIT_ACCEPTANCE=1")
 def test_mujoco_acceptance():
-    """The issue's MuJoCo acceptance, 120 s per scenario, lockstep, one run at a time:
+    """The MuJoCo acceptance of the paper's scenarios, 120 s each, lockstep, one run at a time:
     no fall, no robot-obstacle contact; clutter never captured; cylinder cycle; wall driven
     away; and the lip-vs-mujoco wall-time ratio. Prints a table; asserts at the end so that
     every scenario is measured."""
