@@ -34,7 +34,6 @@ from messages.robot import FOOT_NAMES, JOINT_NAMES
 from robot_agent.kinematics.configuration import Configuration
 from robot_agent.robot_model import BASE_DOF, RobotModel
 
-GRAVITY = 9.81
 
 
 def servo_stiffness(path: str | Path = nao.MODEL_PATH) -> np.ndarray:
@@ -71,9 +70,9 @@ class ComplianceCompensation:
             raise ValueError("ComplianceCompensation needs a Configuration evaluated with Jacobians")
         model = self._model
         ax, ay = float(com_acceleration[0]), float(com_acceleration[1])
-        model.gravity.linear = np.array([-ax, -ay, -GRAVITY])
+        model.gravity.linear = np.array([-ax, -ay, -nao.GRAVITY])
         total = self.robot.reduce(pin.computeGeneralizedGravity(model, self._data, configuration.q))
-        fx, fy, fz = self.mass * ax, self.mass * ay, self.mass * GRAVITY
+        fx, fy, fz = self.mass * ax, self.mass * ay, self.mass * nao.GRAVITY
         left = min(max(float(left_share), 0.0), 1.0)
         shares = (left, 1.0 - left)
         soles = [configuration.data.oMf[frame].translation for frame in self._sole_frames]

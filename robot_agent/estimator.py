@@ -41,7 +41,6 @@ from robot_agent.kinematics.frames import FlatPose, roll_pitch_of, rotation_from
 from robot_agent.params import EstimatorSettings, MpcParams
 from robot_agent.robot_model import Foot, RobotModel, check_foot, load_robot_model, other_foot
 
-GRAVITY = 9.81
 _FSR_PER_FOOT = len(FSR_NAMES) // len(FOOT_NAMES)
 _ZERO3 = np.zeros(3)
 _ZERO3.flags.writeable = False
@@ -122,7 +121,7 @@ class ComFilter:
         else:
             zx, zy, zz = float(zmp[0]), float(zmp[1]), float(zmp[2])
             height = min(max(z - zz, _LIP_HEIGHT_RANGE[0]), _LIP_HEIGHT_RANGE[1])
-            eta = math.sqrt(GRAVITY / height)
+            eta = math.sqrt(nao.GRAVITY / height)
             ch, sh = math.cosh(eta * self.dt), math.sinh(eta * self.dt)
             a, d0, d1 = (ch, sh / eta, eta * sh, ch), 1.0 - ch, -eta * sh
         a00, a01, a10, a11 = a

@@ -71,6 +71,7 @@ from messages.keys import Keys
 from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, stop_on_signals
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from messages.telemetry import Plan, Status
+from messages.world import FIDELITIES
 from messages.template import MAX_SPEED, MAX_TURN_RATE, MAX_ZMP_SPEED, BodyVelocityCommand, LipCommand, TemplateSensors
 from robot_agent.bodies import Body, SimulatedBody
 from robot_agent.footsteps import ObstacleSighting
@@ -86,7 +87,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("agent")
 
-FIDELITIES = ("unicycle", "lip", "mujoco")
 SENSORS_TYPES: dict[str, type[Message]] = {"unicycle": TemplateSensors, "lip": TemplateSensors, "mujoco": Proprioception}
 READ_TIMEOUT_S = 0.2
 QUERY_GRACE_S = 0.1  # beyond the query timeout, for Zenoh to deliver its time-out reply

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 from typing import Literal
 
 from messages.angles import wrap_angle
+from messages.telemetry import ROLES
 from robot_agent.params import VelocityParams
 
-Role = Literal["pursuer", "evader"]
-ROLES: tuple[Role, ...] = ("pursuer", "evader")
+Role = Literal["pursuer", "evader"]  # one of ROLES
 
 
 @dataclass(frozen=True)

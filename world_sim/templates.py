@@ -37,6 +37,7 @@ from typing import Mapping, Protocol
 
 import numpy as np
 
+from messages import nao
 from messages.angles import wrap_angle
 from messages.body import JointCommand
 from messages.codec import Message
@@ -48,9 +49,6 @@ from world_sim.scene import signed_distance
 
 BODY_RADIUS = 0.1  # m, a NAO's torso and arms seen from above
 TORSO_HEIGHT = 0.3  # m, for the ground truth's base pose
-DEFAULT_COM_HEIGHT = 0.26  # m, the agent's default mpc.com_height
-DEFAULT_STEP_WIDTH = 0.125  # m, the agent's default mpc.step_width
-GRAVITY = 9.81
 LIP_FALL_DISTANCE = 0.3  # m, CoM to ZMP
 FOOT_OFFSET = 0.05  # m, unicycle: where its soles are drawn, either side of the torso
 CLEARANCE_HORIZON = 1.0  # m, as the MuJoCo backend's
@@ -258,9 +256,9 @@ class LipWorld(TemplateWorld):
 
     def __init__(self, scenario: Scenario) -> None:
         super().__init__(scenario)
-        self.com_height = _controller_number(scenario, "com_height", DEFAULT_COM_HEIGHT)
-        half_width = _controller_number(scenario, "step_width", DEFAULT_STEP_WIDTH) / 2
-        self.a, self.b = lip_matrices(math.sqrt(GRAVITY / self.com_height), self.period)
+        self.com_height = _controller_number(scenario, "com_height", nao.COM_HEIGHT)
+        half_width = _controller_number(scenario, "step_width", nao.STEP_WIDTH) / 2
+        self.a, self.b = lip_matrices(math.sqrt(nao.GRAVITY / self.com_height), self.period)
         # Per robot and axis, rows x and y of (c, ċ, z), in its odometry frame.
         self._state = {robot: np.zeros((2, 3)) for robot in self.robots}
         self._heading = dict.fromkeys(self.robots, 0.0)

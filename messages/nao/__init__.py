@@ -49,6 +49,15 @@ FSR_POSITIONS: dict[str, tuple[tuple[float, float], ...]] = {
     "right": ((0.07025, 0.0231), (0.07025, -0.0299), (-0.02965, 0.0191), (-0.03025, -0.0299)),
 }
 
+# Standard gravity, m/s²: MuJoCo's default, which our scenes keep, and the agent's models'.
+GRAVITY = 9.81
+
+# The nominal walk, defaults of the agent's gait (`mpc.com_height`, `mpc.step_width`) and of
+# the world's LIP robots, which must plan and move alike: the CoM height of a NAO walking
+# with bent knees, and the distance between the feet of the paper's NAO (L, Section V).
+COM_HEIGHT = 0.26  # m
+STEP_WIDTH = 0.125  # m
+
 # The robot seen from above, in the stand pose: a disc of this radius about the torso's
 # vertical holds every part of it. The farthest parts are the hands, 0.154 m out in our
 # MJCF's stand pose (shoulders at ±98 mm, arms hanging a little outwards); the feet reach
@@ -121,6 +130,7 @@ STAND_KEYFRAME = "stand"
 __all__ = [
     "MODEL_PATH", "HIP_OFFSET_Y", "HIP_OFFSET_Z", "THIGH_LENGTH", "TIBIA_LENGTH", "FOOT_HEIGHT",
     "SOLE_FRONT", "SOLE_BACK", "SOLE_INNER", "SOLE_OUTER", "IMU_POSITION", "FSR_POSITIONS", "FOOTPRINT_RADIUS",
+    "GRAVITY", "COM_HEIGHT", "STEP_WIDTH",
     "STAND_POSE", "stand_pose", "sole_rectangle", "position_actuator_name", "velocity_actuator_name",
     "sole_site_name", "sole_geom_name", "foot_contact_sensor_name", "fsr_site_name",
     "TORSO_BODY", "IMU_SITE", "IMU_ACCELEROMETER", "IMU_GYRO", "IMU_ORIENTATION",

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from messages import nao
 from robot_agent.params.errors import check
 
 STABILITY_TAILS = ("truncated", "periodic", "anticipative", "none")
@@ -75,15 +76,15 @@ class MpcParams:
     zmp_block: float = 0.05
     zmp_box_x: float = 0.02  # m, x_z^max of (6) (Section V); the ZMP stays within ±x_z^max/2
     zmp_box_y: float = 0.02  # m, y_z^max of (6) (Section V)
-    step_width: float = 0.125  # m, L of (8) (Section V)
+    step_width: float = nao.STEP_WIDTH  # m, L of (8) (Section V)
     footstep_box_x: float = 0.05  # m, x_f^max of (8) (Section V)
     footstep_box_y: float = 0.025  # m, y_f^max of (8) (Section V)
     # (8) printed literally allows ±x_f^max/2 = ±0.025 m per step, i.e. at most 0.083 m/s with
     # 0.3 s steps: below the paper's own v̄ = 0.1 m/s. We read x_f^max, y_f^max as half-extents
     # by default; set this to true for the literal reading (and a slower robot).
     footstep_box_halved: bool = False
-    com_height: float = 0.26  # m, h of (4); NAO with bent knees (open in the paper)
-    gravity: float = 9.81  # m/s²
+    com_height: float = nao.COM_HEIGHT  # m, h of (4); NAO with bent knees (open in the paper)
+    gravity: float = nao.GRAVITY  # m/s²
     obstacle_safety: float = 0.15  # m, λ of (9): sole front (0.10 m) plus a margin (open)
     tail: Tail = "truncated"  # stability constraint (7): the paper's truncated tail by default
     preview_steps: int = 3  # footsteps beyond the horizon used by the anticipative tail

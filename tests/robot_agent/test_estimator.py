@@ -11,7 +11,7 @@ import pytest
 
 from messages import nao
 from messages.robot import FOOT_NAMES, N_JOINTS
-from robot_agent.estimator import GRAVITY, ComFilter, ProprioceptiveEstimator, ProprioceptiveReading
+from robot_agent.estimator import ComFilter, ProprioceptiveEstimator, ProprioceptiveReading
 from robot_agent.kinematics import Configuration, FlatPose, KinematicController, KinematicTargets
 from robot_agent.kinematics.frames import rebase, roll_pitch_of, rotation_from_euler, yaw_of, yaw_rotation
 from robot_agent.params import EstimatorSettings
@@ -143,7 +143,7 @@ def test_com_filter_is_the_matrix_kalman_filter():
         if zmp is None:
             a, b = coast, np.zeros((2, 1))
         else:
-            eta = math.sqrt(GRAVITY / (x[0, 2] - zmp[2]))
+            eta = math.sqrt(nao.GRAVITY / (x[0, 2] - zmp[2]))
             ch, sh = math.cosh(eta * dt), math.sinh(eta * dt)
             a, b = np.array([[ch, sh / eta], [eta * sh, ch]]), np.array([[1.0 - ch], [-eta * sh]])
         for axes, model, drive, p in ((slice(0, 2), a, b, p_h), (slice(2, 3), coast, np.zeros((2, 1)), p_v)):
