@@ -56,6 +56,9 @@ Kinematic control. Two proprioceptive loops that do make the walk more robust:
 - gyro damping: the ankle roll and pitch targets of the feet on the floor move with the
   torso's roll and pitch rates, so the servos resist the whole body rotating about a sole
   edge (after a push a stiff body rocks heel to toe and edge to edge for seconds without it).
+
+Every setting named here is in the controller's parameter set: `ControllerParams.walking`
+(`robot_agent.params.walking`, the ``[walking]`` tables of a parameter file).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """`pursuit run` at the `mujoco` fidelity: two simulated NAOs in the MuJoCo world, each
-walked by its own agent process through the joint-level plug (`robot_agent.joint_level`:
+walked by its own agent process through its joint-level controller (`robot_agent.joint_level`:
 Proprioception → WalkingController → JointCommand), over real Zenoh on loopback."""
 
 from __future__ import annotations
