@@ -3,11 +3,11 @@ joint targets, one tick at a time.
 
 The controller integrates its own commanded configuration, never the measured one: the
 servos lag their targets, and feeding that lag back into the next target turns it into
-drift: every tick would start from where the servos trailed, and the lags would add up.
-Its torso pose lives in the odometry frame and is
-carried by the support foot: whenever the support foot or its announced pose changes, the
-whole commanded configuration is moved rigidly so that the support sole lies flat on that
-pose, and between such changes the support-foot task holds it there.
+drift (every tick would start from where the servos trailed, and the lags would add up).
+Its torso pose lives in the odometry frame and is carried by the support foot: whenever
+the support foot or its announced pose changes, the whole commanded configuration is
+moved rigidly so that the support sole lies flat on that pose, and between such changes
+the support-foot task holds it there.
 
 Each tick of `dt` is split into `substeps` linearised steps; the references move at their
 announced rates over the tick, so the configuration at the end of the tick is the command.
