@@ -50,7 +50,7 @@ def _answer(session: zenoh.Session, robot: str, stop: threading.Event, answered:
     inbox = Inbox(session, keys.sensors(robot), keys.sensors(robot))
     publisher = session.declare_publisher(keys.command(robot), express=True)
     token = session.liveliness().declare_token(keys.liveliness("agent", robot))
-    stand = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+    stand = np.array(nao.stand_pose())
     zeros, ones = np.zeros(N_JOINTS), np.ones(N_JOINTS)
     while not stop.is_set():
         sample = inbox.take(0.1)
@@ -68,12 +68,12 @@ def _stage_costs(cycles: int) -> dict[str, float]:
     on a standing robot's packets: what its CPU share is made of."""
     import time
 
-    from deploy.lip_walker import percentiles
+    from messages.runtime import percentiles
     from messages.lola import SensorPacket, pack_actuators, pack_sensors, unpack_sensors
     from robot_agent.bridge.convert import Converter
     from robot_agent.bridge.safety import Command, SafetyLayer
 
-    stand = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+    stand = np.array(nao.stand_pose())
     rng = np.random.default_rng(0)
     converter, layer = Converter("red"), SafetyLayer()
     stages: dict[str, list[float]] = {name: [] for name in

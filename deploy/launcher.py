@@ -3,7 +3,7 @@
     router   python -m deploy.cli router --listen tcp/127.0.0.1:<free port>
     world    python -m deploy.cli world  --fidelity F --connect ... (lockstep or real time)
     agents   python -m deploy.cli agent  --name R --role ... one per robot of the scenario
-    recorder python -m deploy.cli record ... only when deploy.commands.record exists
+    recorder python -m deploy.cli record ... unless RunOptions.record is false
 
 Each child runs in its own process group (its own session), so Ctrl-C in the terminal
 reaches only the launcher, which then stops the children in order: the world first (it
@@ -22,7 +22,6 @@ each; the events (a few per run) come on a callback.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import logging
 import os
@@ -40,8 +39,11 @@ from typing import Any, TextIO
 import zenoh
 
 from deploy.metrics import RunMetrics
+from deploy.paths import CLIENT_CONFIG, PEER_CONFIG, PEER_ROUTER_CONFIG, REPO, ROUTER_CONFIG
+from deploy.toml_writer import toml_text
 from messages.errors import WireError
 from messages.keys import Keys, Kind
+from messages.runtime import stop_on_signals
 from messages.telemetry import Status
 from messages.world import EpisodeEvent, WorldState
 from world_sim.scenario import Scenario
@@ -49,14 +51,9 @@ from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("launcher")
 
-REPO = Path(__file__).resolve().parents[1]
-CLIENT_CONFIG = REPO / "deploy" / "zenoh" / "local-client.json5"
 # Per topology, the configs of the router and of the session's processes (the launcher's own
 # observer stays a client of the router).
-TOPOLOGY_CONFIGS = {
-    "star": (REPO / "deploy" / "zenoh" / "router.json5", CLIENT_CONFIG),
-    "peer": (REPO / "deploy" / "zenoh" / "peer-router.json5", REPO / "deploy" / "zenoh" / "local-peer.json5"),
-}
+TOPOLOGY_CONFIGS = {"star": (ROUTER_CONFIG, CLIENT_CONFIG), "peer": (PEER_ROUTER_CONFIG, PEER_CONFIG)}
 STOP_GRACE_S = 5.0
 PROGRESS_EVERY_S = 0.5
 DRAIN_EVERY_S = 0.05
@@ -71,27 +68,6 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def toml_text(table: dict[str, Any]) -> str:
-    """A TOML file of ``{section: {key: scalar}}`` (the controller's parameter tables)."""
-    lines = []
-    for section, values in table.items():
-        if not isinstance(values, dict):
-            raise ValueError(f"controller.{section}: expected a table")
-        lines.append(f"[{section}]")
-        for key, value in values.items():
-            if isinstance(value, bool):
-                text = "true" if value else "false"
-            elif isinstance(value, (int, float)):
-                text = repr(value)  # TOML spells inf, -inf and nan as Python does
-            elif isinstance(value, str):
-                text = json.dumps(value)
-            else:
-                raise ValueError(f"controller.{section}.{key}: unsupported value {value!r}")
-            lines.append(f"{key} = {text}")
-        lines.append("")
-    return "\n".join(lines)
-
-
 @dataclass(frozen=True)
 class RunOptions:
     scenario: Scenario
@@ -104,7 +80,7 @@ class RunOptions:
     sensor_rate_hz: float = 50.0
     wait_agents_s: float = 60.0
     progress: TextIO | None = sys.stderr
-    record: bool | None = None  # None: when deploy.commands.record exists
+    record: bool = True  # also start the recorder (the session's .rrd)
     topology: str = "star"  # one of TOPOLOGY_CONFIGS
 
     def __post_init__(self) -> None:
@@ -199,8 +175,7 @@ class Launcher:
                  "--fidelity", o.fidelity, f"--{o.clock}", "--seed", str(o.scenario.seed),
                  "--duration", repr(o.scenario.duration_s), "--deadline-ms", repr(o.deadline_ms),
                  "--wait-agents", repr(o.wait_agents_s)]
-        record = o.record if o.record is not None else importlib.util.find_spec("deploy.commands.record") is not None
-        if record:
+        if o.record:
             world.append("--wait-recorder")  # lossless: the first tick waits for the recorder too
             recorder = ["record", *zenoh_config, "--session", self.session_name, "--connect", endpoint,
                         "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
@@ -428,25 +403,12 @@ class Launcher:
                 "malformed": counts.get("malformed")}
 
 
-def stop_on_signals(stop: threading.Event):
-    """SIGINT/SIGTERM stop the run cleanly (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-
-    def handler(signum: int, _frame: object) -> None:
-        stop.set()
-
-    return {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-
-
 def run_session(options: RunOptions) -> dict[str, Any]:
+    """The whole run; SIGINT/SIGTERM stop it cleanly (the children in order, the summary
+    still written)."""
     stop = threading.Event()
-    previous = stop_on_signals(stop)
-    try:
+    with stop_on_signals(stop):
         return Launcher(options, stop).run()
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
 
 
 __all__ = ["Launcher", "RunOptions", "run_session"]

@@ -50,13 +50,12 @@ from messages.lola import (
 from messages.robot import N_JOINTS
 from messages.tracking import TrackedPose
 from world_sim.lola_body import LolaBody, Press, Push, SensorNoise, lola_scenario
-from world_sim.process import stop_on_signals
+from messages.runtime import MSGPACK, stop_on_signals
 from world_sim.scenario import Scenario
 from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("lola-sim")
 
-MSGPACK = zenoh.Encoding("application/msgpack")
 CLOCKS = ("realtime", "lockstep")
 POLL_S = 0.05  # how often a wait looks at the stop flag
 RECV_BYTES = 65536
@@ -332,7 +331,7 @@ def run_lola_sim(options: LolaSimOptions, stop: threading.Event | None = None) -
     """Serve until stopped (a signal, the duration, or the client leaving when asked);
     the summary. The socket file is removed at the end."""
     stop = stop or threading.Event()
-    with stop_on_signals(stop, "lola-sim: {signal}, stopping"):
+    with stop_on_signals(stop, log):
         config = load_config(options.config, connect=options.connect, listen=options.listen)
         session = open_session(config, options.connect_retry_s, stop)
         try:

@@ -37,19 +37,18 @@ from typing import Mapping, Protocol
 
 import numpy as np
 
+from messages import nao
+from messages.angles import wrap_angle
 from messages.body import JointCommand
 from messages.codec import Message
 from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
 from messages.world import FIDELITIES, RobotState, WorldState
-from world_sim.oracle import Pose, wrap_angle
+from world_sim.oracle import Pose
 from world_sim.scenario import Scenario
-from world_sim.scene import Obstacle
+from world_sim.scene import signed_distance
 
 BODY_RADIUS = 0.1  # m, a NAO's torso and arms seen from above
 TORSO_HEIGHT = 0.3  # m, for the ground truth's base pose
-DEFAULT_COM_HEIGHT = 0.26  # m, the agent's default mpc.com_height
-DEFAULT_STEP_WIDTH = 0.125  # m, the agent's default mpc.step_width
-GRAVITY = 9.81
 LIP_FALL_DISTANCE = 0.3  # m, CoM to ZMP
 FOOT_OFFSET = 0.05  # m, unicycle: where its soles are drawn, either side of the torso
 CLEARANCE_HORIZON = 1.0  # m, as the MuJoCo backend's
@@ -93,16 +92,6 @@ def relative(frame: Pose, pose: Pose) -> tuple[float, float, float]:
 
 def yaw_quaternion(yaw: float) -> np.ndarray:
     return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-
-
-def signed_distance(obstacle: Obstacle, x: float, y: float) -> float:
-    """From (x, y) to the obstacle's outline, negative inside."""
-    dx, dy = x - obstacle.x, y - obstacle.y
-    if obstacle.kind == "cylinder":
-        return math.hypot(dx, dy) - obstacle.radius
-    c, s = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
-    qx, qy = abs(c * dx + s * dy) - obstacle.half_x, abs(-s * dx + c * dy) - obstacle.half_y
-    return math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
 
 
 # --- the shared part ------------------------------------------------------------------------
@@ -267,9 +256,9 @@ class LipWorld(TemplateWorld):
 
     def __init__(self, scenario: Scenario) -> None:
         super().__init__(scenario)
-        self.com_height = _controller_number(scenario, "com_height", DEFAULT_COM_HEIGHT)
-        half_width = _controller_number(scenario, "step_width", DEFAULT_STEP_WIDTH) / 2
-        self.a, self.b = lip_matrices(math.sqrt(GRAVITY / self.com_height), self.period)
+        self.com_height = _controller_number(scenario, "com_height", nao.COM_HEIGHT)
+        half_width = _controller_number(scenario, "step_width", nao.STEP_WIDTH) / 2
+        self.a, self.b = lip_matrices(math.sqrt(nao.GRAVITY / self.com_height), self.period)
         # Per robot and axis, rows x and y of (c, ċ, z), in its odometry frame.
         self._state = {robot: np.zeros((2, 3)) for robot in self.robots}
         self._heading = dict.fromkeys(self.robots, 0.0)

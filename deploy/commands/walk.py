@@ -13,13 +13,12 @@ the end), then stands. Prints a summary (one JSON object with --json).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
+from deploy.commands.common import print_summary
 from deploy.errors import UsageError
 from deploy.mujoco_walker import MujocoWalker, Perturbation, Push, Segment, single_robot_scenario
 from robot_agent.params import ControllerParams, ParamsError
-from robot_agent.walking import DcmCorrection, WalkingSettings
 
 
 def _floats(text: str, counts: tuple[int, ...], what: str) -> tuple[float, ...]:
@@ -72,32 +71,24 @@ def build_walker(args: argparse.Namespace) -> MujocoWalker:
     if not args.mass_scale > 0 or not 0 <= args.mass_noise < 1:
         raise UsageError("--mass-scale must be > 0 and --mass-noise in [0, 1)")
     if args.scene:
-        from deploy.commands.world import resolve_scenario  # imports zenoh: only when a scene is asked for
+        # Imports zenoh (the world process): only when a scene is asked for.
+        from deploy.commands.world import controller_params, find_scenario, resolve_scenario
 
-        scenario = resolve_scenario(args.scene)
+        path = find_scenario(args.scene)
+        scenario = resolve_scenario(str(path))
+        params = controller_params(scenario, path)
     else:
         scenario = single_robot_scenario()
+        params = ControllerParams()
     try:
-        params = ControllerParams.from_mapping(dict(scenario.controller))
         if args.params:
-            params = params.with_overrides(_toml(args.params), args.params)
-    except (ParamsError, OSError, ValueError) as exc:
+            params = params.with_toml(args.params)
+        if args.dcm_gain is not None:  # the command line over the files
+            params = params.with_overrides({"walking": {"correction": {"gain": args.dcm_gain}}}, "--dcm-gain")
+    except ParamsError as exc:
         raise UsageError(str(exc)) from None
-    settings = WalkingSettings()
-    if args.dcm_gain is not None:
-        try:
-            settings = WalkingSettings(correction=DcmCorrection(gain=args.dcm_gain))
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
     perturbation = Perturbation(tuple(args.torso_com), args.mass_scale, args.mass_noise, args.seed)
-    return MujocoWalker(scenario, params, settings, perturbation, tuple(args.push))
-
-
-def _toml(path: str) -> dict:
-    import tomllib
-
-    with open(path, "rb") as handle:
-        return tomllib.load(handle)
+    return MujocoWalker(scenario, params, perturbation, tuple(args.push))
 
 
 def segments(args: argparse.Namespace) -> tuple[Segment, ...]:
@@ -115,11 +106,7 @@ def run(args: argparse.Namespace) -> int:
         walker.run(segments(args), args.duration)
     summary = walker.summary()
     summary["command"] = {"v": args.vx, "omega": args.omega, "start_s": args.start, "stop_s": args.stop}
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        for key, value in summary.items():
-            print(f"{key:>28}: {value}")
+    print_summary(summary, args.json)
     return 0
 
 

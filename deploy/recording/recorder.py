@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import logging
 import queue
-import signal
 import threading
 import time
 from dataclasses import dataclass, field
@@ -44,6 +43,7 @@ from deploy.recording.series import SeriesView
 from messages.body import Proprioception
 from messages.errors import WireError
 from messages.keys import Keys, Kind
+from messages.runtime import DropCounter, percentiles, stop_on_signals
 from messages.schema import decode
 from messages.world import EpisodeInfo
 from world_sim.zenoh_session import load_config, open_session
@@ -59,10 +59,10 @@ EPISODE_RETRY_S = 1.0
 # 5 s before SIGKILL); the rest is counted as received but not logged.
 DRAIN_S = 3.0
 # Between batches of the queue, the loop sleeps this long. A blocking get per sample woke
-# the loop (and made the Zenoh thread that put it hand over) ~8 times a tick, each wake-up
-# on a cold cache among the world's and agents' processes: measured in two-NAO runs, the
-# recorder's CPU per tick fell ~15% at 5 ms and ~25% at 20 ms (50 ms: no better). Nobody
-# waits on the recorder, so drawing a sample 20 ms later costs nothing.
+# the loop (and made the Zenoh thread that put it hand over) several times a tick, each
+# wake-up on a cold cache among the world's and agents' processes; waking once per batch
+# costs the recorder less CPU, and in two-NAO runs 20 ms saved more than 5 ms and as much
+# as 50 ms. Nobody waits on the recorder, so drawing a sample 20 ms later costs nothing.
 BATCH_WAIT_S = 0.02
 PARSED_KEPT = 1024  # keys whose parse is remembered (a flood of made-up keys is parsed each time)
 _STOP = object()
@@ -86,7 +86,7 @@ class SessionLog:
         self.series = SeriesView(self.sink)
         self.logs = LogsView(self.sink)
         self.received: dict[str, int] = {}
-        self.malformed: dict[str, int] = {}
+        self.refused = DropCounter(log, "recorder", by_key=True)
         self.info: EpisodeInfo | None = None
         self.info_from_query = False
         self.sim_time = 0.0
@@ -212,22 +212,20 @@ class SessionLog:
         log.info("recorder: episode %s (%s, %s), robots %s", info.scenario, info.fidelity, info.clock,
                  ", ".join(r.name for r in info.robots))
 
+    @property
+    def malformed(self) -> dict[str, int]:
+        """Refused payloads per key."""
+        return self.refused.counts()
+
     def _refuse(self, key: str, reason: str) -> None:
-        count = self.malformed.get(key, 0) + 1
-        self.malformed[key] = count
-        if count <= REFUSALS_LOGGED_FIRST or count % REFUSALS_LOGGED_EVERY == 0:
-            log.warning("recorder: refused a payload on %s: %s (%d so far)", key, reason, count)
+        count = self.refused.drop("a payload", key, reason)
+        if DropCounter.logs(count):  # the recording's text log shows the same ones as the log
             self._at(self.sim_time, self.tick)
             self.logs.refused(key, reason[:200], count)
 
     # --- the end -----------------------------------------------------------------------
 
     def summary(self) -> dict[str, Any]:
-        ordered = sorted(self.handle_s)
-
-        def pct(q: float) -> float | None:
-            return round(1e6 * ordered[min(len(ordered) - 1, int(q * len(ordered)))], 1) if ordered else None
-
         return {
             "session": self.keys.session,
             "received": dict(sorted(self.received.items())),
@@ -237,7 +235,7 @@ class SessionLog:
             "episode": None if self.info is None else self.info.scenario,
             "episode_from_query": self.info_from_query,
             "plans_not_anchored": dict(self.plans.unanchored),
-            "handle_us": {"p50": pct(0.5), "p99": pct(0.99)},
+            "handle_us": percentiles(self.handle_s, scale=1e6),
         }
 
 
@@ -368,16 +366,8 @@ class Recorder:
 
 
 def run_recorder(options: RecorderOptions, stop: threading.Event | None = None) -> dict[str, Any]:
+    """Record until ``stop`` is set or SIGINT/SIGTERM, then close the recording so that it
+    verifies; the counts."""
     stop = stop or threading.Event()
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        def handler(signum: int, _frame: object) -> None:
-            log.info("recorder: %s, closing the recording", signal.Signals(signum).name)
-            stop.set()
-
-        previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with stop_on_signals(stop, log):
         return Recorder(options, stop).run()
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)

@@ -46,6 +46,7 @@ from messages.errors import WireError
 from messages.inbox import Inbox
 from messages.keys import Keys
 from messages.lola import SOCKET_PATH, LolaConfig, SensorPacket, pack_actuators, sensors_from_map
+from messages.runtime import MSGPACK, percentiles
 from messages.safety import INTERVENTIONS, BodyStatus
 from robot_agent.bridge.convert import Converter, hottest, worst_status
 from robot_agent.bridge.lola_client import LolaClient, LolaGone
@@ -53,7 +54,6 @@ from robot_agent.bridge.safety import SafetyLayer, SafetySettings, Targets
 
 log = logging.getLogger("bridge")
 
-MSGPACK = zenoh.Encoding("application/msgpack")
 STATUS_EVERY = 10  # ~8 Hz at the LoLA rate
 LOGGED_FIRST = 5  # of each kind of intervention, then every LOGGED_EVERY-th
 LOGGED_EVERY = 100
@@ -88,14 +88,6 @@ def gravity_from_angles(roll: float, pitch: float) -> np.ndarray:
     """The specific force (m/s²) an accelerometer at rest reads in the torso frame for the
     torso's roll and pitch (Z-Y-X angles): gravity's reaction, the world's z axis."""
     return 9.81 * np.array([-math.sin(pitch), math.cos(pitch) * math.sin(roll), math.cos(pitch) * math.cos(roll)])
-
-
-def _percentiles(samples: list[float]) -> dict[str, float] | None:
-    if not samples:
-        return None
-    ordered = np.sort(np.asarray(samples))
-    return {"p50": round(float(np.percentile(ordered, 50)), 4), "p99": round(float(np.percentile(ordered, 99)), 4),
-            "max": round(float(ordered[-1]), 4)}
 
 
 class _NoteLog:
@@ -354,7 +346,7 @@ class Bridge:
             "states": dict(self.states), "interventions": self.counters(), "stale_commands": self.counts["stale_commands"],
             "failed_puts": self.counts["failed_puts"],
             "clipped_readings": self.converter.clipped, "published": dict(self.published),
-            "cycle_ms": _percentiles(self.cycle_ms), "lockstep_wait_ms": _percentiles(self.wait_ms),
+            "cycle_ms": percentiles(self.cycle_ms), "lockstep_wait_ms": percentiles(self.wait_ms),
             "cpu_per_cycle_ms": round(1e3 * cpu / self.cycles, 4) if self.cycles else None,
             "wall_s": round(time.perf_counter() - wall_start, 3), "error": error,
         }

@@ -13,7 +13,7 @@ from messages.robot import JOINT_NAMES, N_JOINTS
 from robot_agent.bridge.limits import JointLimits
 from robot_agent.bridge.safety import SAFE_POSE, Command, Reading, SafetyLayer, SafetySettings
 
-STAND = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+STAND = np.array(nao.stand_pose())
 SAFE = np.array([SAFE_POSE.get(name, 0.0) for name in JOINT_NAMES])
 LIMITS = JointLimits.from_model()
 WEIGHT = 53.0  # N, what a standing NAO's FSRs carry

@@ -29,7 +29,7 @@ from robot_agent.bridge.safety import SAFE_POSE
 from loopback import client, router  # noqa: F401 - router is a fixture
 
 REPO = Path(__file__).resolve().parents[2]
-STAND = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+STAND = np.array(nao.stand_pose())
 SAFE = np.array([SAFE_POSE.get(name, 0.0) for name in JOINT_NAMES])
 RAMP = 83  # cycles: 1 s of 12 ms
 F32 = 1e-6  # what float32 on the wire leaves of a value near 1

@@ -11,8 +11,8 @@ from messages.keys import Kind
 from messages.schema import FIDELITIES, BodyVelocityCommand, JointCommand, LipCommand, TemplateSensors, WorldState
 from world_sim.oracle import Pose
 from world_sim.scenario import scenario_from_mapping
-from world_sim.templates import LipWorld, UnicycleWorld, compose, make_physics, relative, signed_distance
-from world_sim.scene import Obstacle
+from world_sim.scene import Obstacle, signed_distance
+from world_sim.templates import LipWorld, UnicycleWorld, compose, make_physics, relative
 
 
 def scenario(**controller):
