@@ -6,6 +6,8 @@
     pursuit/@v<schema>/<session>/status/<robot>      Status           agent → recorder, launcher
     pursuit/@v<schema>/<session>/los/<robot>         LineOfSight*     query: agent → world
     pursuit/@v<schema>/<session>/obstacle/<robot>    Obstacle*        query: agent → world
+    pursuit/@v<schema>/<session>/body/<robot>        a body's safety  NAO bridge → recorder
+    pursuit/@v<schema>/<session>/pose/<robot>        tracked pose     pose source → world, recorder
     pursuit/@v<schema>/<session>/world/state         WorldState       world → recorder
     pursuit/@v<schema>/<session>/world/events        EpisodeEvent     world → recorder
     pursuit/@v<schema>/<session>/episode             EpisodeInfo      world → all
@@ -39,13 +41,15 @@ class Kind(StrEnum):
     STATUS = "status"
     LOS = "los"
     OBSTACLE = "obstacle"
+    BODY = "body"  # a real body's (NAO bridge's) own status
+    POSE = "pose"  # a robot's pose from a tracker, for a robot the world does not simulate
     WORLD_STATE = "world/state"
     WORLD_EVENTS = "world/events"
     EPISODE = "episode"
 
 
 PER_ROBOT_KINDS: frozenset[Kind] = frozenset(
-    (Kind.SENSORS, Kind.COMMAND, Kind.PLAN, Kind.STATUS, Kind.LOS, Kind.OBSTACLE))
+    (Kind.SENSORS, Kind.COMMAND, Kind.PLAN, Kind.STATUS, Kind.LOS, Kind.OBSTACLE, Kind.BODY, Kind.POSE))
 SESSION_KINDS: frozenset[Kind] = frozenset(Kind) - PER_ROBOT_KINDS
 
 # Who announces presence with a liveliness token.
@@ -98,6 +102,12 @@ class Keys:
 
     def obstacle_query(self, robot: str) -> str:
         return self._robot_key(Kind.OBSTACLE, robot)
+
+    def body(self, robot: str) -> str:
+        return self._robot_key(Kind.BODY, robot)
+
+    def pose(self, robot: str) -> str:
+        return self._robot_key(Kind.POSE, robot)
 
     def world_state(self) -> str:
         return f"{self.prefix}/{Kind.WORLD_STATE}"
