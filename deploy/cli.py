@@ -31,6 +31,8 @@ COMMANDS: tuple[Command, ...] = (
     Command("walk", "deploy.commands.walk", "walk one NAO in MuJoCo with the walking controller in-process"),
     Command("bench", "deploy.commands.bench", "run a timing benchmark (JSON output)"),
     Command("router", "deploy.commands.router", "run the zenoh router every process of a run connects to"),
+    Command("credentials", "deploy.commands.credentials",
+            "make a session's passwords, access rules (and TLS certificates) for the router and every process"),
     Command("world", "deploy.commands.world", "run the world: MuJoCo physics, sensing oracle, episode"),
     Command("agent", "deploy.commands.agent", "run one robot's agent: its own sensing, velocity laws, gait"),
     Command("run", "deploy.commands.run",
@@ -44,7 +46,8 @@ COMMANDS: tuple[Command, ...] = (
 
 # The packages a job may need that a robot or a lean install may lack, and where they come from.
 OPTIONAL_PACKAGES = {"mujoco": "mujoco", "pinocchio": "pin", "osqp": "osqp", "rerun": "rerun-sdk",
-                     "scipy": "scipy", "matplotlib": "matplotlib", "pyarrow": "pyarrow"}
+                     "scipy": "scipy", "matplotlib": "matplotlib", "pyarrow": "pyarrow",
+                     "cryptography": "cryptography"}
 
 
 def _command_named(argv: list[str]) -> Command | None:
