@@ -9,7 +9,8 @@ loopback (router, world, one agent per robot and the recorder, as `pursuit run` 
   answers from tick k+1, waiting then only for answers still on their way (see
   robot_agent.process). Beside it the bare transport (`transport_echo_ms`): the same two
   messages echoed with no controller in between, client → router → client → router →
-  client (star) and peer → peer → peer, each back to back and paced at the control period.
+  client (star, secure and open) and peer → peer → peer, each back to back and paced at the
+  control period.
   The paced figure is the floor of a real-time run's round trip on this machine: between
   ticks every thread on the path sleeps, and waking each costs (on a virtual machine, a
   halted virtual CPU must be woken by the host).
@@ -18,9 +19,11 @@ loopback (router, world, one agent per robot and the recorder, as `pursuit run` 
   the ticks stepped; read from /proc while the run goes on, so Linux only; null elsewhere):
   what the world, the agents, the router, the recorder and the launcher cost beside the
   controller and the physics.
-- The same two-robot unicycle and mujoco runs with every process a peer
-  (`--topology peer`: found through the router, then talking directly; faster, but the
-  router can no longer enforce access control), for the comparison.
+- What security costs: the runs are in the default secure star (user/password per process,
+  access control at the router); the two-robot unicycle and mujoco runs again in the open
+  star (`--topology open-star`: the same star, no authentication, no access control) and
+  with every process a peer (`--topology peer`: found through the router, then talking
+  directly; faster, and open), side by side in one benchmark.
 - Real-time factor of lockstep runs with the recorder: two robots at every fidelity
   (`unicycle`; `lip`, the agent running the whole gait core while the world integrates
   the LIP and places the feet; `mujoco`, two walking NAOs), and four and eight robots
@@ -174,30 +177,39 @@ def transport_echo(samples: int = ECHO_SAMPLES, topology: str = "star", pause_s:
     """A tick's two messages through Zenoh on loopback, nothing else: this process
     publishes a TemplateSensors on sensors/red, an echo session (a thread here) answers with
     a BodyVelocityCommand on command/red. ``topology`` as in a run: "star", both sessions
-    clients of a `pursuit router` process; "peer", peers that found each other through it
-    and talk directly. ``pause_s`` between round trips: 0, back to back (every thread on
+    clients of a `pursuit router` process, as the world and red's agent with their own
+    credentials and the router's access rules; "open-star", the same without them; "peer",
+    peers that found each other through the router and talk directly. ``pause_s`` between round trips: 0, back to back (every thread on
     the path stays awake); the control period, as a real-time run sends them, when the
     threads and the CPUs go idle between ticks and each hop pays a wake-up. Round trip per
     message, after 100 unmeasured ones."""
     import zenoh
 
-    from deploy.launcher import TOPOLOGY_CONFIGS, free_port
+    from deploy.access.credentials import make_credentials
+    from deploy.launcher import OPEN_TOPOLOGY_CONFIGS, SECURE_TOPOLOGY, free_port
     from messages.keys import Keys
     from messages.template import BodyVelocityCommand, TemplateSensors
     from world_sim.zenoh_session import load_config, open_session
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router_config, config = TOPOLOGY_CONFIGS[topology]
+    keys = Keys("bench-echo")
+    credentials = tempfile.TemporaryDirectory(prefix="bench-echo-")
+    if topology == SECURE_TOPOLOGY:
+        made = make_credentials(Path(credentials.name) / "credentials", keys.session, ["red"], listen=[endpoint],
+                                connect=[endpoint])
+        router_config, world_config, agent_config = made.router, made.client("world"), made.client("agent-red")
+    else:
+        router_config, world_config = OPEN_TOPOLOGY_CONFIGS[topology]
+        agent_config = world_config
     router = subprocess.Popen([sys.executable, "-m", "deploy.cli", "router", "--config", str(router_config),
                                "--listen", endpoint], cwd=REPO,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    keys = Keys("bench-echo")
     fast = dict(encoding=zenoh.Encoding("application/msgpack"), congestion_control=zenoh.CongestionControl.DROP,
                 priority=zenoh.Priority.REAL_TIME, express=True)
     world = agent = None
     try:
-        world = open_session(load_config(config, connect=[endpoint]), retry_s=20.0)
-        agent = open_session(load_config(config, connect=[endpoint]), retry_s=20.0)
+        world = open_session(load_config(world_config, connect=[endpoint]), retry_s=20.0)
+        agent = open_session(load_config(agent_config, connect=[endpoint]), retry_s=20.0)
         to_world = agent.declare_publisher(keys.command("red"), **fast)
 
         def on_sensors(sample: zenoh.Sample) -> None:
@@ -230,7 +242,8 @@ def transport_echo(samples: int = ECHO_SAMPLES, topology: str = "star", pause_s:
             if tick >= 100:
                 round_trips.append((time.perf_counter() - t0) * 1e3)
         ordered = np.asarray(round_trips)
-        path = ("client -> router -> client -> router -> client" if topology == "star" else "peer -> peer -> peer")
+        path = ("peer -> peer -> peer" if topology == "peer" else "client -> router -> client -> router -> client"
+                + (", user/password and access control" if topology == SECURE_TOPOLOGY else ", open"))
         return {"samples": len(round_trips), "lost": lost,
                 "p50": round(float(np.percentile(ordered, 50)), 3), "p99": round(float(np.percentile(ordered, 99)), 3),
                 "pause_ms": round(pause_s * 1e3, 3), "path": path + ", both ends in this process"}
@@ -244,12 +257,22 @@ def transport_echo(samples: int = ECHO_SAMPLES, topology: str = "star", pause_s:
         except subprocess.TimeoutExpired:
             os.killpg(router.pid, 9)
             router.wait()
+        credentials.cleanup()
 
 
 def transport_echoes(samples: int = ECHO_SAMPLES) -> dict[str, Any]:
-    """The echo both ways (star, peer), back to back and one per control period."""
-    return {f"{topology}_{'paced' if pause else 'back_to_back'}": transport_echo(samples, topology, pause)
-            for topology in ("star", "peer") for pause in (0.0, CONTROL_PERIOD_S)}
+    """The echo every way (secure star, open star, peer), back to back and one per control
+    period."""
+    from deploy.launcher import TOPOLOGIES
+
+    return {f"{topology.replace('-', '_')}_{'paced' if pause else 'back_to_back'}": transport_echo(samples, topology, pause)
+            for topology in TOPOLOGIES for pause in (0.0, CONTROL_PERIOD_S)}
+
+
+def _run_name(run: dict[str, Any]) -> str:
+    """``unicycle_2_robots``, with ``_open_star`` or ``_peer`` for the open topologies."""
+    suffix = "" if run["topology"] == "star" else "_" + run["topology"].replace("-", "_")
+    return f"{run['fidelity']}_{run['robots']}_robots{suffix}"
 
 
 def bench_system(ticks: int) -> dict[str, Any]:
@@ -262,8 +285,9 @@ def bench_system(ticks: int) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="bench-system-") as tmp:
         tmp_path = Path(tmp)
         echo = transport_echoes(ECHO_SAMPLES // 4)
-        plan = [("unicycle", 2, OPEN_SCENARIO, "star"), ("unicycle", 2, OPEN_SCENARIO, "peer"),
-                ("lip", 2, OPEN_SCENARIO, "star"), ("mujoco", 2, OPEN_SCENARIO, "star"),
+        plan = [("unicycle", 2, OPEN_SCENARIO, "star"), ("unicycle", 2, OPEN_SCENARIO, "open-star"),
+                ("unicycle", 2, OPEN_SCENARIO, "peer"), ("lip", 2, OPEN_SCENARIO, "star"),
+                ("mujoco", 2, OPEN_SCENARIO, "star"), ("mujoco", 2, OPEN_SCENARIO, "open-star"),
                 ("mujoco", 2, OPEN_SCENARIO, "peer")]
         for n in (4, 8):
             path = tmp_path / f"circle{n}.toml"
@@ -271,19 +295,19 @@ def bench_system(ticks: int) -> dict[str, Any]:
             plan.append(("lip", n, path, "star"))
         for fidelity, n, path, topology in plan:
             runs.append(system_run(path, fidelity, tmp_path / f"{fidelity}-{n}-{topology}", duration_s, topology))
-    two = next(r for r in runs if r["fidelity"] == "unicycle" and r["robots"] == 2 and r["topology"] == "star")
-    two_peer = next(r for r in runs if r["fidelity"] == "unicycle" and r["robots"] == 2 and r["topology"] == "peer")
+    two = {r["topology"]: r for r in runs if r["fidelity"] == "unicycle" and r["robots"] == 2}
     return {
         "benchmark": "system",
         "fidelity": "unicycle, lip and mujoco (see each run)",
         "clock": "lockstep", "duration_s": duration_s, "recorder": True, "topology": "star: every process a client "
-        "of one router on loopback",
-        "tick_latency_ms": {**(two["tick_latency_ms"] or {}), "from": "world's lockstep round trip, unicycle, 2 robots",
-                            "fidelity": "unicycle"},
-        "tick_latency_ms_peer": {**(two_peer["tick_latency_ms"] or {}), "from": "the same, every process a peer"},
+        "of one router on loopback, with its own user/password, under the router's access control",
+        "tick_latency_ms": {**(two["star"]["tick_latency_ms"] or {}),
+                            "from": "world's lockstep round trip, unicycle, 2 robots", "fidelity": "unicycle"},
+        "tick_latency_ms_open_star": {**(two["open-star"]["tick_latency_ms"] or {}),
+                                      "from": "the same, open star (no authentication, no access control)"},
+        "tick_latency_ms_peer": {**(two["peer"]["tick_latency_ms"] or {}), "from": "the same, every process a peer"},
         "transport_echo_ms": echo,
-        "real_time_factor": {f"{r['fidelity']}_{r['robots']}_robots" + ("_peer" if r["topology"] == "peer" else ""):
-                             r["real_time_factor"] for r in runs},
+        "real_time_factor": {_run_name(r): r["real_time_factor"] for r in runs},
         "runs": runs,
         "targets": {"tick_latency_p50_ms": 0.3, "two_robot_real_time_factor": 3.0, "for": "mujoco_2_robots"},
         "wall_s": round(time.monotonic() - started, 1),
@@ -294,14 +318,16 @@ def bench_system(ticks: int) -> dict[str, Any]:
 
 def bench_latency(duration_s: float = DEFAULT_DURATION_S, runs: int = 1) -> dict[str, Any]:
     """Only the latency part: the bare transport, then ``runs`` rounds of two-robot unicycle
-    lockstep runs with the recorder (about 10 s each), a star and a peer one per round,
-    alternating so that both see the same load; each with its own load average."""
+    lockstep runs with the recorder (about 10 s each), a secure star, an open star and a peer
+    one per round, alternating so that all see the same load; each with its own load average."""
+    from deploy.launcher import TOPOLOGIES
+
     started = time.monotonic()
     echo = transport_echoes(ECHO_SAMPLES // 4)
     results = []
     with tempfile.TemporaryDirectory(prefix="bench-latency-") as tmp:
         for i in range(runs):
-            for topology in ("star", "peer"):
+            for topology in TOPOLOGIES:
                 results.append(system_run(OPEN_SCENARIO, "unicycle", Path(tmp) / f"unicycle-{topology}-{i}",
                                           duration_s, topology))
     return {"benchmark": "system latency", "transport_echo_ms": echo,

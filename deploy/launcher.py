@@ -11,6 +11,13 @@ announces the end and closes its session), then the agents and the recorder, the
 last; whatever does not exit after a grace period is killed by its process group's id.
 Children's stdout and stderr go to `DIR/logs/<name>.out|.log`.
 
+Secure by default (``topology="star"``): the launcher makes fresh credentials for the run in
+`DIR/credentials/` (deploy.access: a password per process, the router's access rules, see
+deploy/zenoh/README.md), gives each process its own config, and deletes them when the run
+is over. ``open-star`` (the same star with no authentication and no access control) and
+``peer`` (processes talking directly, which no router can police) are open, for a trusted
+machine and for measuring what security costs; the launcher says so in a warning.
+
 The launcher is a client of the router too. It subscribes to the world state, the events
 and the agents' status (it is not an agent) to show a progress line and to compute
 `DIR/summary.json` (see `deploy.metrics`); for `pursuit report` it also keeps the tracks
@@ -39,6 +46,7 @@ from typing import Any, TextIO
 
 import zenoh
 
+from deploy.access.credentials import Credentials, make_credentials
 from deploy.metrics import RunMetrics
 from messages.errors import WireError
 from messages.keys import Keys, Kind
@@ -51,12 +59,16 @@ log = logging.getLogger("launcher")
 
 REPO = Path(__file__).resolve().parents[1]
 CLIENT_CONFIG = REPO / "deploy" / "zenoh" / "local-client.json5"
-# Per topology, the configs of the router and of the session's processes (the launcher's own
+# "star" (the default) has per-run credentials (deploy.access); the open topologies, the
+# shipped configs of the router and of the session's processes (the launcher's own
 # observer stays a client of the router).
-TOPOLOGY_CONFIGS = {
-    "star": (REPO / "deploy" / "zenoh" / "router.json5", CLIENT_CONFIG),
+SECURE_TOPOLOGY = "star"
+OPEN_TOPOLOGY_CONFIGS = {
+    "open-star": (REPO / "deploy" / "zenoh" / "router.json5", CLIENT_CONFIG),
     "peer": (REPO / "deploy" / "zenoh" / "peer-router.json5", REPO / "deploy" / "zenoh" / "local-peer.json5"),
 }
+TOPOLOGIES = (SECURE_TOPOLOGY, *OPEN_TOPOLOGY_CONFIGS)
+CREDENTIALS_DIR = "credentials"
 STOP_GRACE_S = 5.0
 PROGRESS_EVERY_S = 0.5
 DRAIN_EVERY_S = 0.05
@@ -105,11 +117,11 @@ class RunOptions:
     wait_agents_s: float = 60.0
     progress: TextIO | None = sys.stderr
     record: bool | None = None  # None: when deploy.commands.record exists
-    topology: str = "star"  # one of TOPOLOGY_CONFIGS
+    topology: str = SECURE_TOPOLOGY  # one of TOPOLOGIES
 
     def __post_init__(self) -> None:
-        if self.topology not in TOPOLOGY_CONFIGS:
-            raise ValueError(f"topology must be one of {', '.join(TOPOLOGY_CONFIGS)}, got {self.topology!r}")
+        if self.topology not in TOPOLOGIES:
+            raise ValueError(f"topology must be one of {', '.join(TOPOLOGIES)}, got {self.topology!r}")
 
 
 class Child:
@@ -181,6 +193,7 @@ class Launcher:
         self._lock = threading.Lock()
         self._next_plain_line = 0.0
         self.failure: str | None = None  # why the run was cut short, if a child failed
+        self.credentials: Credentials | None = None  # the secure star's, while the run goes on
 
     # --- processes -------------------------------------------------------------------------------
 
@@ -192,9 +205,9 @@ class Launcher:
         logs.mkdir(parents=True, exist_ok=True)
         params = o.out / "controller.toml"
         params.write_text(toml_text(dict(o.scenario.controller)))
-        router_config, process_config = TOPOLOGY_CONFIGS[o.topology]
+        router_config, configs = self.zenoh_configs(endpoint)
         self.children["router"] = Child("router", self._cli("router", "--config", str(router_config), "--listen", endpoint), logs)
-        zenoh_config = ["--config", str(process_config)]
+        zenoh_config = ["--config", str(configs["world"])]
         world = ["world", *zenoh_config, "--scenario", str(o.scenario_path), "--session", self.session_name, "--connect", endpoint,
                  "--fidelity", o.fidelity, f"--{o.clock}", "--seed", str(o.scenario.seed),
                  "--duration", repr(o.scenario.duration_s), "--deadline-ms", repr(o.deadline_ms),
@@ -202,15 +215,37 @@ class Launcher:
         record = o.record if o.record is not None else importlib.util.find_spec("deploy.commands.record") is not None
         if record:
             world.append("--wait-recorder")  # lossless: the first tick waits for the recorder too
-            recorder = ["record", *zenoh_config, "--session", self.session_name, "--connect", endpoint,
+            recorder = ["record", "--config", str(configs["recorder"]), "--session", self.session_name, "--connect", endpoint,
                         "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
             self.children["recorder"] = Child("recorder", self._cli(*recorder), logs)
         self.children["world"] = Child("world", self._cli(*world), logs)
         for robot in o.scenario.robots:
-            agent = ["agent", *zenoh_config, "--name", robot.name, "--role", robot.role, "--session", self.session_name,
+            agent = ["agent", "--config", str(configs[f"agent-{robot.name}"]), "--name", robot.name, "--role", robot.role, "--session", self.session_name,
                      "--connect", endpoint, "--fidelity", o.fidelity, "--params", str(params),
                      "--sensor-rate", repr(o.sensor_rate_hz), "--control-period", repr(o.scenario.control_period_s)]
             self.children[f"agent-{robot.name}"] = Child(f"agent-{robot.name}", self._cli(*agent), logs)
+
+    def zenoh_configs(self, endpoint: str) -> tuple[Path, dict[str, Path]]:
+        """The router's config and each participant's (world, agent-<robot>, recorder,
+        launcher): fresh credentials for the secure star, the shipped open files otherwise."""
+        o = self.options
+        names = ["world", *(f"agent-{r.name}" for r in o.scenario.robots), "recorder", "launcher"]
+        if o.topology == SECURE_TOPOLOGY:
+            self.credentials = make_credentials(o.out / CREDENTIALS_DIR, self.session_name,
+                                                [r.name for r in o.scenario.robots], listen=[endpoint],
+                                                connect=[endpoint], replace=True, scenario=o.scenario.name)
+            return self.credentials.router, {name: self.credentials.client(name) for name in names}
+        log.warning("launcher: topology %s is OPEN: no authentication, no access control; any process that "
+                    "reaches %s reads every robot's sensors and the ground truth and can command the robots. "
+                    "The default star is secure.", o.topology, endpoint)
+        router_config, process_config = OPEN_TOPOLOGY_CONFIGS[o.topology]
+        return router_config, {name: CLIENT_CONFIG if name == "launcher" else process_config for name in names}
+
+    def _forget_credentials(self) -> None:
+        """The run's passwords are worthless once its router has gone: none is left behind."""
+        if self.credentials is not None:
+            shutil.rmtree(self.credentials.directory, ignore_errors=True)
+            self.credentials = None
 
     def _failed_child(self) -> str | None:
         """A child other than the world that exited with an error while the run goes on."""
@@ -305,7 +340,8 @@ class Launcher:
         session = None
         try:
             self.start(endpoint)
-            config = load_config(CLIENT_CONFIG, connect=[endpoint])
+            observer = self.credentials.client("launcher") if self.credentials is not None else CLIENT_CONFIG
+            config = load_config(observer, connect=[endpoint])
             session = open_session(config, retry_s=20.0, stop=self.stop)
             k = self.keys
             channel = zenoh.handlers.FifoChannel
@@ -344,6 +380,7 @@ class Launcher:
             if session is not None:
                 session.close()
             codes = self.stop_all()
+            self._forget_credentials()
         summary = self.summary(codes, time.monotonic() - wall_start)
         (o.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         self.save_figure_inputs()

@@ -176,7 +176,8 @@ def bench_walk(ticks: int) -> dict:
 def bench_system(ticks: int) -> dict:
     """The distributed runtime end to end (`deploy.bench_system`): world→agent→world tick
     latency, and the real-time factor of lockstep runs with the recorder for 2, 4 and 8
-    robots; each run ``ticks`` control ticks long, at most 1000 (10 s)."""
+    robots, in the secure star and, for two robots, the open star and peers beside it; each
+    run ``ticks`` control ticks long, at most 1000 (10 s)."""
     from deploy.bench_system import bench_system as run_system
 
     return run_system(ticks)

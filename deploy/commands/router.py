@@ -2,11 +2,13 @@
 
 No zenoh router binary comes with the Python packages, but a Python session in mode
 "router" is one: it forwards between its clients (world, agents, recorder), and it is
-where access control, when configured, is enforced.
+where authentication and access control are enforced, with a config that `pursuit
+credentials` made (see deploy/zenoh/README.md); on any other it warns that it is open.
 
-    pursuit router                                  # deploy/zenoh/router.json5: tcp/127.0.0.1:7447
+    pursuit router --config DIR/router.json5        # made by `pursuit credentials --out DIR`
+    pursuit router                                  # deploy/zenoh/router.json5: OPEN, tcp/127.0.0.1:7447
     pursuit router --listen tcp/127.0.0.1:7500      # another port
-    pursuit router --config deploy/zenoh/multi-host-router.json5
+    pursuit router --config DIR/router.json5 --listen tls/192.168.1.10:7447   # one interface only
 
 Also runnable as `python -m deploy.commands.router`.
 """
@@ -14,11 +16,14 @@ Also runnable as `python -m deploy.commands.router`.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import signal
 import sys
 import threading
 from pathlib import Path
+
+import zenoh
 
 from deploy.errors import UsageError
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
@@ -31,10 +36,19 @@ log = logging.getLogger("router")
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = "A zenoh session in router mode, running until SIGINT or SIGTERM."
     parser.add_argument("--config", type=Path, default=DEFAULT_ROUTER_CONFIG, metavar="FILE",
-                        help="zenoh JSON5 config (default: deploy/zenoh/router.json5); its mode is forced to router")
+                        help="zenoh JSON5 config, e.g. DIR/router.json5 from `pursuit credentials` (default: "
+                             "deploy/zenoh/router.json5, OPEN); its mode is forced to router")
     parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                         help="replace the config's listen endpoints, e.g. tcp/127.0.0.1:7447 (repeatable)")
     parser.set_defaults(run=run)
+
+
+def enforces_access(config: zenoh.Config) -> bool:
+    """Whether a router with this config checks who its clients are and what they may do."""
+    def value(key: str) -> object:
+        return json.loads(config.get_json(key))
+
+    return value("access_control/enabled") is True and value("transport/auth/usrpwd/dictionary_file") is not None
 
 
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
@@ -57,6 +71,10 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             raise UsageError(str(exc)) from None
         try:
             log.info("router: up, listening on %s (zid %s)", config.get_json("listen/endpoints"), session.zid())
+            if not enforces_access(config):
+                log.warning("router: OPEN: this config has no user/password authentication and no access control, "
+                            "so whoever reaches %s reads every robot's sensors and commands them. Make a secure "
+                            "one with `pursuit credentials` (deploy/zenoh/README.md).", config.get_json("listen/endpoints"))
             while not stop.wait(0.5):
                 pass
             log.info("router: stopping")

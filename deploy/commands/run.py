@@ -6,7 +6,8 @@ its own process (see `deploy.launcher`).
     pursuit run --scenario cylinder --fidelity mujoco --duration 30 --out runs/cyl-mujoco
 
 Writes DIR/summary.json (and prints it), DIR/controller.toml (the scenario's controller
-table, as the agents read it) and DIR/logs/.
+table, as the agents read it) and DIR/logs/. The run's credentials live in DIR/credentials/
+while it goes on (deploy/zenoh/README.md).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 
 from deploy.errors import UsageError
 from deploy.commands.world import find_scenario, resolve_scenario, with_overrides
-from deploy.launcher import RunOptions, run_session
+from deploy.launcher import SECURE_TOPOLOGY, TOPOLOGIES, RunOptions, run_session
 from messages.names import name_problem
 
 
@@ -38,10 +39,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--session", default=None, metavar="NAME", help="default: a fresh name")
     parser.add_argument("--deadline-ms", type=float, default=100.0, metavar="N", help="lockstep deadline per tick")
     parser.add_argument("--sensor-rate", type=float, default=50.0, metavar="HZ", help="agents' exteroception rate")
-    parser.add_argument("--topology", choices=("star", "peer"), default="star",
-                        help="star (default): every process a client of the router, which can then enforce access "
-                             "control; peer: processes find each other through the router and talk directly "
-                             "(faster, for trusted machines)")
+    parser.add_argument("--topology", choices=TOPOLOGIES, default=SECURE_TOPOLOGY,
+                        help="star (default): every process a client of the router, each with its own fresh "
+                             "password, and the router lets each do only its part (access control); open-star: the "
+                             "same star, OPEN (no authentication, no access control); peer: processes find each "
+                             "other through the router and talk directly, OPEN (faster, for a trusted machine)")
     parser.add_argument("--quiet", action="store_true", help="no progress line, no summary on stdout")
     parser.set_defaults(run=run)
 
