@@ -147,7 +147,8 @@ def make_credentials(out: Path, session: str, robots: Iterable[str], *, nao: Ite
             [f"{subject.name} of {described} ({subject.what}), made by `pursuit credentials`:",
              "SECRET: its password" + (" and private key" if tls else "") + " let anyone act as " + subject.name + ".",
              "Copy it only to the machine that runs " + subject.name + ", pass it with --config FILE."], config))
-    _write(out / "access.md", f"# Access of {described}\n\n" + access_table(subjects, keys) + "\n")
+    _write(out / "access.md", f"# Access of {described}\n\nKeys under `{keys.prefix}/`.\n\n"
+           + access_table(subjects, keys) + "\n")
     return Credentials(directory=out, session=session, router=router, users=users, clients=clients,
                        subjects=subjects, tls=tls, listen=tuple(listen), connect=tuple(connect),
                        certificates=certificates)

@@ -34,7 +34,7 @@ def access_table(subjects: Iterable[Subject], keys: Keys) -> str:
     for subject in subjects:
         cells = [f"`{subject.name}`: {subject.what}"] + [_cell(subject, does, keys) for does in COLUMNS]
         lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
-    lines += ["", f"Keys are under `{keys.prefix}/`. Whoever publishes or asks also hears of the others' "
+    lines += ["", "Keys are relative to the session's prefix, `pursuit/@v<schema>/<session>/`. Whoever publishes or asks also hears of the others' "
               "subscriptions or queryables (egress declare_subscriber, declare_queryable on `**`): a client sends "
               "a sample or a declared querier's query only where it knows of a reader. "
               "Everything else is refused: no delete, no liveliness query, nothing by an unknown user."]
