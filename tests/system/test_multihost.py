@@ -1,11 +1,12 @@
 """Several hosts: router, world and each agent in their own network namespace, joined by
 veth pairs to a bridge in the router's namespace (10.200.0.0/24, addresses that exist only
-inside those namespaces), every process a client of the router through the multi-host
-configs (`deploy/zenoh/multi-host-router.json5`, `multi-host-client.json5` with
-`--connect tcp/10.200.0.1:7447`). A lockstep run there must give the same trajectories as
-the same processes on loopback.
+inside those namespaces), every process a client of the router in the secure multi-host
+layout: mutual TLS, user/password and access control, with the configs `pursuit
+credentials --tls --hosts 10.200.0.1,127.0.0.1` writes (deploy/zenoh/README.md). A
+lockstep run there must give the same trajectories as the same processes on loopback (over
+TLS too).
 
-    ns <p>r   router (multi-host-router.json5: tcp/0.0.0.0:7447), bridge br0 10.200.0.1/24,
+    ns <p>r   router (tls/0.0.0.0:7447), bridge br0 10.200.0.1/24,
               and the observer (this file run as a script: it records the world state)
     ns <p>h2  world     eth0 10.200.0.2/24 ── veth ── v2 on br0
     ns <p>h3  agent red eth0 10.200.0.3/24 ── veth ── v3 on br0
@@ -37,11 +38,9 @@ REPO = Path(__file__).resolve().parents[2]
 if str(REPO) not in sys.path:  # when run as a script (the observer)
     sys.path.insert(0, str(REPO))
 
-ZENOH = REPO / "deploy" / "zenoh"
-ROUTER_CONFIG = ZENOH / "multi-host-router.json5"
-CLIENT_CONFIG = ZENOH / "multi-host-client.json5"
-ROUTER_PORT = 7447  # the multi-host router config's port
+ROUTER_PORT = 7447  # `pursuit credentials`' default port
 SUBNET = "10.200.0"
+ROUTER_NAMES = (f"{SUBNET}.1", "127.0.0.1")  # how the hosts and the loopback run reach the router
 DURATIONS_S = {"unicycle": 8.0, "lip": 3.0}
 SEED = 4
 # Deterministic agents in lockstep: the same commands tick by tick, so the same floats.
@@ -55,7 +54,7 @@ DEADLINE_MS = 5000.0
 
 # --- the observer (runs as `python tests/system/test_multihost.py observe ...`) ------------------
 
-def observe(connect: str, session_name: str, out: Path, timeout_s: float) -> int:
+def observe(config: Path, session_name: str, out: Path, timeout_s: float) -> int:
     """Record every robot's planar pose per tick of the world state until the episode's end
     event; write {"ticks": {tick: {robot: [x, y, yaw]}}, "end": detail} to ``out``."""
     import math
@@ -86,7 +85,7 @@ def observe(connect: str, session_name: str, out: Path, timeout_s: float) -> int
             end.update(tick=event.tick, detail=event.detail)
             ended.set()
 
-    session = open_session(load_config(CLIENT_CONFIG, connect=[connect]), retry_s=20.0)
+    session = open_session(load_config(config), retry_s=20.0)
     try:
         held = [session.declare_subscriber(keys.world_state(), on_state),  # noqa: F841
                 session.declare_subscriber(keys.world_events(), on_event)]
@@ -187,6 +186,7 @@ def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, 
                 processes: list[subprocess.Popen], timeout_s: float = 60.0) -> dict:
     """Router, observer, world and agents as separate processes (each in its namespace when
     given), lockstep; the world's summary, the agents' summaries and the observed poses."""
+    from deploy.access.credentials import make_credentials
     from deploy.launcher import toml_text
     from world_sim.scenario import load_scenario
 
@@ -195,19 +195,22 @@ def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, 
     params = out / "controller.toml"
     params.write_text(toml_text(dict(spec.controller)))
     session = f"mh{out.name}{os.getpid() % 10000}"
-    router_args = ["router", "--config", str(ROUTER_CONFIG)] + (["--listen", router_listen] if router_listen else [])
-    spawn(processes, router_ns, cli(*router_args), out / "router")
-    observer = spawn(processes, router_ns, [sys.executable, __file__, "observe", "--connect", connect, "--session",
-                                            session, "--out", str(out / "poses.json")], out / "observer")
-    client = ["--config", str(CLIENT_CONFIG), "--connect", connect]
-    world = spawn(processes, world_ns, cli("world", "--scenario", str(scenario), "--session", session, *client,
+    credentials = make_credentials(out / "credentials", session, [r.name for r in spec.robots], tls_hosts=ROUTER_NAMES,
+                                   listen=[router_listen] if router_listen else [], connect=[connect])
+    spawn(processes, router_ns, cli("router", "--config", str(credentials.router)), out / "router")
+    observer = spawn(processes, router_ns, [sys.executable, __file__, "observe", "--config",
+                                            str(credentials.client("launcher")), "--session", session,
+                                            "--out", str(out / "poses.json")], out / "observer")
+    world = spawn(processes, world_ns, cli("world", "--scenario", str(scenario), "--session", session,
+                                           "--config", str(credentials.client("world")),
                                            "--fidelity", fidelity, "--lockstep", "--seed", str(SEED),
                                            "--duration", repr(duration_s), "--wait-agents", "30",
                                            "--deadline-ms", repr(DEADLINE_MS)), out / "world")
     agents = {}
     for robot in spec.robots:
         agents[robot.name] = spawn(processes, agent_ns[robot.name], cli(
-            "agent", "--name", robot.name, "--role", robot.role, "--session", session, *client,
+            "agent", "--name", robot.name, "--role", robot.role, "--session", session,
+            "--config", str(credentials.client(f"agent-{robot.name}")),
             "--fidelity", fidelity, "--params", str(params), "--control-period", repr(spec.control_period_s)),
             out / f"agent-{robot.name}")
     deadline = time.monotonic() + timeout_s
@@ -219,6 +222,9 @@ def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, 
             raise AssertionError(f"{name} did not finish in {timeout_s} s: {tails}") from None
         log = out / f"{name if name in ('world', 'observer') else 'agent-' + name}.log"
         assert process.returncode == 0, f"{name} exited with {process.returncode}: {log.read_text()[-2000:]}"
+
+    router_log = (out / "router.log").read_text()
+    assert "listening on [\"tls/" in router_log and "OPEN" not in router_log, router_log[-2000:]
 
     def last_json(name: str) -> dict:
         return json.loads((out / f"{name}.out").read_text().strip().splitlines()[-1])
@@ -256,11 +262,11 @@ def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path, fid
             pytest.fail(f"no route from {world_ns} to {SUBNET}.1: {ping.stdout} {ping.stderr}")
         remote = session_run(tmp_path / "netns", scenario, fidelity, duration_s, router_ns=hosts.router, world_ns=world_ns,
                              agent_ns={"red": red_ns, "blue": blue_ns}, router_listen=None,
-                             connect=f"tcp/{SUBNET}.1:{ROUTER_PORT}", processes=processes)
+                             connect=f"tls/{SUBNET}.1:{ROUTER_PORT}", processes=processes)
         port = free_port()
         local = session_run(tmp_path / "loopback", scenario, fidelity, duration_s, router_ns=None, world_ns=None,
-                            agent_ns={"red": None, "blue": None}, router_listen=f"tcp/127.0.0.1:{port}",
-                            connect=f"tcp/127.0.0.1:{port}", processes=processes)
+                            agent_ns={"red": None, "blue": None}, router_listen=f"tls/127.0.0.1:{port}",
+                            connect=f"tls/127.0.0.1:{port}", processes=processes)
     finally:
         hosts.close()
         for process in processes:
@@ -300,9 +306,9 @@ def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path, fid
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description="the multi-host test's observer")
     parser.add_argument("what", choices=("observe",))
-    parser.add_argument("--connect", required=True)
+    parser.add_argument("--config", required=True, type=Path)
     parser.add_argument("--session", required=True)
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--timeout", type=float, default=60.0)
     a = parser.parse_args()
-    sys.exit(observe(a.connect, a.session, a.out, a.timeout))
+    sys.exit(observe(a.config, a.session, a.out, a.timeout))
