@@ -256,3 +256,31 @@ def test_with_tls_the_certificate_and_the_password_must_both_be_the_participant_
         for session in sessions:
             session.close()
         router.close()
+
+
+def test_pursuit_run_makes_credentials_for_the_star_and_warns_that_the_others_are_open(tmp_path, caplog):
+    from deploy.commands.router import enforces_access
+    from deploy.launcher import Launcher, RunOptions
+    from world_sim.scenario import load_scenario
+
+    path = REPO / "deploy" / "scenarios" / "open.toml"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    configs = {}
+    for topology in ("star", "open-star", "peer"):
+        options = RunOptions(scenario=load_scenario(path), scenario_path=path, fidelity="lip", out=tmp_path / topology,
+                             topology=topology, progress=None)
+        with caplog.at_level("WARNING", logger="launcher"):
+            caplog.clear()
+            router, clients = Launcher(options).zenoh_configs(endpoint)
+        configs[topology] = (router, clients, [r.message for r in caplog.records])
+    router, clients, warnings = configs["star"]
+    assert warnings == [] and router.parent == tmp_path / "star" / "credentials"
+    assert enforces_access(load_config(router))
+    assert json.loads(load_config(router).get_json("listen/endpoints")) == [endpoint]
+    assert set(clients) == {"world", "agent-red", "agent-blue", "recorder", "launcher"}
+    users = {json.loads(load_config(p).get_json("transport/auth/usrpwd/user")) for p in clients.values()}
+    assert users == set(clients)  # each process its own user
+    for topology in ("open-star", "peer"):
+        router, _, warnings = configs[topology]
+        assert not enforces_access(load_config(router)) and len(warnings) == 1 and "OPEN" in warnings[0]
+        assert not (tmp_path / topology / "credentials").exists()
