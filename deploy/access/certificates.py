@@ -59,7 +59,6 @@ class Authority:
     def __init__(self, common_name: str, days: int = DEFAULT_DAYS) -> None:
         if days < 1:
             raise ValueError("certificates must be valid for at least one day")
-        self.days = days
         self._key = ec.generate_private_key(ec.SECP256R1())
         self.not_before = datetime.datetime.now(datetime.timezone.utc) - BACKDATE
         self.not_after = self.not_before + BACKDATE + datetime.timedelta(days=days)

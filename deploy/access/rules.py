@@ -82,8 +82,6 @@ class Subject:
     is, and what it may do."""
 
     name: str
-    participant: str  # world, agent, body, pose, recorder, launcher
-    robot: str | None
     what: str  # one line for the table
     grants: tuple[Grant, ...]
 
@@ -122,7 +120,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
     k = keys
     token = f"{k.prefix}/{LIVELINESS_CHUNK}"
     subjects = [Subject(
-        "world", "world", None,
+        "world",
         "simulates the bodies of " + (", ".join(simulated) or "no robot") + "; the sensing oracle; the episode",
         _Grants(k)
         .add(Does.PUBLISH, [*(k.sensors(r) for r in simulated), k.world_state(), k.world_events(), k.episode()])
@@ -136,7 +134,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
         .done())]
     for r in robots:
         subjects.append(Subject(
-            f"agent-{r}", "agent", r, f"{r}'s controller",
+            f"agent-{r}", f"{r}'s controller",
             _Grants(k)
             .add(Does.PUBLISH, [k.command(r), k.plan(r), k.status(r)])
             .add(Does.SUBSCRIBE, [k.sensors(r)])
@@ -146,7 +144,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
             .done()))
     for r in nao:
         subjects.append(Subject(
-            f"body-{r}", "body", r, f"{r}'s NAO bridge (its body)",
+            f"body-{r}", f"{r}'s NAO bridge (its body)",
             _Grants(k)
             .add(Does.PUBLISH, [k.sensors(r), k.body(r)])
             .add(Does.SUBSCRIBE, [k.command(r)])
@@ -154,10 +152,10 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
             .add(Does.WATCH, [f"{token}/world/*", k.liveliness("agent", r)])
             .done()))
         subjects.append(Subject(
-            f"pose-{r}", "pose", r, f"{r}'s pose source (a tracker)",
+            f"pose-{r}", f"{r}'s pose source (a tracker)",
             _Grants(k).add(Does.PUBLISH, [k.pose(r)]).done()))
     subjects.append(Subject(
-        "recorder", "recorder", None, "records everything of the session; only listens",
+        "recorder", "records everything of the session; only listens",
         _Grants(k)
         .add(Does.SUBSCRIBE, [k.everything()])
         .add(Does.ASK, [k.episode()])
@@ -165,7 +163,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
         .add(Does.WATCH, [k.every_token()])
         .done()))
     subjects.append(Subject(
-        "launcher", "launcher", None, "`pursuit run`'s progress line and summary",
+        "launcher", "`pursuit run`'s progress line and summary",
         _Grants(k)
         .add(Does.SUBSCRIBE, [k.world_state(), k.world_events()])
         .add(Does.SUBSCRIBE, [k.status(r) for r in robots], [k.every(Kind.STATUS)])

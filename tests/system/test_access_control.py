@@ -23,6 +23,7 @@ from deploy.access.credentials import make_credentials
 from loopback import free_port
 from messages.keys import Keys
 from rogue import connected_only
+from test_run import finish_pursuit_run, start_pursuit_run
 from track_compare import assert_same_tracks, load_tracks
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
 
@@ -36,20 +37,7 @@ RUN = ("--scenario", "open", "--fidelity", "lip", "--duration", str(TICKS / 100)
 
 
 def start_run(out: Path, session: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "deploy.cli", "run", "--out", str(out), "--quiet",
-                             "--session", session, *RUN], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
-
-
-def finish_run(process: subprocess.Popen, out: Path, timeout: float = 180.0) -> dict:
-    try:
-        _, err = process.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        _, err = process.communicate()
-        pytest.fail(f"pursuit run did not finish in {timeout} s:\n{err[-3000:]}")
-    assert process.returncode == 0, err[-3000:]
-    return json.loads((out / "summary.json").read_text())
+    return start_pursuit_run(out, "--session", session, *RUN)
 
 
 def wait_for_file(path: Path, process: subprocess.Popen, timeout: float = 60.0) -> None:
@@ -122,7 +110,7 @@ def legitimate_traffic_complete(out: Path, summary: dict) -> None:
 
 def test_rogues_with_no_credentials_a_wrong_password_or_blue_s_change_nothing(tmp_path):
     session = f"acl{os.getpid() % 100000}"
-    reference = finish_run(start_run(tmp_path / "reference", f"{session}ref"), tmp_path / "reference")
+    reference = finish_pursuit_run(start_run(tmp_path / "reference", f"{session}ref"), tmp_path / "reference")
     legitimate_traffic_complete(tmp_path / "reference", reference)
 
     out = tmp_path / "attacked"
@@ -138,7 +126,7 @@ def test_rogues_with_no_credentials_a_wrong_password_or_blue_s_change_nothing(tm
         rogues["wrong-password"] = spawn_rogue(tmp_path, "wrong-password", write_config(tmp_path / "wrong.json5", wrong),
                                                connect, session, "client,peer")
         rogues["blue"] = spawn_rogue(tmp_path, "blue", credentials / "agent-blue.json5", connect, session, "client")
-        attacked = finish_run(run, out)
+        attacked = finish_pursuit_run(run, out)
     finally:
         if run.poll() is None:
             os.killpg(run.pid, signal.SIGKILL)

@@ -27,9 +27,17 @@ ROBOT_FIELDS = ("role", "fell", "obstacle_contacts", "min_obstacle_clearance_m",
 
 
 def pursuit_run(out: Path, *args: str, timeout: float = 120.0) -> dict:
-    process = subprocess.Popen([sys.executable, "-m", "deploy.cli", "run", "--out", str(out), "--quiet", *args],
-                               cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               start_new_session=True)
+    return finish_pursuit_run(start_pursuit_run(out, *args), out, timeout)
+
+
+def start_pursuit_run(out: Path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "deploy.cli", "run", "--out", str(out), "--quiet", *args],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def finish_pursuit_run(process: subprocess.Popen, out: Path, timeout: float = 120.0) -> dict:
+    """Its summary once it has ended well, with no process of it left."""
     try:
         _, err = process.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
