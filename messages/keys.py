@@ -225,6 +225,12 @@ class Keys:
     def obstacle_query(self, robot: str) -> str:
         return self._robot_key(Kind.OBSTACLE, robot)
 
+    def body(self, robot: str) -> str:
+        return self._robot_key(Kind.BODY, robot)
+
+    def pose(self, robot: str) -> str:
+        return self._robot_key(Kind.POSE, robot)
+
     def world_state(self) -> str:
         return f"{self.prefix}/{Kind.WORLD_STATE}"
 
