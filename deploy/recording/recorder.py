@@ -41,6 +41,7 @@ from deploy.recording.plans import PlansView
 from deploy.recording.robots import RobotsView, Sensing
 from deploy.recording.scene import blueprint, log_scene, scene_extent
 from deploy.recording.series import SeriesView
+from deploy.recording.style import robot_colors
 from messages.body import JointCommand, Proprioception
 from messages.errors import WireError
 from messages.keys import Keys, Kind
@@ -202,12 +203,14 @@ class SessionLog:
         if self.info is not None and self.info == info:
             return
         self.info = info
-        self.robots.set_episode(info)
+        colors = robot_colors((r.name, r.role) for r in info.robots)
+        self.robots.set_episode(info, colors)
+        self.series.set_colors(colors)
         log_scene(self.rec, info, scene_extent(info, []))
         for p in info.robots:
             for e in info.robots:
                 if p.role == "pursuer" and e.role == "evader":
-                    self.series.style_pair(f"{p.name}-{e.name}")
+                    self.series.style_pair(p.name, e.name)
         log.info("recorder: episode %s (%s, %s), robots %s", info.scenario, info.fidelity, info.clock,
                  ", ".join(r.name for r in info.robots))
 

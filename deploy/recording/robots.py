@@ -27,7 +27,7 @@ import rerun as rr
 
 from deploy.recording.geometry import SOLE_HALF, AllShapes, circle, nao_link_shapes, quat_rotate, sole_boxes, \
     wedge, wxyz_to_xyzw, yaw_of
-from deploy.recording.style import Styles, rgba
+from deploy.recording.style import OTHER_COLOR, Color, Styles, rgba
 from messages.world import EpisodeInfo, RobotState, WorldState
 from world_sim.oracle import Pose, SensingOracle
 from world_sim.scene import Obstacle as SceneObstacle
@@ -40,8 +40,6 @@ PLACED_KEPT = 60  # placed footsteps drawn per robot
 STILL_M = 1e-3  # a sole that moved less than this in a tick stands
 NEW_STEP_M = 0.02  # a standing sole this far from its last placement is a new footstep
 NEW_STEP_RAD = 0.05
-ROLE_COLORS = {"pursuer": (220, 60, 50), "evader": (50, 110, 220)}
-OTHER_COLOR = (120, 120, 120)
 OVERLAY_EVERY = 5  # ticks between redraws of trail, field of view, closest obstacle, safety area, sight
 TORSO_HALF = (0.045, 0.06, 0.09)
 TORSO_OFFSET = (-0.008, 0.0, 0.03)
@@ -89,7 +87,7 @@ class Trail:
 @dataclass
 class _Robot:
     role: str
-    color: tuple[int, int, int]
+    color: Color
     trail: Trail = field(default_factory=Trail)
     last_soles: list[list[float] | None] = field(default_factory=lambda: [None, None])
     last_placed: list[list[float] | None] = field(default_factory=lambda: [None, None])  # [x, y, theta, side]
@@ -111,7 +109,8 @@ class RobotsView:
         self.styles = Styles(sink)
         self.overlay_every = max(1, overlay_every)
 
-    def set_episode(self, info: EpisodeInfo) -> None:
+    def set_episode(self, info: EpisodeInfo, colors: dict[str, Color]) -> None:
+        """The episode, and each of its robots' colour (`style.robot_colors`)."""
         self.sink.flush()  # buffered link poses are placed with the shapes they came with
         self.info = info
         self.shapes = AllShapes.of(nao_link_shapes(tuple(info.link_names)) if info.link_names else ())
@@ -127,7 +126,7 @@ class RobotsView:
         self.styles.done.clear()  # the roles may have changed the colours
         for entry in info.robots:
             robot = self._robot(entry.name)
-            robot.role, robot.color = entry.role, ROLE_COLORS.get(entry.role, OTHER_COLOR)
+            robot.role, robot.color = entry.role, colors.get(entry.name, OTHER_COLOR)
 
     def set_evading(self, robot: str, evading: bool) -> None:
         self._robot(robot).evading = evading

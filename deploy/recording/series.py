@@ -1,7 +1,11 @@
 """Time series of the agents' Status: v and ω commands, heading error, MPC solve and tick
-times, late and missed ticks, QP fallbacks; the foot forces from the sensors. Each
-message's values are buffered as they came and turned into rows for all buffered ticks
-at once (`Sink.defer`)."""
+times, late and missed ticks, QP fallbacks; the foot forces from the sensors; the
+pursuer–evader distances (drawn by robots.py). Each message's values are buffered as they
+came and turned into rows for all buffered ticks at once (`Sink.defer`).
+
+Every series of a robot is drawn in the robot's colour (a plot's second and third series
+of one robot in lighter tints), known once the episode is: series styled before it are
+styled again then."""
 
 from __future__ import annotations
 
@@ -11,6 +15,7 @@ from typing import TYPE_CHECKING, Callable, Iterable
 import numpy as np
 import rerun as rr
 
+from deploy.recording.style import Color, tint
 from messages.body import Proprioception
 from messages.robot import FSR_NAMES
 from messages.telemetry import Status
@@ -25,26 +30,45 @@ class SeriesView:
     def __init__(self, sink: Sink) -> None:
         self.sink = sink
         self.styled: set[str] = set()
+        self.colors: dict[str, Color] = {}
         self._expansions: dict[tuple[str, Callable], Callable[[list], Iterable[Entity]]] = {}
 
-    def _style(self, robot: str) -> None:
-        if robot in self.styled:
-            return
-        self.styled.add(robot)
-        static = self.sink.static
-        static(f"plots/commands/{robot}", rr.SeriesLines(names=[f"{robot} v", f"{robot} ω"]))
-        static(f"plots/heading/{robot}/error", rr.SeriesLines(names=[f"{robot} heading error"]))
-        static(f"plots/heading/{robot}/next_step_turn", rr.SeriesLines(names=[f"{robot} next step θ − support θ"]))
-        static(f"plots/timing/{robot}", rr.SeriesLines(names=[f"{robot} MPC solve", f"{robot} tick"]))
-        static(f"plots/late/{robot}", rr.SeriesLines(names=[f"{robot} late", f"{robot} missed", f"{robot} QP fallbacks"]))
-        static(f"plots/feet/{robot}", rr.SeriesLines(names=[f"{robot} left", f"{robot} right"]))
+    def set_colors(self, colors: dict[str, Color]) -> None:
+        """Each robot's colour, from the episode."""
+        self.colors = dict(colors)
+        for robot in self.styled:
+            self._log_styles(robot)
 
-    def style_pair(self, pair: str) -> None:
-        self.sink.static(f"plots/distance/{pair}", rr.SeriesLines(names=[pair]))
+    def _style(self, robot: str) -> None:
+        if robot not in self.styled:
+            self.styled.add(robot)
+            self._log_styles(robot)
+
+    def _log_styles(self, robot: str) -> None:
+        # (path, series names, the tint of the first): the heading plot has two entities
+        # per robot, the second in the tint.
+        for path, names, first in ((f"plots/speed/{robot}", [robot], 0), (f"plots/turn_rate/{robot}", [robot], 0),
+                                   (f"plots/heading/{robot}/error", [f"{robot} heading error"], 0),
+                                   (f"plots/heading/{robot}/next_step_turn", [f"{robot} next step θ − support θ"], 1),
+                                   (f"plots/timing/{robot}", [f"{robot} MPC solve", f"{robot} tick"], 0),
+                                   (f"plots/late/{robot}", [f"{robot} late", f"{robot} missed",
+                                                            f"{robot} QP fallbacks"], 0),
+                                   (f"plots/feet/{robot}", [f"{robot} left", f"{robot} right"], 0)):
+            self.sink.static(path, self._lines(robot, names, first))
+
+    def style_pair(self, pursuer: str, evader: str) -> None:
+        """A pursuer–evader distance, drawn in the pursuer's colour."""
+        self.sink.static(f"plots/distance/{pursuer}-{evader}", self._lines(pursuer, [f"{pursuer}–{evader}"]))
+
+    def _lines(self, robot: str, names: list[str], first: int = 0) -> rr.SeriesLines:
+        color = self.colors.get(robot)
+        if color is None:  # before the episode: Rerun's own colours until then
+            return rr.SeriesLines(names=names)
+        return rr.SeriesLines(names=names, colors=[tint(color, first + i) for i in range(len(names))])
 
     def log_status(self, s: Status) -> None:
         self._style(s.robot)
-        # The values as they came; the four plots' rows are built when sent (`status_rows`).
+        # The values as they came; the plots' rows are built when sent (`status_rows`).
         self.sink.defer(f"plots/*/{s.robot}", (s.commanded_speed, s.commanded_turn_rate, s.heading_error, s.mpc_solve_ms,
                                                s.tick_ms, s.late_ticks, s.missed_ticks, s.qp_fallbacks),
                         self._expansion(s.robot, status_rows))
@@ -61,11 +85,12 @@ class SeriesView:
 
 
 def status_rows(robot: str, values: list[tuple]) -> Iterable[Entity]:
-    """v and ω, heading error, MPC solve and tick times, late and missed ticks and QP
+    """v, ω, heading error, MPC solve and tick times, late and missed ticks and QP
     fallbacks of every buffered status: one row each per status."""
     table = np.array(values, dtype=float)  # (n, 8); the counts are ints on the wire, plotted as floats
     n = len(table)
-    for path, columns in ((f"plots/commands/{robot}", [0, 1]), (f"plots/heading/{robot}/error", [2]),
+    for path, columns in ((f"plots/speed/{robot}", [0]), (f"plots/turn_rate/{robot}", [1]),
+                          (f"plots/heading/{robot}/error", [2]),
                           (f"plots/timing/{robot}", [3, 4]), (f"plots/late/{robot}", [5, 6, 7])):
         yield path, rr.Scalars, {"scalars": (table[:, columns].reshape(-1), np.full(n, len(columns)))}, None
 

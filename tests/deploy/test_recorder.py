@@ -174,7 +174,8 @@ def test_every_published_message_is_recorded_and_the_file_verifies(tmp_path, rou
                        "forbidden_half_plane", "support_region"):
             assert rows[f"/world/robots/{robot}/plan/{entity}"] == good_plans, entity
         assert rows[f"/world/robots/{robot}/plan"] == 1  # one anchor of the odometry frame
-        for entity in (f"commands/{robot}", f"timing/{robot}", f"late/{robot}", f"heading/{robot}/error"):
+        for entity in (f"speed/{robot}", f"turn_rate/{robot}", f"timing/{robot}", f"late/{robot}",
+                       f"heading/{robot}/error"):
             assert rows[f"/plots/{entity}"] == good_status, entity
         assert rows[f"/plots/feet/{robot}"] == pub.counts[keys.sensors(robot)]
         assert rows[f"/plots/heading/{robot}/next_step_turn"] == good_plans
@@ -249,7 +250,7 @@ def test_sigterm_mid_stream_leaves_a_verifying_file_and_a_late_recorder_asks_for
     assert rows["/world/robots/red/links/boxes"] == received[state_key]
     assert rows["/plots/distance/red-blue"] == received[state_key]
     assert rows["/world/robots/blue/plan/footsteps"] == received[keys.plan("blue")]
-    assert rows["/plots/commands/red"] == received[keys.status("red")]
+    assert rows["/plots/speed/red"] == received[keys.status("red")]
     assert {"/world/floor", "/world/obstacles/0"} <= static_entities(out)
 
 

@@ -159,10 +159,11 @@ def test_every_plan_and_status_is_drawn_at_its_tick(recorded):
     turns = rows["/plots/heading/red/next_step_turn"]
     assert [r["tick"] for r in turns] == [p.tick for p in plans if len(p.footsteps)]
     statuses = decoded[keys.status("red")]
-    commands = rows["/plots/commands/red"]
-    assert [(r["sim_ns"], r["tick"]) for r in commands] == [(ns(s.time), s.tick) for s in statuses]
-    for row, s in zip(commands, statuses):
-        assert row["scalars"] == [s.commanded_speed, s.commanded_turn_rate]
+    speeds, turn_rates = rows["/plots/speed/red"], rows["/plots/turn_rate/red"]
+    assert [(r["sim_ns"], r["tick"]) for r in speeds] == [(ns(s.time), s.tick) for s in statuses]
+    assert [(r["sim_ns"], r["tick"]) for r in turn_rates] == [(ns(s.time), s.tick) for s in statuses]
+    for speed, turn_rate, s in zip(speeds, turn_rates, statuses):
+        assert speed["scalars"] == [s.commanded_speed] and turn_rate["scalars"] == [s.commanded_turn_rate]
     late = rows["/plots/late/red"]
     assert [r["scalars"] for r in late] == [[float(s.late_ticks), float(s.missed_ticks), float(s.qp_fallbacks)]
                                             for s in statuses]
