@@ -6,8 +6,8 @@
 Writes FILE.rrd and, at the end, FILE.counts.json (messages received per key, malformed
 ones per key); prints the same summary as one JSON line on stdout. Open the recording
 with `pursuit replay FILE.rrd`. `--scenario` only tells the drawings each robot's field
-of view and obstacle range (they are not on the wire); without it the scenario defaults
-are drawn (full turn, 2 m).
+of view and obstacle range and the viewer the scenario's description (they are not on
+the wire); without it the scenario defaults are drawn (full turn, 2 m).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from deploy.recording.recorder import RecorderOptions, run_recorder
 from deploy.recording.robots import Sensing
 from messages.names import name_problem
 from robot_agent.params import VelocityParams
+from world_sim.scenario import Scenario
 from world_sim.zenoh_session import SessionConfigError
 
 
@@ -37,18 +38,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                         help="replace the config's connect endpoints, e.g. tcp/127.0.0.1:7447 (repeatable)")
     parser.add_argument("--scenario", default=None, metavar="NAME|PATH",
-                        help="the run's scenario, for the fields of view and obstacle range the drawings show")
+                        help="the run's scenario, for the fields of view and obstacle range the drawings show "
+                             "and the description the viewer shows")
     parser.add_argument("--connect-retry", type=float, default=10.0, metavar="S",
                         help="keep trying to reach the router for S seconds (default 10)")
     parser.add_argument("--name", default="recorder", metavar="NAME", help="this recorder's liveliness name")
     parser.set_defaults(run=run)
 
 
-def sensing_of(scenario_name: str | None) -> Sensing:
+def sensing_of(scenario: Scenario | None) -> Sensing:
     safety = VelocityParams().safety_radius
-    if scenario_name is None:
+    if scenario is None:
         return Sensing(safety_radius=safety)
-    scenario = resolve_scenario(scenario_name)
     return Sensing(field_of_view={r.name: scenario.field_of_view(r.name) for r in scenario.robots},
                    max_range=scenario.sensing.max_range_m, safety_radius=safety)
 
@@ -60,8 +61,10 @@ def run(args: argparse.Namespace) -> int:
         problem = name_problem(value)
         if problem is not None:
             raise UsageError(f"{option}: {problem}")
+    scenario = resolve_scenario(args.scenario) if args.scenario is not None else None
     options = RecorderOptions(out=args.out, session=args.session, config=args.config,
-                              connect=tuple(args.connect), name=args.name, sensing=sensing_of(args.scenario),
+                              connect=tuple(args.connect), name=args.name, sensing=sensing_of(scenario),
+                              descriptions={scenario.name: scenario.description} if scenario else {},
                               connect_retry_s=args.connect_retry)
     try:
         summary = run_recorder(options)

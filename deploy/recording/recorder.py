@@ -30,7 +30,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import rerun as rr
 import zenoh
@@ -39,7 +39,7 @@ from deploy.recording.columns import Sink
 from deploy.recording.logs import LogsView
 from deploy.recording.plans import PlansView
 from deploy.recording.robots import RobotsView, Sensing
-from deploy.recording.scene import blueprint, log_scene, scene_extent
+from deploy.recording.scene import blueprint, camera_on, log_scene, scene_extent
 from deploy.recording.series import SeriesView
 from deploy.recording.style import robot_colors
 from messages.body import JointCommand, Proprioception
@@ -86,11 +86,18 @@ def counts_path(out: Path) -> Path:
 
 class SessionLog:
     """Decodes one session's payloads and draws them; knows nothing of Zenoh (the
-    benchmark and the process both feed it)."""
+    benchmark and the process both feed it).
 
-    def __init__(self, rec: rr.RecordingStream, keys: Keys, sensing: Sensing = Sensing()) -> None:
+    ``descriptions`` are the scenarios' descriptions by name (not on the wire), shown
+    with the episode of that name. Once the episode is known, its first world state sends
+    the layout again (active and default), its camera on the robots where they stand."""
+
+    def __init__(self, rec: rr.RecordingStream, keys: Keys, sensing: Sensing = Sensing(),
+                 descriptions: Mapping[str, str] | None = None) -> None:
         self.rec = rec
         self.keys = keys
+        self.descriptions = dict(descriptions or {})
+        self.framed = False  # the layout's camera is on the robots
         self.sink = Sink(rec)
         self.robots = RobotsView(self.sink, sensing)
         self.plans = PlansView(self.sink)
@@ -185,6 +192,8 @@ class SessionLog:
         if m.tick >= self.tick:
             self.sim_time, self.tick = max(self.sim_time, t), m.tick
         if kind is Kind.WORLD_STATE:
+            if not self.framed:
+                self._frame(m)
             self.plans.note_world(m)
             self.robots.log(m)
         elif kind is Kind.PLAN:
@@ -203,16 +212,25 @@ class SessionLog:
         if self.info is not None and self.info == info:
             return
         self.info = info
+        self.framed = False
         colors = robot_colors((r.name, r.role) for r in info.robots)
         self.robots.set_episode(info, colors)
         self.series.set_colors(colors)
-        log_scene(self.rec, info, scene_extent(info, []))
+        log_scene(self.rec, info, scene_extent(info, []), self.descriptions.get(info.scenario, ""))
         for p in info.robots:
             for e in info.robots:
                 if p.role == "pursuer" and e.role == "evader":
                     self.series.style_pair(p.name, e.name)
         log.info("recorder: episode %s (%s, %s), robots %s", info.scenario, info.fidelity, info.clock,
                  ", ".join(r.name for r in info.robots))
+
+    def _frame(self, state: WorldState) -> None:
+        if self.info is None:
+            return
+        self.framed = True
+        camera = camera_on([(float(r.base_pose[0]), float(r.base_pose[1])) for r in state.robots],
+                           [(float(o.pose[0]), float(o.pose[1])) for o in self.info.obstacles])
+        self.rec.send_blueprint(blueprint(camera), make_active=True, make_default=True)
 
     def _refuse(self, key: str, reason: str) -> None:
         count = self.malformed.get(key, 0) + 1
@@ -251,6 +269,7 @@ class RecorderOptions:
     connect: tuple[str, ...] = ()
     name: str = "recorder"
     sensing: Sensing = field(default_factory=Sensing)
+    descriptions: Mapping[str, str] = field(default_factory=dict)  # the scenarios', by name
     connect_retry_s: float = 10.0
 
 
@@ -275,7 +294,7 @@ class Recorder:
             rec = rr.RecordingStream(APP_ID, recording_id=f"{o.session}-{int(time.time())}")
             rec.save(o.out, default_blueprint=blueprint())
             rec.send_recording_name(f"pursuit session {o.session}")
-            book = SessionLog(rec, self.keys, o.sensing)
+            book = SessionLog(rec, self.keys, o.sensing, o.descriptions)
             self._declare(session)
             threading.Thread(target=self._fetch_episode, args=(session, book), daemon=True,
                              name="episode-query").start()

@@ -176,7 +176,9 @@ class RobotsView:
         sink.row(f"{base}/field_of_view", rr.LineStrips3D,
                  strips=[wedge(pose.x, pose.y, pose.yaw, fov, self.sensing.max_range)])
         sighting = self.oracle.closest_obstacle(pose, fov, self.sensing.max_range)
-        styles.once(f"{base}/closest_obstacle", lambda: rr.Points3D.from_fields(radii=[0.025], colors=[rgba((240, 160, 20))]))
+        # Its range is a label shown on hover: beside the sight line's it would pile up between the robots.
+        styles.once(f"{base}/closest_obstacle", lambda: rr.Points3D.from_fields(radii=[0.025], colors=[rgba((240, 160, 20))],
+                                                                            show_labels=False))
         if sighting.found:
             angle = pose.yaw + sighting.bearing
             point = [pose.x + sighting.range * math.cos(angle), pose.y + sighting.range * math.sin(angle), 0.01]
