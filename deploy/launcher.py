@@ -106,10 +106,13 @@ class RunOptions:
     progress: TextIO | None = sys.stderr
     record: bool | None = None  # None: when deploy.commands.record exists
     topology: str = "star"  # one of TOPOLOGY_CONFIGS
+    view: str | None = None  # the URL of a viewer the recorder also streams into, live
 
     def __post_init__(self) -> None:
         if self.topology not in TOPOLOGY_CONFIGS:
             raise ValueError(f"topology must be one of {', '.join(TOPOLOGY_CONFIGS)}, got {self.topology!r}")
+        if self.view is not None and self.record is False:
+            raise ValueError("a live view needs the recorder")
 
 
 class Child:
@@ -204,6 +207,8 @@ class Launcher:
             world.append("--wait-recorder")  # lossless: the first tick waits for the recorder too
             recorder = ["record", *zenoh_config, "--session", self.session_name, "--connect", endpoint,
                         "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
+            if o.view is not None:
+                recorder += ["--view", o.view]
             self.children["recorder"] = Child("recorder", self._cli(*recorder), logs)
         self.children["world"] = Child("world", self._cli(*world), logs)
         for robot in o.scenario.robots:

@@ -8,9 +8,13 @@ import argparse
 import json
 import os
 import platform
+import tempfile
 import time
+from pathlib import Path
 
+from deploy.errors import UsageError
 from deploy.lip_walker import Cylinder, LipWalker, percentiles
+from deploy.recording import live
 from robot_agent.params import ControllerParams
 from robot_agent.velocity import VelocityCommand
 
@@ -62,22 +66,21 @@ def bench_gait(ticks: int) -> dict:
     }
 
 
-def bench_record(ticks: int) -> dict:
+def bench_record(ticks: int, view: str | None = None) -> dict:
     """The recorder's cost per message at the full rate of two robots: every tick one world
     state (with link poses) and per robot one proprioception, command, plan and status,
     decoded and logged into a .rrd file exactly as `pursuit record` does (without Zenoh,
-    whose share is a queue put per sample). The drawings are buffered rows sent in batches
+    whose share is a queue put per sample), and streamed live into the viewer at ``view``
+    too if given. The drawings are buffered rows sent in batches
     (deploy.recording.columns), so a message's time is its decode and drawing, plus, for
     the one that fills the buffer, the send; the CPU per tick counts every thread of the
     process (Rerun encodes and writes in its own) from the first timed message through the
     last row sent and the file flushed."""
-    import tempfile
     from collections import defaultdict
-    from pathlib import Path
 
     import rerun as rr
 
-    from deploy.recording import synthetic
+    from deploy.recording import live, synthetic
     from deploy.recording.recorder import APP_ID, SessionLog
     from deploy.recording.scene import blueprint
     from messages.keys import Keys
@@ -89,7 +92,7 @@ def bench_record(ticks: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.rrd"
         rec = rr.RecordingStream(APP_ID)
-        rec.save(out, default_blueprint=blueprint())
+        live.open_sinks(rec, out, view, blueprint())
         book = SessionLog(rec, keys)
         per_message = []
         states = [i for i, (key, _) in enumerate(messages) if key == keys.world_state()]
@@ -115,7 +118,7 @@ def bench_record(ticks: int) -> dict:
         rec.flush()
         flush_s = time.perf_counter() - t0
         cpu = time.process_time() - cpu_start
-        rec.disconnect()
+        live.close(rec, view)
         size = out.stat().st_size
     n = len(per_message)
     us = lambda values: {k: round(v * 1e6, 1) for k, v in percentiles(values).items()}  # noqa: E731
@@ -123,6 +126,7 @@ def bench_record(ticks: int) -> dict:
         "benchmark": "record",
         "ticks": ticks,
         "scenario": "2 robots (25 links, 27 geoms each) at 100 Hz: per tick 1 world state + 2 x (sensors, command, plan, status)",
+        "live_view": view is not None,
         "messages": n,
         "messages_per_s": round(n / wall, 1),
         "ticks_per_s": round(n / wall / 9, 1),
@@ -186,7 +190,12 @@ BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "s
 
 
 def run(args: argparse.Namespace) -> int:
-    result = BENCHMARKS[args.target](args.ticks)
+    if args.view is None:
+        result = BENCHMARKS[args.target](args.ticks)
+    elif args.target == "record":
+        result = bench_record(args.ticks, live.resolve_view(args.view, Path(tempfile.gettempdir()) / "bench.viewer.log"))
+    else:
+        raise UsageError("--view: only the record benchmark streams into a viewer")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
     return 0
 
@@ -195,4 +204,5 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", choices=sorted(BENCHMARKS), help="what to measure")
     parser.add_argument("--ticks", type=int, default=2000, help="control ticks to time (≥ 2000 for the README)")
     parser.add_argument("--json", action="store_true", help="one JSON object on one line")
+    live.add_view_option(parser)
     parser.set_defaults(run=run)

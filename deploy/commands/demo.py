@@ -1,6 +1,7 @@
 """`pursuit demo`: the main job — a pursuit-evasion session between two NAOs walking in
 MuJoCo around the paper's cylinder, every robot its own process over Zenoh, recorded for
-Rerun; the session's files land in `runs/demo/`, with its figures (`pursuit report`)."""
+Rerun; the session's files land in `runs/demo/`, with its figures (`pursuit report`).
+`--view` also shows the recording live in a Rerun viewer (see deploy/recording/live.py)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 from deploy.commands import report as report_command
 from deploy.commands import run as run_command
 from deploy.errors import UsageError
+from deploy.recording import live
 
 DEMO_OUT = Path("runs") / "demo"
 
@@ -19,7 +21,7 @@ def run(args: argparse.Namespace) -> int:
           f"files in {args.out}/ (replay: pursuit replay {args.out}/session.rrd)", flush=True)
     session = argparse.Namespace(
         scenario="cylinder", fidelity="mujoco", duration=args.duration, out=args.out, clock="lockstep",
-        seed=None, session=None, deadline_ms=100.0, sensor_rate=50.0, quiet=False, topology="star",
+        seed=None, session=None, deadline_ms=100.0, sensor_rate=50.0, quiet=False, topology="star", view=args.view,
     )
     code = run_command.run(session)
     if code == 0:
@@ -33,4 +35,5 @@ def run(args: argparse.Namespace) -> int:
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=20.0, metavar="S", help="simulated seconds")
     parser.add_argument("--out", type=Path, default=DEMO_OUT, metavar="DIR", help="where the session's files go")
+    live.add_view_option(parser)
     parser.set_defaults(run=run)

@@ -2,12 +2,15 @@
 
     pursuit record --out runs/run-1.rrd --session run-1
     pursuit record --out run-1.rrd --session run-1 --connect tcp/10.0.0.5:7447 --scenario cylinder
+    pursuit record --out run-1.rrd --session run-1 --view                 # and watch it live
 
 Writes FILE.rrd and, at the end, FILE.counts.json (messages received per key, malformed
 ones per key); prints the same summary as one JSON line on stdout. Open the recording
 with `pursuit replay FILE.rrd`. `--scenario` only tells the drawings each robot's field
 of view and obstacle range and the viewer the scenario's description (they are not on
-the wire); without it the scenario defaults are drawn (full turn, 2 m).
+the wire); without it the scenario defaults are drawn (full turn, 2 m). `--view` also
+streams the recording into a Rerun viewer as it is written (see deploy/recording/live.py;
+a spawned viewer's output goes to FILE.viewer.log).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from pathlib import Path
 
 from deploy.errors import UsageError
 from deploy.commands.world import DEFAULT_CLIENT_CONFIG, DEPLOY_DIR, resolve_scenario
+from deploy.recording import live
 from deploy.recording.recorder import RecorderOptions, run_recorder
 from deploy.recording.robots import Sensing
 from messages.names import name_problem
@@ -43,6 +47,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect-retry", type=float, default=10.0, metavar="S",
                         help="keep trying to reach the router for S seconds (default 10)")
     parser.add_argument("--name", default="recorder", metavar="NAME", help="this recorder's liveliness name")
+    live.add_view_option(parser)
     parser.set_defaults(run=run)
 
 
@@ -62,10 +67,11 @@ def run(args: argparse.Namespace) -> int:
         if problem is not None:
             raise UsageError(f"{option}: {problem}")
     scenario = resolve_scenario(args.scenario) if args.scenario is not None else None
+    view = live.resolve_view(args.view, args.out.with_name(args.out.name + ".viewer.log"))
     options = RecorderOptions(out=args.out, session=args.session, config=args.config,
                               connect=tuple(args.connect), name=args.name, sensing=sensing_of(scenario),
                               descriptions={scenario.name: scenario.description} if scenario else {},
-                              connect_retry_s=args.connect_retry)
+                              connect_retry_s=args.connect_retry, view=view)
     try:
         summary = run_recorder(options)
     except SessionConfigError as exc:

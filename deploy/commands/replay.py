@@ -7,22 +7,11 @@ machine that has one, and exits with status 2.
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 from deploy.errors import UsageError
-
-
-def viewer_command(path: Path) -> list[str]:
-    """The `rerun` CLI next to this Python (the venv's), else on PATH, else `python -m rerun`."""
-    beside = Path(sys.executable).with_name("rerun")
-    if beside.is_file():
-        return [str(beside), str(path)]
-    found = shutil.which("rerun")
-    return [found, str(path)] if found else [sys.executable, "-m", "rerun", str(path)]
+from deploy.recording.live import has_display, rerun_command
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -35,8 +24,8 @@ def run(args: argparse.Namespace) -> int:
     path: Path = args.file
     if not path.is_file():
         raise UsageError(f"no recording {path}")
-    command = viewer_command(path)
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    command = [*rerun_command(), str(path)]
+    if not has_display():
         raise UsageError(
             f"no display here (neither DISPLAY nor WAYLAND_DISPLAY is set), so the viewer cannot open. "
             f"Copy {path} to a machine with a display and run `rerun {path.name}` there "

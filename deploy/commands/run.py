@@ -4,9 +4,11 @@ its own process (see `deploy.launcher`).
     pursuit run --scenario open --fidelity unicycle --duration 20 --out runs/open-uni
     pursuit run --scenario cylinder --fidelity lip --duration 60 --out runs/cyl-lip --realtime --seed 3
     pursuit run --scenario cylinder --fidelity mujoco --duration 30 --out runs/cyl-mujoco
+    pursuit run --scenario cylinder --fidelity lip --out runs/cyl-lip --view   # watched live
 
 Writes DIR/summary.json (and prints it), DIR/controller.toml (the scenario's controller
-table, as the agents read it) and DIR/logs/.
+table, as the agents read it), DIR/session.rrd and DIR/logs/. `--view` also streams the
+recording into a Rerun viewer while the session runs (see deploy/recording/live.py).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 from deploy.errors import UsageError
 from deploy.commands.world import find_scenario, resolve_scenario, with_overrides
 from deploy.launcher import RunOptions, run_session
+from deploy.recording import live  # without Rerun: a run that does not record needs none
 from messages.names import name_problem
 
 
@@ -43,6 +46,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "control; peer: processes find each other through the router and talk directly "
                              "(faster, for trusted machines)")
     parser.add_argument("--quiet", action="store_true", help="no progress line, no summary on stdout")
+    live.add_view_option(parser)
     parser.set_defaults(run=run)
 
 
@@ -56,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
     options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
                          clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
                          sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr,
-                         topology=args.topology)
+                         topology=args.topology,
+                         view=live.resolve_view(args.view, args.out / "logs" / "viewer.log"))
     summary = run_session(options)
     if not args.quiet:
         print(json.dumps(summary, indent=2))

@@ -3,6 +3,7 @@
     recorder.py   the process: subscriptions, decoding, counts, signals, the logging loop
     columns.py    the Sink the views draw on: rows buffered per entity, sent as columns
     geometry.py   quaternions, planar frames, the NAO's link shapes from its MJCF
+    live.py       live viewing: a viewer's URL, spawning one, the file and viewer sinks
     scene.py      floor, obstacles, the episode's text (static), the blueprint and its camera
     style.py      each robot's colour, styles logged once per entity
     robots.py     ground truth per tick: links, CoM trail, placed soles, sight, areas

@@ -13,7 +13,8 @@ SIGTERM the loop stops, the session is closed, what is queued is still logged, t
 buffered rows are sent (drawings are rows buffered per entity and sent as columns, see
 columns.py; also whenever the queue is idle), the counts are written (``FILE.counts.json``
 next to the recording, and as a text log entry), and the recording is flushed and closed
-so that it verifies.
+so that it verifies. With a live viewer (``view``, see live.py) the same stream also goes
+to the viewer as it is logged; the file does not depend on it.
 
 Timelines: ``sim_time`` (a duration, the message's own simulation time) and ``tick`` (a
 sequence). Messages without a time of their own (commands, liveliness) take the last
@@ -35,6 +36,7 @@ from typing import Any, Mapping
 import rerun as rr
 import zenoh
 
+from deploy.recording import live
 from deploy.recording.columns import Sink
 from deploy.recording.logs import LogsView
 from deploy.recording.plans import PlansView
@@ -271,6 +273,7 @@ class RecorderOptions:
     sensing: Sensing = field(default_factory=Sensing)
     descriptions: Mapping[str, str] = field(default_factory=dict)  # the scenarios', by name
     connect_retry_s: float = 10.0
+    view: str | None = None  # a live viewer's URL (`live.resolve_view`)
 
 
 class Recorder:
@@ -292,7 +295,7 @@ class Recorder:
         session = open_session(config, o.connect_retry_s, self.stop)  # before the file: no empty one on failure
         try:
             rec = rr.RecordingStream(APP_ID, recording_id=f"{o.session}-{int(time.time())}")
-            rec.save(o.out, default_blueprint=blueprint())
+            live.open_sinks(rec, o.out, o.view, blueprint())
             rec.send_recording_name(f"pursuit session {o.session}")
             book = SessionLog(rec, self.keys, o.sensing, o.descriptions)
             self._declare(session)
@@ -329,8 +332,7 @@ class Recorder:
             log.warning("recorder: %d queued message(s) not logged: no time left after the stop", unlogged)
         counts_path(o.out).write_text(json.dumps(summary, indent=2) + "\n")
         book.logs.note("counts: " + json.dumps(summary))  # a direct log: nothing left buffered
-        rec.flush()
-        rec.disconnect()
+        live.close(rec, o.view)
         return summary
 
     def _declare(self, session: zenoh.Session) -> None:

@@ -1,10 +1,18 @@
-"""What the viewer opens on, read back from a real recording: the layout (the blueprint the
-file carries), the robots' colours in the plots, the episode's description."""
+"""What the viewer opens on, read back from real recordings: the layout (the blueprint the
+file carries), the robots' colours in the plots, the episode's description; and live
+viewing into a real Rerun gRPC server, the `rerun` CLI's `--save` mode (a headless
+server that writes what it is sent to a file: what a viewer would have been shown)."""
 
 from __future__ import annotations
 
 import collections
+import json
 import math
+import signal
+import subprocess
+import sys
+import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,11 +21,13 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from deploy.recording import synthetic
-from deploy.recording.recorder import SessionLog
+from deploy.errors import UsageError
+from deploy.recording import live, synthetic
+from deploy.recording.recorder import SessionLog, counts_path
 from deploy.recording.scene import CAMERA_DISTANCE_M, blueprint, camera_on
+from loopback import client, free_port
 from messages.keys import Keys
-from test_recorder import verify
+from test_recorder import REPO, Publisher, router, start, stop, temporal_rows, verify, wait_for_recorder  # noqa: F401
 
 PANEL = {1: "hidden", 2: "collapsed", 3: "expanded"}  # rerun.blueprint.components.PanelState
 CONTAINER = {1: "tabs", 2: "horizontal", 3: "vertical", 4: "grid"}  # ...ContainerKind
@@ -27,7 +37,9 @@ CONTAINER = {1: "tabs", 2: "horizontal", 3: "vertical", 4: "grid"}  # ...Contain
 
 
 def _reader(path: Path) -> RrdReader:
-    return RrdReader(str(path))
+    with warnings.catch_warnings():  # a live viewer's file has no footer: read by a whole-file scan
+        warnings.simplefilter("ignore")
+        return RrdReader(str(path))
 
 
 def _components(chunks) -> dict[str, dict[str, list]]:
@@ -90,13 +102,12 @@ def recording(tmp_path_factory) -> Path:
     """A real recording of the synthetic session, made as the recorder makes it."""
     out = tmp_path_factory.mktemp("view") / "view.rrd"
     rec = rr.RecordingStream("humanoid-pursuit", recording_id="view-test")
-    rec.save(out, default_blueprint=blueprint())
+    live.open_sinks(rec, out, None, blueprint())
     book = SessionLog(rec, Keys("unit"), descriptions={"synthetic": DESCRIPTION, "another": "not this one"})
     for key, payload in synthetic.messages("unit", 30):
         book.sample(key, payload)
     book.flush()
-    rec.flush()
-    rec.disconnect()
+    live.close(rec, None)
     return out
 
 
@@ -187,3 +198,146 @@ def test_the_camera_looks_across_the_pair_from_the_side_away_from_the_obstacles(
     assert offset[:2] @ [1.0, 1.0] == pytest.approx(0.0, abs=1e-9)
     alone = camera_on([(2.0, -1.0)])
     assert np.linalg.norm(np.array(alone.position) - alone.target) == pytest.approx(CAMERA_DISTANCE_M[0])
+
+
+# --- live viewing ---------------------------------------------------------------------------
+
+
+@dataclass
+class Viewer:
+    url: str
+    saved: Path
+    process: subprocess.Popen
+
+
+@pytest.fixture
+def viewer(tmp_path):
+    """A real Rerun gRPC server on a free loopback port (the CLI's binary itself: its pid is
+    the server's), saving what it is sent."""
+    port = free_port()
+    saved = tmp_path / "viewer.rrd"
+    process = subprocess.Popen([*live.rerun_command(), "--bind", "127.0.0.1", "--port", str(port), "--save",
+                                str(saved)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    try:
+        give_up = time.monotonic() + 20.0
+        while not live.answers(url, timeout=0.2):
+            assert process.poll() is None and time.monotonic() < give_up, "the Rerun server did not start"
+            time.sleep(0.1)
+        yield Viewer(url, saved, process)
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGCONT)
+            process.terminate()
+        process.wait(10)
+
+
+def _publish_session(router: str, session_name: str, out: Path, view: str, ticks: int, midway=None):
+    """A `pursuit record --view` subprocess recording the synthetic session; ``midway()``
+    runs when half of it is published. Returns the recorder's exit code, stderr and the
+    published counts."""
+    keys = Keys(session_name)
+    session = client(router)
+    recorder = None
+    try:
+        recorder = start("record", "--out", str(out), "--session", session_name, "--connect", router, "--view", view)
+        wait_for_recorder(session, keys)
+        pub = Publisher(session)
+        messages = list(synthetic.messages(session_name, ticks))
+        for i, (key, payload) in enumerate(messages):
+            pub.put(key, payload)
+            if midway is not None and i == len(messages) // 2:
+                midway()
+        time.sleep(1.0)  # in flight → in the recorder's queue
+        code, _, err = stop(recorder, timeout=20.0)
+        recorder = None
+    finally:
+        session.close()
+        if recorder is not None:
+            stop(recorder)
+    return code, err, pub.counts
+
+
+def test_view_streams_the_whole_recording_into_a_running_viewer_and_the_file_still_verifies(tmp_path, router, viewer):
+    out = tmp_path / "live.rrd"
+    code, err, published = _publish_session(router, "livetest", out, viewer.url, 40)
+    assert code == 0, err[-3000:]
+    verify(out)
+    counts = json.loads(counts_path(out).read_text())
+    assert counts["received"] == dict(published) == counts["logged"]
+    recorded = temporal_rows(out)
+    give_up = time.monotonic() + 20.0  # the server writes what it got on its own time
+    while (shown := _rows(viewer.saved)) != recorded and time.monotonic() < give_up:
+        time.sleep(0.5)
+    assert shown == recorded  # every row of every entity, live
+    assert any(_eye(lay) is not None for lay in layouts(viewer.saved))  # and the layout, its camera on the robots
+
+
+def _rows(path: Path) -> dict[str, int]:
+    rows: collections.Counter = collections.Counter()
+    if path.exists():
+        for chunk in _reader(path).stream().to_chunks():
+            if not chunk.is_static:
+                rows[chunk.entity_path] += chunk.num_rows
+    return rows
+
+
+@pytest.mark.parametrize("how", ["closed", "frozen"])
+def test_a_viewer_that_goes_away_or_freezes_costs_the_recording_nothing(tmp_path, router, viewer, how):
+    out = tmp_path / "left.rrd"
+
+    def leave() -> None:
+        if how == "closed":
+            viewer.process.kill()
+            viewer.process.wait()
+        else:  # stops reading: its socket fills, it never answers the end of the stream
+            viewer.process.send_signal(signal.SIGSTOP)
+
+    code, err, published = _publish_session(router, f"left{how}", out, viewer.url, 60, midway=leave)
+    assert code == 0, err[-3000:]  # and within the stop's timeout: the recorder did not wait for the viewer
+    verify(out)
+    counts = json.loads(counts_path(out).read_text())
+    assert counts["received"] == dict(published) == counts["logged"] and counts["unlogged"] == 0
+    rows = temporal_rows(out)
+    assert rows["/world/robots/red/links/boxes"] == published[Keys(f"left{how}").world_state()]
+    assert "live viewer" in err  # said, not silent
+
+
+def test_view_refuses_a_viewer_it_cannot_reach_before_recording_anything(tmp_path):
+    out = tmp_path / "none.rrd"
+    entry = "import sys; from deploy.cli import main; sys.exit(main())"
+    result = subprocess.run([sys.executable, "-c", entry, "record", "--out", str(out), "--session", "x",
+                             "--view", str(free_port())], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "no Rerun viewer answers there" in result.stderr
+    assert not out.exists()
+    assert live.viewer_url("9876") == "rerun+http://127.0.0.1:9876/proxy"
+    for bad in ("http://127.0.0.1:9876/proxy", "rerun+http://127.0.0.1/proxy", "rerun+http://127.0.0.1:9876/",
+                "rerun+http://127.0.0.1:port/proxy"):
+        with pytest.raises(UsageError, match="not a Rerun viewer's URL"):
+            live.viewer_url(bad)
+
+
+def test_spawning_a_viewer_without_a_display_says_what_to_do(tmp_path, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(UsageError, match=r"no display here.*--view rerun\+http://THAT_HOST:9876/proxy"):
+        live.spawn_viewer(free_port(), tmp_path / "viewer.log")
+    assert not (tmp_path / "viewer.log").exists()
+
+
+def test_run_with_view_streams_the_session_live(tmp_path, viewer):
+    out = tmp_path / "run"
+    result = subprocess.run([sys.executable, "-m", "deploy.cli", "run", "--out", str(out), "--quiet", "--scenario",
+                             "open", "--fidelity", "unicycle", "--duration", "2", "--view", viewer.url],
+                            cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["recording"]["lossless"]
+    verify(out / "session.rrd")
+    recorded = temporal_rows(out / "session.rrd")
+    give_up = time.monotonic() + 20.0
+    while (shown := _rows(viewer.saved)) != recorded and time.monotonic() < give_up:
+        time.sleep(0.5)
+    states = summary["recording"]["published"][Keys(summary["session"]).world_state()]
+    assert shown == recorded and shown["/plots/distance/red-blue"] == states > 0
