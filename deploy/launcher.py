@@ -94,10 +94,13 @@ class RunOptions:
     progress: TextIO | None = sys.stderr
     record: bool = True  # also start the recorder (the session's .rrd)
     topology: str = SECURE_TOPOLOGY  # one of TOPOLOGIES
+    view: str | None = None  # the URL of a viewer the recorder also streams into, live
 
     def __post_init__(self) -> None:
         if self.topology not in TOPOLOGIES:
             raise ValueError(f"topology must be one of {', '.join(TOPOLOGIES)}, got {self.topology!r}")
+        if self.view is not None and not self.record:
+            raise ValueError("a live view needs the recorder")
 
 
 class Child:
@@ -192,6 +195,8 @@ class Launcher:
             world.append("--wait-recorder")  # lossless: the first tick waits for the recorder too
             recorder = ["record", "--config", str(configs["recorder"]), "--session", self.session_name, "--connect", endpoint,
                         "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
+            if o.view is not None:
+                recorder += ["--view", o.view]
             self.children["recorder"] = Child("recorder", self._cli(*recorder), logs)
         self.children["world"] = Child("world", self._cli(*world), logs)
         for robot in o.scenario.robots:

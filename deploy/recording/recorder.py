@@ -13,7 +13,8 @@ SIGTERM the loop stops, the session is closed, what is queued is still logged, t
 buffered rows are sent (drawings are rows buffered per entity and sent as columns, see
 columns.py; also whenever the queue is idle), the counts are written (``FILE.counts.json``
 next to the recording, and as a text log entry), and the recording is flushed and closed
-so that it verifies.
+so that it verifies. With a live viewer (``view``, see live.py) the same stream also goes
+to the viewer as it is logged; the file does not depend on it.
 
 Timelines: ``sim_time`` (a duration, the message's own simulation time) and ``tick`` (a
 sequence). Messages without a time of their own (commands, liveliness) take the last
@@ -29,23 +30,25 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import rerun as rr
 import zenoh
 
+from deploy.recording import live
 from deploy.recording.columns import Sink
 from deploy.recording.logs import LogsView
 from deploy.recording.plans import PlansView
 from deploy.recording.robots import RobotsView, Sensing
-from deploy.recording.scene import blueprint, log_scene, scene_extent
+from deploy.recording.scene import blueprint, camera_on, log_scene, scene_extent
 from deploy.recording.series import SeriesView
+from deploy.recording.style import robot_colors
 from messages.body import Proprioception
 from messages.errors import WireError
 from messages.keys import Keys, Kind
 from messages.runtime import DropCounter, percentiles, stop_on_signals
 from messages.schema import decode
-from messages.world import EpisodeInfo
+from messages.world import EpisodeInfo, WorldState
 from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("recorder")
@@ -75,11 +78,18 @@ def counts_path(out: Path) -> Path:
 
 class SessionLog:
     """Decodes one session's payloads and draws them; knows nothing of Zenoh (the
-    benchmark and the process both feed it)."""
+    benchmark and the process both feed it).
 
-    def __init__(self, rec: rr.RecordingStream, keys: Keys, sensing: Sensing = Sensing()) -> None:
+    ``descriptions`` are the scenarios' descriptions by name (not on the wire), shown
+    with the episode of that name. Once the episode is known, its first world state sends
+    the layout again (active and default), its camera on the robots where they stand."""
+
+    def __init__(self, rec: rr.RecordingStream, keys: Keys, sensing: Sensing = Sensing(),
+                 descriptions: Mapping[str, str] | None = None) -> None:
         self.rec = rec
         self.keys = keys
+        self.descriptions = dict(descriptions or {})
+        self.framed = False  # the layout's camera is on the robots
         self.sink = Sink(rec)
         self.robots = RobotsView(self.sink, sensing)
         self.plans = PlansView(self.sink)
@@ -183,6 +193,8 @@ class SessionLog:
         if m.tick >= self.tick:
             self.sim_time, self.tick = max(self.sim_time, t), m.tick
         if kind is Kind.WORLD_STATE:
+            if not self.framed:
+                self._frame(m)
             self.plans.note_world(m)
             self.robots.log(m)
         elif kind is Kind.PLAN:
@@ -203,12 +215,15 @@ class SessionLog:
         if self.info is not None and self.info == info:
             return
         self.info = info
-        self.robots.set_episode(info)
-        log_scene(self.rec, info, scene_extent(info, []))
+        self.framed = False
+        colors = robot_colors((r.name, r.role) for r in info.robots)
+        self.robots.set_episode(info, colors)
+        self.series.set_colors(colors)
+        log_scene(self.rec, info, scene_extent(info, []), self.descriptions.get(info.scenario, ""))
         for p in info.robots:
             for e in info.robots:
                 if p.role == "pursuer" and e.role == "evader":
-                    self.series.style_pair(f"{p.name}-{e.name}")
+                    self.series.style_pair(p.name, e.name)
         log.info("recorder: episode %s (%s, %s), robots %s", info.scenario, info.fidelity, info.clock,
                  ", ".join(r.name for r in info.robots))
 
@@ -216,6 +231,14 @@ class SessionLog:
     def malformed(self) -> dict[str, int]:
         """Refused payloads per key."""
         return self.refused.counts()
+
+    def _frame(self, state: WorldState) -> None:
+        if self.info is None:
+            return
+        self.framed = True
+        camera = camera_on([(float(r.base_pose[0]), float(r.base_pose[1])) for r in state.robots],
+                           [(float(o.pose[0]), float(o.pose[1])) for o in self.info.obstacles])
+        self.rec.send_blueprint(blueprint(camera), make_active=True, make_default=True)
 
     def _refuse(self, key: str, reason: str) -> None:
         count = self.refused.drop("a payload", key, reason)
@@ -247,7 +270,9 @@ class RecorderOptions:
     connect: tuple[str, ...] = ()
     name: str = "recorder"
     sensing: Sensing = field(default_factory=Sensing)
+    descriptions: Mapping[str, str] = field(default_factory=dict)  # the scenarios', by name
     connect_retry_s: float = 10.0
+    view: str | None = None  # a live viewer's URL (`live.resolve_view`)
 
 
 class Recorder:
@@ -269,9 +294,9 @@ class Recorder:
         session = open_session(config, o.connect_retry_s, self.stop)  # before the file: no empty one on failure
         try:
             rec = rr.RecordingStream(APP_ID, recording_id=f"{o.session}-{int(time.time())}")
-            rec.save(o.out, default_blueprint=blueprint())
+            live.open_sinks(rec, o.out, o.view, blueprint())
             rec.send_recording_name(f"pursuit session {o.session}")
-            book = SessionLog(rec, self.keys, o.sensing)
+            book = SessionLog(rec, self.keys, o.sensing, o.descriptions)
             self._declare(session)
             threading.Thread(target=self._fetch_episode, args=(session, book), daemon=True,
                              name="episode-query").start()
@@ -306,8 +331,7 @@ class Recorder:
             log.warning("recorder: %d queued message(s) not logged: no time left after the stop", unlogged)
         counts_path(o.out).write_text(json.dumps(summary, indent=2) + "\n")
         book.logs.note("counts: " + json.dumps(summary))  # a direct log: nothing left buffered
-        rec.flush()
-        rec.disconnect()
+        live.close(rec, o.view)
         return summary
 
     def _declare(self, session: zenoh.Session) -> None:
