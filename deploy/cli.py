@@ -44,6 +44,8 @@ COMMANDS: tuple[Command, ...] = (
     Command("replay", "deploy.commands.replay", "open a recorded session (.rrd) in the Rerun viewer"),
     Command("report", "deploy.commands.report",
             "draw a run's figures: DIR/topdown.png (paths, footsteps, obstacles) and DIR/timeplots.png"),
+    Command("scenario", "deploy.commands.scenario", "make a random obstacle field as a scenario file, or check one"),
+    Command("sweep", "deploy.commands.sweep", "run many scenario x seed x fidelity sessions and tabulate them"),
     Command("compare", "deploy.commands.compare", "overlay two runs' top-down paths in one figure"),
     Command("schema", "deploy.commands.schema",
             "write the wire (messages, encoding, key layout) as Markdown and JSON Schema for other languages"),

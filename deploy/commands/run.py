@@ -46,6 +46,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "same star, OPEN (no authentication, no access control); peer: processes find each "
                              "other through the router and talk directly, OPEN (faster, for a trusted machine)")
     parser.add_argument("--quiet", action="store_true", help="no progress line, no summary on stdout")
+    parser.add_argument("--no-record", dest="record", action="store_false",
+                        help="no recorder, no session.rrd (the summary and tracks.npz are still written)")
     live.add_view_option(parser)
     parser.set_defaults(run=run)
 
@@ -58,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
                          clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
                          sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr,
-                         topology=args.topology,
+                         topology=args.topology, record=args.record,
                          view=live.resolve_view(args.view, args.out / "logs" / "viewer.log"))
     summary = run_session(options)
     if not args.quiet:

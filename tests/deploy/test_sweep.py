@@ -1,0 +1,74 @@
+"""`pursuit sweep`: a job list any batch system can run, runs that resume, one table."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from deploy.cli import build_parser
+from deploy.paths import REPO
+from deploy.sweep import STALL_WINDOW_S, read_jobs, stalled_s
+
+
+def sweep(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "deploy.cli", "sweep", *args], cwd=REPO, capture_output=True,
+                          text=True, timeout=600)
+
+
+def test_stalled_time_counts_only_a_standing_torso_after_it_should_walk():
+    t = np.arange(0.0, 10.0, 0.1)
+    x = np.where(t < 4.0, 0.0, 0.1 * (t - 4.0))  # stands 4 s, then walks at 0.1 m/s
+    xy = np.column_stack([x, np.zeros_like(x)])
+    assert abs(stalled_s(t, xy, since=0.0) - (4.0 - STALL_WINDOW_S + 0.2)) < 0.25
+    assert stalled_s(t, xy, since=5.0) == 0.0  # walking by then
+    assert stalled_s(t, np.column_stack([0.1 * t, 0 * t]), since=0.0) == 0.0
+
+
+def test_a_sweep_plans_runs_resumes_and_tabulates(tmp_path):
+    out = tmp_path / "sweep"
+    planned = sweep("--out", str(out), "--scenario", "open", "--seeds", "1,2", "--fidelity", "unicycle",
+                    "--random", "sparse:1:7", "--duration", "3", "--plan-only")
+    assert planned.returncode == 0, planned.stderr
+    jobs = read_jobs(out / "jobs.txt")
+    assert len(jobs) == 3 and not (out / "runs").exists()
+    for words in jobs:  # every line is a command `pursuit run` accepts as it stands
+        assert words[:2] == ["pursuit", "run"]
+        build_parser(only="run").parse_args(words[1:])
+    assert (out / "fields" / "sparse-7.toml").is_file()
+
+    first = sweep("--out", str(out), "--scenario", "open", "--seeds", "1,2", "--fidelity", "unicycle",
+                  "--random", "sparse:1:7", "--duration", "3", "--jobs", "2")
+    assert first.returncode == 0, first.stderr
+    assert "ran 3 job(s), 0 without a clean end" in first.stderr
+    with open(out / "runs.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert sorted(r["run"] for r in rows) == ["open-s1-unicycle", "open-s2-unicycle", "sparse-7-unicycle"]
+    assert {r["group"] for r in rows} == {"open", "sparse"}
+    assert all(r["end"] == "duration" and r["captured"] == "False" for r in rows)
+    assert not (out / "runs" / "open-s1-unicycle" / "session.rrd").exists()  # no recorder unless asked
+    with open(out / "table.csv") as f:
+        table = {r["group"]: r for r in csv.DictReader(f)}
+    assert table["open"]["runs"] == "2" and table["open"]["escaped_rate"] == "1.0"
+    assert float(table["open"]["min_distance_m"]) > 0.35
+    assert (out / "sweep.png").stat().st_size > 10_000
+
+    (out / "runs" / "open-s2-unicycle" / "summary.json").unlink()  # as if that job had been cut off
+    again = sweep("--out", str(out), "--scenario", "open", "--seeds", "1,2", "--fidelity", "unicycle",
+                  "--random", "sparse:1:7", "--duration", "3")
+    assert again.returncode == 0, again.stderr
+    assert "ran 1 job(s)" in again.stderr and "open-s2-unicycle" in again.stderr
+    assert json.loads((out / "runs" / "open-s2-unicycle" / "summary.json").read_text())["end"] == "duration"
+
+    table_only = sweep("--out", str(out), "--table-only")
+    assert table_only.returncode == 0 and "| open | unicycle | 2 |" in table_only.stdout
+
+
+def test_a_sweep_with_nothing_to_run_or_a_bad_preset_says_so(tmp_path):
+    empty = sweep("--out", str(tmp_path / "s"))
+    assert empty.returncode != 0 and "nothing to run" in empty.stderr
+    bad = sweep("--out", str(tmp_path / "s"), "--random", "tight:3")
+    assert bad.returncode != 0 and "PRESET" in bad.stderr
