@@ -5,10 +5,15 @@ Minimise over θ1..θM
     Σj ((θj − θj−1)/Ts − ω)² + kobs · w(θobs)/d² · (θj − θavo)²
     subject to |θj − θj−1| ≤ θmax,
 
-with θ0 the orientation of the current support foot. θavo = θobs ∓ π/2 is the tangent at
-the closest obstacle point that turns away from the obstacle: an obstacle on the left
-(θobs > 0) gives θobs − π/2. ω, w and d are held at their current values over the horizon,
-as in the paper.
+with θ0 the orientation of the current support foot. θavo = θobs ∓ π/2 is one of the two
+tangents at the closest obstacle point; both lead past it. The paper picks it by the sign
+of θobs (an obstacle on the left, θobs > 0, gives θobs − π/2: `FootstepParams.avoidance_side
+= "paper"`). That choice flips when the obstacle crosses the sagittal axis, which is where
+a robot meets an obstacle head-on (the evader backing into one, the pursuer walking at one
+between it and the evader): the footsteps then fan out on the spot. By default ("goal") the
+tangent is the one nearer the direction (1)-(2) ask for, θdes, and it is kept until the
+other is nearer by `avoidance_side_margin`: the robot goes round on the side it wants to go.
+ω, w and d are held at their current values over the horizon, as in the paper.
 
 The weight w(θobs) is 1 within ±`weight_flat_half_angle` of the direction the robot walks
 (its front for the pursuer, its back for the evader, who walks backwards), falls off as a
@@ -54,9 +59,28 @@ def obstacle_weight(bearing: float, role: Role, params: FootstepParams) -> float
 
 
 def avoidance_direction(bearing: float) -> float:
-    """θavo relative to the sagittal axis: the tangent turning away from the obstacle."""
-    sign = 1.0 if wrap_angle(bearing) >= 0.0 else -1.0
-    return wrap_angle(bearing) - sign * math.pi / 2.0
+    """θavo relative to the sagittal axis by the paper's rule: the tangent turning away
+    from the obstacle's side."""
+    return tangent(bearing, paper_side(bearing))
+
+
+def paper_side(bearing: float) -> float:
+    return 1.0 if wrap_angle(bearing) >= 0.0 else -1.0
+
+
+def tangent(bearing: float, side: float) -> float:
+    """θobs − side·π/2, relative to the sagittal axis."""
+    return wrap_angle(wrap_angle(bearing) - side * math.pi / 2.0)
+
+
+def goal_side(bearing: float, desired: float, current: float | None, margin: float) -> float:
+    """The side whose tangent is nearer ``desired`` (θdes), keeping ``current`` unless the
+    other is nearer by more than ``margin``."""
+    off = {side: abs(wrap_angle(tangent(bearing, side) - desired)) for side in (1.0, -1.0)}
+    best = min(off, key=off.get)
+    if current is None or best == current or off[current] - off[best] > margin:
+        return best
+    return current
 
 
 class FootstepOrientationQP:
@@ -78,6 +102,7 @@ class FootstepOrientationQP:
         self._s = np.tril(np.ones((n_footsteps, n_footsteps)))
         self._sts = self._s.T @ self._s
         self._active_sets = list(itertools.product((-1, 0, 1), repeat=n_footsteps))
+        self.side: float | None = None  # the tangent taken ("goal"), kept while its obstacle is sensed
 
     def solve(
         self,
@@ -86,16 +111,24 @@ class FootstepOrientationQP:
         heading: float,
         role: Role,
         obstacle: ObstacleSighting | None,
+        desired: float = 0.0,
     ) -> np.ndarray:
-        """θ1..θM in the odometry frame. `heading` is the robot's sagittal axis there."""
+        """θ1..θM in the odometry frame. `heading` is the robot's sagittal axis there;
+        `desired` θdes of (1)-(2), relative to it."""
         p = self.params
         gain = 0.0
         theta_avo = heading
-        if obstacle is not None:
+        if obstacle is None:
+            self.side = None
+        else:
             w = obstacle_weight(obstacle.bearing, role, p)
             d = max(obstacle.distance, p.min_obstacle_distance)
             gain = p.k_obs * w / d**2
-            theta_avo = heading + avoidance_direction(obstacle.bearing)
+            if p.avoidance_side == "paper":
+                self.side = paper_side(obstacle.bearing)
+            else:
+                self.side = goal_side(obstacle.bearing, desired, self.side, p.avoidance_side_margin)
+            theta_avo = heading + tangent(obstacle.bearing, self.side)
         # Place θavo within π of θ0 so the obstacle term never asks for a turn the long way.
         theta_avo = theta0 + wrap_angle(theta_avo - theta0)
         # Cost ½ dᵀ H d + gᵀ d: Σ (d_j/Ts − ω)² + gain Σ (θ0 + (S d)_j − θavo)².

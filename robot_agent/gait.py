@@ -73,7 +73,8 @@ class GaitGenerator:
         window = self.timeline.window(mp.n_footsteps + (mp.preview_steps if mp.tail == "anticipative" else 0))
         heading = self.heading()
         support = window.support
-        thetas = self.footstep_qp.solve(support.theta, command.omega, heading, self.role, obstacle)
+        thetas = self.footstep_qp.solve(support.theta, command.omega, heading, self.role, obstacle,
+                                         command.heading_error)
         if window.committed and self._last is not None:
             thetas[0] = self._last.footsteps[0, 2]  # the landing foot's yaw is frozen with its position
         qp_done = time.perf_counter()

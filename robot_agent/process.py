@@ -383,15 +383,15 @@ class Agent:
         self.queries["failed"] += sum(answer is None for answer in answers.values())
         self.sensing_tick = questions.tick
         los, obstacle = answers["los"], answers["obstacle"]
+        if obstacle is not None:  # first: the evader's side heeds it
+            assert isinstance(obstacle, ObstacleReply)
+            self.obstacle = ObstacleSighting(obstacle.range, obstacle.bearing) if obstacle.found else None
         if los is not None:
             assert isinstance(los, LineOfSightReply)
             self._sighted = True
-            self.command = self.law.update(LineOfSight(los.bearing, los.range) if los.visible else None)
+            self.command = self.law.update(LineOfSight(los.bearing, los.range) if los.visible else None, self.obstacle)
         elif not self._sighted:  # no answer yet to hold on to: the law without a line of sight
             self.command = self.law.update(None)
-        if obstacle is not None:
-            assert isinstance(obstacle, ObstacleReply)
-            self.obstacle = ObstacleSighting(obstacle.range, obstacle.bearing) if obstacle.found else None
 
     # --- the fidelities ------------------------------------------------------------------------
 

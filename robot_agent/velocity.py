@@ -9,17 +9,30 @@ direction measured from the robot's sagittal axis:
   θdes = θeva = θaim − π/2, where θaim, the direction from the pursuer to the evader,
   is the bearing to the pursuer plus π. The evader stays idle (v = ω = 0) until the
   pursuer enters its safety area (assumptions A1-A2).
+
+The side of the evasion is the paper's, θaim − π/2, unless an obstacle stands in the way
+(`VelocityParams.evasion_side = "away"`, the default): the evader then takes θaim + π/2
+while the side it has would walk it (backwards: towards θeva + π) within
+`evasion_switch_angle` of the closest obstacle point, nearer than `evasion_obstacle_range`.
+Both sides keep the pursuer abeam, which is what (1)-(2) are for; the two motions are
+opposite, so after a switch the other side is as far from the obstacle as the first was
+near, and only a change of that much in the geometry switches back (no dithering). With no
+obstacle near it never switches: the open-field limit cycle is the paper's.
+`evasion_side = "paper"` is the paper's law exactly.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from messages.angles import wrap_angle
 from messages.telemetry import ROLES
 from robot_agent.params import VelocityParams
+
+if TYPE_CHECKING:
+    from robot_agent.footsteps import ObstacleSighting
 
 Role = Literal["pursuer", "evader"]  # one of ROLES
 
@@ -41,7 +54,7 @@ class VelocityCommand:
 
 
 class VelocityLaw:
-    """Laws (1)-(2) for one role. Holds only the evader's trigger latch."""
+    """Laws (1)-(2) for one role. Holds the evader's trigger latch and its side."""
 
     def __init__(self, role: Role, params: VelocityParams) -> None:
         if role not in ROLES:
@@ -50,17 +63,28 @@ class VelocityLaw:
         self.role = role
         self.params = params
         self.evading = False
+        self.side = 1.0  # the evader's: θeva = θaim − side·π/2; the paper's is +1
 
-    def desired_direction(self, los: LineOfSight) -> float:
+    def desired_direction(self, los: LineOfSight, obstacle: ObstacleSighting | None = None) -> float:
         """θdes in the robot's frame."""
         if self.role == "pursuer":
             return wrap_angle(los.bearing)
         theta_aim = los.bearing + math.pi
-        return wrap_angle(theta_aim - math.pi / 2.0)
+        self._choose_side(theta_aim, obstacle)
+        return wrap_angle(theta_aim - self.side * math.pi / 2.0)
 
-    def update(self, los: LineOfSight | None) -> VelocityCommand:
-        """One evaluation of (1)-(2). Without a line of sight the robot keeps its last
-        trigger state but steers straight: no measurement, no steering."""
+    def _choose_side(self, theta_aim: float, obstacle: ObstacleSighting | None) -> None:
+        p = self.params
+        if p.evasion_side == "paper" or obstacle is None or obstacle.distance > p.evasion_obstacle_range:
+            return
+        motion = theta_aim - self.side * math.pi / 2.0 + math.pi  # walking backwards
+        if math.cos(motion - obstacle.bearing) > math.cos(p.evasion_switch_angle):
+            self.side = -self.side
+
+    def update(self, los: LineOfSight | None, obstacle: ObstacleSighting | None = None) -> VelocityCommand:
+        """One evaluation of (1)-(2), ``obstacle`` the closest one sensed (for the evader's
+        side). Without a line of sight the robot keeps its last trigger state but steers
+        straight: no measurement, no steering."""
         p = self.params
         if self.role == "evader":
             self._update_trigger(los)
@@ -69,7 +93,7 @@ class VelocityLaw:
         if los is None:
             v = p.v_bar if self.role == "pursuer" else -p.v_bar
             return VelocityCommand(v, 0.0, 0.0, self.evading)
-        error = self.desired_direction(los)
+        error = self.desired_direction(los, obstacle)
         omega = max(-p.omega_max, min(p.omega_max, p.k * error))
         v = p.v_bar if self.role == "pursuer" else -p.v_bar
         return VelocityCommand(v, omega, error, self.evading)

@@ -18,6 +18,12 @@ STABILITY_TAILS = ("truncated", "periodic", "anticipative", "none")
 Tail = Literal["truncated", "periodic", "anticipative", "none"]
 
 
+EVASION_SIDES = ("paper", "away")
+EvasionSide = Literal["paper", "away"]
+AVOIDANCE_SIDES = ("paper", "goal")
+AvoidanceSide = Literal["paper", "goal"]
+
+
 @dataclass(frozen=True)
 class VelocityParams:
     """Unicycle laws (1)-(2) and the evader's trigger (assumptions A1-A2)."""
@@ -27,6 +33,12 @@ class VelocityParams:
     safety_radius: float = 1.0  # m, evader starts evading when the pursuer is closer (open in the paper)
     release_radius: float = math.inf  # m, evader goes idle again beyond this; inf latches evasion
     omega_max: float = 1.0  # rad/s, clamp on (2) so a large bearing error cannot ask for a spin
+    # The evader's side, θeva = θaim ∓ π/2 (robot_agent/velocity.py): "paper" always takes
+    # θaim − π/2; "away" takes the other side while the one it has would walk it within
+    # evasion_switch_angle of an obstacle closer than evasion_obstacle_range.
+    evasion_side: EvasionSide = "away"
+    evasion_obstacle_range: float = 0.8  # m
+    evasion_switch_angle: float = math.pi / 3  # rad
 
     def validate(self) -> None:
         check(self.v_bar >= 0.0, "velocity.v_bar", "must be >= 0")
@@ -34,6 +46,9 @@ class VelocityParams:
         check(self.safety_radius > 0.0, "velocity.safety_radius", "must be > 0")
         check(self.release_radius >= self.safety_radius, "velocity.release_radius", "must be >= safety_radius")
         check(self.omega_max > 0.0, "velocity.omega_max", "must be > 0")
+        check(self.evasion_side in EVASION_SIDES, "velocity.evasion_side", f"must be one of {', '.join(EVASION_SIDES)}")
+        check(self.evasion_obstacle_range > 0.0, "velocity.evasion_obstacle_range", "must be > 0")
+        check(0.0 < self.evasion_switch_angle < math.pi / 2, "velocity.evasion_switch_angle", "must be in (0, π/2)")
 
 
 @dataclass(frozen=True)
@@ -47,6 +62,11 @@ class FootstepParams:
     weight_flat_half_angle: float = math.pi / 6
     weight_zero_half_angle: float = math.pi / 2
     min_obstacle_distance: float = 0.02  # m, floor on d in kobs/d² so the weight stays finite
+    # Which tangent θavo = θobs ∓ π/2 the obstacle term of (3) turns to (robot_agent/footsteps.py):
+    # "paper", by the sign of θobs; "goal", the one nearer the direction (1)-(2) ask for,
+    # kept until the other is nearer by avoidance_side_margin.
+    avoidance_side: AvoidanceSide = "goal"
+    avoidance_side_margin: float = 0.3  # rad
 
     def validate(self) -> None:
         check(self.k_obs >= 0.0, "footsteps.k_obs", "must be >= 0")
@@ -57,6 +77,9 @@ class FootstepParams:
             "must satisfy 0 <= flat < zero_half_angle <= π",
         )
         check(self.min_obstacle_distance > 0.0, "footsteps.min_obstacle_distance", "must be > 0")
+        check(self.avoidance_side in AVOIDANCE_SIDES, "footsteps.avoidance_side",
+              f"must be one of {', '.join(AVOIDANCE_SIDES)}")
+        check(0.0 <= self.avoidance_side_margin < math.pi, "footsteps.avoidance_side_margin", "must be in [0, π)")
 
 
 @dataclass(frozen=True)
