@@ -40,6 +40,12 @@ from world_sim.scene import Obstacle, signed_distance
 CYCLE_CENTRE = (-0.1, 0.7)  # m, world frame of the shipped starts (open.toml)
 CYCLE_RADIUS = 0.64  # m, v̄ / (k π / 4) for Section V's v̄ = 0.1 m/s, k = 0.2
 OUTLINE_STEP_M = 0.02
+# How the robots go round obstacles (robot_agent/velocity.py, footsteps.py): the paper's
+# rules, or the defaults that extend them.
+METHODS: dict[str, dict[str, dict[str, str]]] = {
+    "paper": {"velocity": {"evasion_side": "paper"}, "footsteps": {"avoidance_side": "paper"}},
+    "extended": {"velocity": {"evasion_side": "away"}, "footsteps": {"avoidance_side": "goal"}},
+}
 RESTART_AFTER = 300  # rejected draws in a row before a field is started again
 
 
@@ -201,10 +207,22 @@ def _obstacle_table(obstacle: Obstacle) -> dict[str, Any]:
     return table
 
 
-def random_scenario(seed: int, spec: FieldSpec, name: str | None = None) -> dict[str, Any]:
-    """A whole scenario table (as a TOML file holds it) with the field of ``seed``; checked
-    by the scenario loader before it is returned."""
-    base = copy.deepcopy(_base())
+def with_method(table: dict[str, Any], method: str) -> dict[str, Any]:
+    """A copy of the scenario table whose [controller] goes round obstacles by ``method``
+    (one of METHODS), its other settings kept."""
+    if method not in METHODS:
+        raise ValueError(f"method: one of {', '.join(METHODS)}, got {method!r}")
+    table = copy.deepcopy(table)
+    controller = table.setdefault("controller", {})
+    for section, values in METHODS[method].items():
+        controller.setdefault(section, {}).update(values)
+    return table
+
+
+def random_scenario(seed: int, spec: FieldSpec, name: str | None = None, method: str = "extended") -> dict[str, Any]:
+    """A whole scenario table (as a TOML file holds it) with the field of ``seed``, going
+    round obstacles by ``method``; checked by the scenario loader before it is returned."""
+    base = with_method(_base(), method)
     obstacles = random_obstacles(seed, spec)
     base["name"] = name or f"field-{seed}"
     base["description"] = (f"random field, seed {seed}: {len(obstacles)} obstacles, gaps >= {spec.gap_m:g} m, "

@@ -3,10 +3,12 @@
 A sweep directory holds
 
     jobs.txt        one `pursuit run` command line per job, nothing shared between them
-    fields/         the random fields' scenario files the jobs name
+    scenarios/      every scenario file a job runs (random fields and given files), its method
+                    of going round obstacles written in
     runs/<job>/     each job's own run directory (summary.json, tracks.npz, logs/)
     runs.csv        one row per finished job
-    table.md, table.csv   one row per group (a random-field preset or a scenario, at a fidelity)
+    table.md, table.csv   one row per group (a random-field preset or a scenario with its method,
+                          at a fidelity)
     sweep.png       escape rate and the evader's closest approach per group
 
 `pursuit sweep` writes the job list, then runs the jobs not yet done (a job is done when its

@@ -41,6 +41,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="sparse: 3-5 obstacles, gaps >= 0.9 m (default); dense: 5-7, gaps >= 0.6 m")
     random.add_argument("--obstacles", type=_count, default=None, metavar="K|K1-K2", help="replace the preset's count")
     random.add_argument("--gap", type=float, default=None, metavar="M", help="replace the preset's least gap")
+    random.add_argument("--method", choices=("extended", "paper"), default="extended",
+                        help="how the robots go round obstacles: the defaults (extended) or the paper's rules")
     random.add_argument("--name", default=None, help="the scenario's name (default field-SEED)")
     random.add_argument("--out", type=Path, default=None, metavar="FILE", help="write here (default: standard output)")
     random.set_defaults(run=run_random)
@@ -59,7 +61,7 @@ def run_random(args: argparse.Namespace) -> int:
             spec = dataclasses.replace(spec, count=args.obstacles)
         if args.gap is not None:
             spec = dataclasses.replace(spec, gap_m=args.gap)
-        text = toml_text(random_scenario(args.seed, spec, args.name))
+        text = toml_text(random_scenario(args.seed, spec, args.name, args.method))
     except ValueError as exc:
         raise UsageError(f"scenario random: {exc}") from exc
     if args.out is None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import tomllib
 import os
 import sys
 from pathlib import Path
@@ -58,6 +59,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="seeds of the --scenario runs (default: each scenario's own)")
     parser.add_argument("--fidelity", type=_list(str), default=["lip"], metavar="F1,F2",
                         help="unicycle, lip, mujoco (default lip)")
+    parser.add_argument("--method", type=_list(str), default=["extended"], metavar="M1,M2",
+                        help="how the robots go round obstacles: extended (the defaults), paper (the paper's rules), "
+                             "or both; each scenario is run once per method")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="replace every scenario's duration")
     parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 2) // 2), metavar="N",
                         help="runs at a time (default: half the cores; each run is five processes)")
@@ -70,31 +74,39 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def plan(args: argparse.Namespace):
     from deploy.commands.world import find_scenario, resolve_scenario
-    from deploy.fields import PRESETS, random_scenario
+    from deploy.fields import METHODS, PRESETS, random_scenario, with_method
     from deploy.sweep import Job
     from deploy.toml_writer import toml_text
 
     bad = [f for f in args.fidelity if f not in ("unicycle", "lip", "mujoco")]
     if bad:
         raise UsageError(f"sweep --fidelity: unknown {', '.join(bad)} (unicycle, lip, mujoco)")
+    unknown = [m for m in args.method if m not in METHODS]
+    if unknown:
+        raise UsageError(f"sweep --method: unknown {', '.join(unknown)} ({', '.join(METHODS)})")
     jobs = []
-    fields = args.out / "fields"
+    variants = args.out / "scenarios"  # every file a job runs, its method written in
+    variants.mkdir(parents=True, exist_ok=True)
+    tables = []  # (group, name, table, seeds)
     for preset, count, first in args.random:
-        fields.mkdir(parents=True, exist_ok=True)
         for seed in range(first, first + count):
-            path = fields / f"{preset}-{seed}.toml"
             try:
-                path.write_text(toml_text(random_scenario(seed, PRESETS[preset], name=f"{preset}-{seed}")))
+                tables.append((preset, f"{preset}-{seed}", random_scenario(seed, PRESETS[preset]), [seed]))
             except ValueError as exc:
                 raise UsageError(f"sweep --random {preset}: {exc}") from exc
-            jobs += [Job(f"{preset}-{seed}-{f}", preset, path.resolve(), seed, f, args.duration, args.record)
-                     for f in args.fidelity]
     for name in args.scenario:
         path = find_scenario(name).resolve()
         scenario = resolve_scenario(str(path))
-        for seed in args.seeds or [scenario.seed]:
-            jobs += [Job(f"{scenario.name}-s{seed}-{f}", scenario.name, path, seed, f, args.duration, args.record)
-                     for f in args.fidelity]
+        with open(path, "rb") as f:
+            tables.append((scenario.name, scenario.name, tomllib.load(f), args.seeds or [scenario.seed]))
+    for group, name, table, seeds in tables:
+        for method in args.method:
+            path = variants / f"{name}-{method}.toml"
+            path.write_text(toml_text(with_method(table, method)))
+            for seed in seeds:
+                tag = name if len(seeds) == 1 and group != name else f"{name}-s{seed}"
+                jobs += [Job(f"{tag}-{method}-{f}", f"{group} ({method})", path.resolve(), seed, f, args.duration,
+                             args.record) for f in args.fidelity]
     return jobs
 
 

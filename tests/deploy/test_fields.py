@@ -124,3 +124,16 @@ def test_pursuit_scenario_random_and_check(tmp_path):
         assert cli("check", shipped).returncode == 0
     refused = cli("random", "--seed", "1", "--obstacles", "5-2")
     assert refused.returncode != 0 and "K1 <= K2" in refused.stderr
+
+
+def test_a_fields_method_is_written_into_its_controller_table():
+    from deploy.fields import METHODS, with_method
+
+    paper = random_scenario(3, PRESETS["sparse"], method="paper")["controller"]
+    assert paper["velocity"]["evasion_side"] == "paper" and paper["footsteps"]["avoidance_side"] == "paper"
+    assert paper["velocity"]["v_bar"] == 0.1  # the rest of Section V kept
+    extended = random_scenario(3, PRESETS["sparse"])["controller"]
+    assert extended["velocity"]["evasion_side"] == "away" and extended["footsteps"]["avoidance_side"] == "goal"
+    assert set(METHODS) == {"paper", "extended"}
+    with pytest.raises(ValueError, match="method"):
+        with_method({}, "clever")

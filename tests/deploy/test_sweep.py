@@ -38,7 +38,7 @@ def test_a_sweep_plans_runs_resumes_and_tabulates(tmp_path):
     for words in jobs:  # every line is a command `pursuit run` accepts as it stands
         assert words[:2] == ["pursuit", "run"]
         build_parser(only="run").parse_args(words[1:])
-    assert (out / "fields" / "sparse-7.toml").is_file()
+    assert (out / "scenarios" / "sparse-7-extended.toml").is_file()
 
     first = sweep("--out", str(out), "--scenario", "open", "--seeds", "1,2", "--fidelity", "unicycle",
                   "--random", "sparse:1:7", "--duration", "3", "--jobs", "2")
@@ -46,25 +46,25 @@ def test_a_sweep_plans_runs_resumes_and_tabulates(tmp_path):
     assert "ran 3 job(s), 0 without a clean end" in first.stderr
     with open(out / "runs.csv") as f:
         rows = list(csv.DictReader(f))
-    assert sorted(r["run"] for r in rows) == ["open-s1-unicycle", "open-s2-unicycle", "sparse-7-unicycle"]
-    assert {r["group"] for r in rows} == {"open", "sparse"}
+    assert sorted(r["run"] for r in rows) == ["open-s1-extended-unicycle", "open-s2-extended-unicycle", "sparse-7-extended-unicycle"]
+    assert {r["group"] for r in rows} == {"open (extended)", "sparse (extended)"}
     assert all(r["end"] == "duration" and r["captured"] == "False" for r in rows)
-    assert not (out / "runs" / "open-s1-unicycle" / "session.rrd").exists()  # no recorder unless asked
+    assert not (out / "runs" / "open-s1-extended-unicycle" / "session.rrd").exists()  # no recorder unless asked
     with open(out / "table.csv") as f:
         table = {r["group"]: r for r in csv.DictReader(f)}
-    assert table["open"]["runs"] == "2" and table["open"]["escaped_rate"] == "1.0"
-    assert float(table["open"]["min_distance_m"]) > 0.35
+    assert table["open (extended)"]["runs"] == "2" and table["open (extended)"]["escaped_rate"] == "1.0"
+    assert float(table["open (extended)"]["min_distance_m"]) > 0.35
     assert (out / "sweep.png").stat().st_size > 10_000
 
-    (out / "runs" / "open-s2-unicycle" / "summary.json").unlink()  # as if that job had been cut off
+    (out / "runs" / "open-s2-extended-unicycle" / "summary.json").unlink()  # as if that job had been cut off
     again = sweep("--out", str(out), "--scenario", "open", "--seeds", "1,2", "--fidelity", "unicycle",
                   "--random", "sparse:1:7", "--duration", "3")
     assert again.returncode == 0, again.stderr
-    assert "ran 1 job(s)" in again.stderr and "open-s2-unicycle" in again.stderr
-    assert json.loads((out / "runs" / "open-s2-unicycle" / "summary.json").read_text())["end"] == "duration"
+    assert "ran 1 job(s)" in again.stderr and "open-s2-extended-unicycle" in again.stderr
+    assert json.loads((out / "runs" / "open-s2-extended-unicycle" / "summary.json").read_text())["end"] == "duration"
 
     table_only = sweep("--out", str(out), "--table-only")
-    assert table_only.returncode == 0 and "| open | unicycle | 2 |" in table_only.stdout
+    assert table_only.returncode == 0 and "| open (extended) | unicycle | 2 |" in table_only.stdout
 
 
 def test_a_sweep_with_nothing_to_run_or_a_bad_preset_says_so(tmp_path):
