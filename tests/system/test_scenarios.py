@@ -73,10 +73,13 @@ def no_fall_no_contact(summary: dict) -> None:
 @pytest.mark.parametrize("name", PAPER + ("two-pursuers",))
 def test_each_scenario_controller_table_is_valid_for_the_agents(name):
     """The agents validate [controller] only when they start: check it here, without a run,
-    and check it is the paper's Section V set (the defaults) unless the file says otherwise."""
+    and check it is the paper's Section V set: the defaults, with the paper's own rules for
+    going round obstacles."""
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     params = ControllerParams.from_mapping(dict(scenario.controller), name)
-    assert params == ControllerParams()  # every shipped scenario runs the Section V values
+    paper = ControllerParams().with_overrides({"velocity": {"evasion_side": "paper"},
+                                               "footsteps": {"avoidance_side": "paper"}})
+    assert params == paper  # every Section V scenario runs the paper's values and rules
     assert params.footsteps.theta_max == pytest.approx(math.pi / 16)
 
 
