@@ -1,4 +1,5 @@
-"""`pursuit bench TARGET`: timing benchmarks with JSON output (medians and p99 of one run).
+"""`pursuit bench TARGET`: timing benchmarks with JSON output (medians and p99 of one run),
+and the mutation score of the control core (`bench mutation`, minutes per module).
 
 Speed is measured here, never asserted in tests: the machines are shared and noisy."""
 
@@ -10,6 +11,7 @@ import os
 import platform
 import time
 
+from deploy.errors import UsageError
 from deploy.lip_walker import Cylinder, LipWalker, percentiles
 from robot_agent.params import ControllerParams
 from robot_agent.velocity import VelocityCommand
@@ -182,11 +184,25 @@ def bench_system(ticks: int) -> dict:
     return run_system(ticks)
 
 
-BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system}
+def bench_mutation(modules: tuple[str, ...] | None, rerun: bool) -> dict:
+    """Mutation scores of the control core and the sensing oracle (`deploy.mutation`): per
+    module killed, survived, timeout and the score, with the survivors' names."""
+    from deploy.mutation import bench_mutation as run_mutation
+
+    return run_mutation(modules, run=rerun)
+
+
+BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
+              "mutation": bench_mutation}
 
 
 def run(args: argparse.Namespace) -> int:
-    result = BENCHMARKS[args.target](args.ticks)
+    if args.target == "mutation":
+        result = bench_mutation(tuple(args.module) or None, not args.results_only)
+    elif args.module or args.results_only:
+        raise UsageError("--module and --results-only belong to `bench mutation`")
+    else:
+        result = BENCHMARKS[args.target](args.ticks)
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
     return 0
 
@@ -195,4 +211,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", choices=sorted(BENCHMARKS), help="what to measure")
     parser.add_argument("--ticks", type=int, default=2000, help="control ticks to time (≥ 2000 for the README)")
     parser.add_argument("--json", action="store_true", help="one JSON object on one line")
+    parser.add_argument("--module", action="append", default=[], metavar="PATH",
+                        help="mutation: only this module (e.g. robot_agent/swing.py; repeatable)")
+    parser.add_argument("--results-only", action="store_true",
+                        help="mutation: print the last run's scores without running mutmut")
     parser.set_defaults(run=run)

@@ -57,3 +57,124 @@ def test_evader_ignores_obstacles_in_front():
     qp = FootstepOrientationQP(2, 0.3, P)
     assert qp.solve(0.0, 0.0, 0.0, "evader", ObstacleSighting(0.1, 0.2)) == pytest.approx([0.0, 0.0], abs=1e-9)
     assert abs(qp.solve(0.0, 0.0, 0.0, "evader", ObstacleSighting(0.1, math.pi - 0.2))[-1]) > 0.3
+
+
+# --- w(θobs) at its edges ---------------------------------------------------------------
+
+FLAT, ZERO = P.weight_flat_half_angle, P.weight_zero_half_angle  # π/6 and π/2
+EDGE = 1e-6  # rad, a step across an edge
+
+
+@pytest.mark.parametrize("role, ahead", [("pursuer", 0.0), ("evader", math.pi)])
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_weight_is_one_up_to_the_flat_edge_and_zero_from_the_zero_edge(role, ahead, side):
+    """The raised cosine of Fig. 5's shape, on either side of the walking direction (the
+    pursuer's front, the evader's back): 1 on the flat edge, just under 1 beyond it,
+    ½ halfway down the taper, just over 0 before the zero edge, 0 on it and beyond."""
+    at = lambda offset: obstacle_weight(ahead + side * offset, role, P)  # noqa: E731
+    assert at(0.0) == 1.0
+    assert at(FLAT) == 1.0
+    assert 1.0 - 1e-6 < at(FLAT + EDGE) < 1.0
+    assert at((FLAT + ZERO) / 2) == pytest.approx(0.5, abs=1e-12)
+    # A quarter of the way down: 0.5·(1 + cos(π/4)).
+    assert at(FLAT + (ZERO - FLAT) / 4) == pytest.approx(0.5 * (1 + math.sqrt(0.5)), abs=1e-12)
+    assert 0.0 < at(ZERO - EDGE) < 1e-6
+    assert at(ZERO) == 0.0
+    assert at(ZERO + EDGE) == 0.0
+    assert at(math.pi) == 0.0  # the other half-plane
+
+
+def test_weight_edges_follow_the_parameters():
+    narrow = FootstepParams(weight_flat_half_angle=0.2, weight_zero_half_angle=0.6)
+    assert obstacle_weight(0.2, "pursuer", narrow) == 1.0
+    assert obstacle_weight(0.4, "pursuer", narrow) == pytest.approx(0.5, abs=1e-12)
+    assert obstacle_weight(-0.6, "pursuer", narrow) == 0.0
+    assert obstacle_weight(math.pi - 0.4, "evader", narrow) == pytest.approx(0.5, abs=1e-12)
+
+
+def test_bearings_are_wrapped_before_weighing():
+    """A bearing given a turn off (θ + 2π) is the same direction."""
+    for bearing in (0.3, -1.0, 2.0):
+        for role in ("pursuer", "evader"):
+            assert obstacle_weight(bearing + 2 * math.pi, role, P) == pytest.approx(obstacle_weight(bearing, role, P))
+            assert obstacle_weight(bearing - 2 * math.pi, role, P) == pytest.approx(obstacle_weight(bearing, role, P))
+
+
+# --- θavo, with signs -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("bearing, expected", [
+    (0.3, 0.3 - math.pi / 2),  # ahead-left: the tangent to the right
+    (-0.3, -0.3 + math.pi / 2),  # ahead-right: the tangent to the left
+    (math.pi - 0.3, math.pi / 2 - 0.3),  # behind-left: the tangent pointing left (θ grows)
+    (-math.pi + 0.3, -math.pi / 2 + 0.3),  # behind-right: the tangent pointing right
+    (0.0, -math.pi / 2),  # dead ahead: a fixed choice, to the right, so the plan never dithers
+    (2 * math.pi + 0.3, 0.3 - math.pi / 2),  # a turn off: the same direction
+])
+def test_avoidance_direction_is_the_tangent_away_from_the_obstacle(bearing, expected):
+    assert avoidance_direction(bearing) == pytest.approx(expected, abs=1e-12)
+    # Orthogonal to the obstacle's direction either way.
+    assert math.cos(avoidance_direction(bearing) - bearing) == pytest.approx(0.0, abs=1e-12)
+
+
+def motion_direction(theta: float, role: str) -> float:
+    """The direction a robot with heading θ walks: forwards (pursuer), backwards (evader)."""
+    return theta if role == "pursuer" else theta + math.pi
+
+
+def angle_between(a: float, b: float) -> float:
+    return abs(math.remainder(a - b, 2 * math.pi))
+
+
+@pytest.mark.parametrize("role, bearing, turn", [
+    ("pursuer", 0.2, -1.0),  # ahead-left: turns right
+    ("pursuer", -0.2, 1.0),  # ahead-right: turns left
+    ("evader", math.pi - 0.2, 1.0),  # behind-left, walking backwards: turns its heading left
+    ("evader", -math.pi + 0.2, -1.0),  # behind-right: turns its heading right
+])
+def test_a_near_obstacle_turns_each_role_away_to_the_side_it_is_not_on(role, bearing, turn):
+    """The sign of the turn, for both roles on both sides, and what it achieves: the
+    direction of motion (backwards for the evader) ends further from the obstacle."""
+    qp = FootstepOrientationQP(2, 0.3, P)
+    thetas = qp.solve(0.0, 0.0, 0.0, role, ObstacleSighting(distance=0.1, bearing=bearing))
+    assert turn * thetas[-1] > 0.3
+    assert turn * thetas[0] > 0.0 and abs(thetas[-1]) > abs(thetas[0])
+    before = angle_between(motion_direction(0.0, role), bearing)
+    after = angle_between(motion_direction(thetas[-1], role), bearing)
+    assert after > before + 0.3
+
+
+@pytest.mark.parametrize("role, bearing", [("pursuer", 0.2), ("evader", math.pi - 0.2)])
+def test_the_turn_away_is_the_same_in_any_odometry_frame(role, bearing):
+    """θavo is relative to the robot's heading: a robot turned by 2 rad in its odometry frame
+    (support foot and heading alike) plans the same turn, by 2 rad."""
+    qp = FootstepOrientationQP(2, 0.3, P)
+    sighting = ObstacleSighting(distance=0.1, bearing=bearing)
+    for offset in (2.0, -2.5, 7.0):
+        turned = qp.solve(offset, 0.0, offset, role, sighting)
+        assert turned - offset == pytest.approx(qp.solve(0.0, 0.0, 0.0, role, sighting), abs=1e-9)
+
+
+def test_theta_avo_is_placed_within_half_a_turn_of_the_support_foot():
+    """The cost never asks for a turn the long way round. Heading 0 and an obstacle
+    ahead-left at 0.5708 rad give θavo = −1.0; with the support foot at yaw 3.0 (a wound-up
+    odometry frame) that is 4.0 rad down but 2.28 rad up: the orientations turn up."""
+    qp = FootstepOrientationQP(2, 0.3, P)
+    thetas = qp.solve(3.0, 0.0, 0.0, "pursuer", ObstacleSighting(0.05, math.pi / 2 - 1.0))
+    assert 3.0 < thetas[0] < thetas[1] <= 3.0 + 2 * P.theta_max + 1e-12
+
+
+def test_one_footstep_has_the_closed_form_optimum_with_gain_kobs_w_over_d_squared():
+    """With M = 1 and no saturation, (3) is (d/Ts − ω)² + g·(θ0 + d − θavo)² with
+    g = kobs·w/d², whose minimiser is d = (ω/Ts + g·(θavo − θ0)) / (1/Ts² + g). Below
+    `min_obstacle_distance` the distance is floored."""
+    params = FootstepParams(k_obs=2e-4)
+    qp = FootstepOrientationQP(1, 0.3, params)
+    omega, bearing = 0.1, 0.2  # w = 1 at 0.2 rad
+    theta_avo = bearing - math.pi / 2
+    for distance, floored in ((0.4, 0.4), (0.2, 0.2), (0.05, 0.05), (0.01, 0.02), (0.001, 0.02)):
+        gain = params.k_obs / floored**2
+        expected = (omega / 0.3 + gain * theta_avo) / (1 / 0.3**2 + gain)
+        step = qp.solve(0.0, omega, 0.0, "pursuer", ObstacleSighting(distance, bearing))[0]
+        assert abs(expected) < params.theta_max  # the closed form applies
+        assert step == pytest.approx(expected, abs=1e-12), distance

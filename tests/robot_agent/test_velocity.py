@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from robot_agent.params import VelocityParams
-from robot_agent.velocity import LineOfSight, VelocityLaw, wrap_angle
+from robot_agent.velocity import LineOfSight, VelocityCommand, VelocityLaw, wrap_angle
 
 
 def test_pursuer_steers_at_the_line_of_sight_with_gain_k():
@@ -61,3 +61,47 @@ def test_no_line_of_sight_means_no_steering():
 def test_unknown_role_is_rejected():
     with pytest.raises(ValueError, match="role"):
         VelocityLaw("hunter", VelocityParams())
+
+
+def test_commands_are_exactly_the_laws_values_in_every_branch():
+    """Every field of the command in each branch: idle, evading without a line of sight
+    (walks on backwards, no steering), pursuing without one, and with one."""
+    params = VelocityParams(safety_radius=1.0)
+    evader = VelocityLaw("evader", params)
+    assert evader.update(LineOfSight(0.3, range=1.5)) == VelocityCommand(0.0, 0.0, 0.0, False)
+    assert evader.update(None) == VelocityCommand(0.0, 0.0, 0.0, False)  # no measurement: still idle
+    assert evader.update(LineOfSight(0.3, range=None)) == VelocityCommand(0.0, 0.0, 0.0, False)
+    evader.update(LineOfSight(0.0, range=0.5))
+    lost = evader.update(None)
+    assert lost == VelocityCommand(-0.1, 0.0, 0.0, True) and lost.evading is True
+    assert evader.update(LineOfSight(0.2, range=None)).evading is True  # no range: the latch holds
+    pursuer = VelocityLaw("pursuer", params)
+    blind = pursuer.update(None)
+    assert blind == VelocityCommand(0.1, 0.0, 0.0, False) and blind.evading is False
+    seen = pursuer.update(LineOfSight(-0.4))
+    assert seen == VelocityCommand(0.1, pytest.approx(-0.08), pytest.approx(-0.4), False) and seen.evading is False
+
+
+def test_the_trigger_radii_are_strict():
+    """The pursuer enters the safety area when closer than its radius (at exactly the
+    radius it has not), and the evader is released only beyond the release radius."""
+    law = VelocityLaw("evader", VelocityParams(safety_radius=1.0, release_radius=2.0))
+    assert not law.update(LineOfSight(0.0, range=1.0)).evading
+    assert law.update(LineOfSight(0.0, range=1.0 - 1e-9)).evading
+    assert law.update(LineOfSight(0.0, range=2.0)).evading  # on the release radius: still evading
+    released = law.update(LineOfSight(0.0, range=2.0 + 1e-9))
+    assert released.evading is False and law.evading is False
+    assert VelocityLaw("evader", VelocityParams()).evading is False
+
+
+def test_omega_is_clamped_to_omega_max_both_ways():
+    law = VelocityLaw("pursuer", VelocityParams(k=2.0, omega_max=0.5))
+    assert law.update(LineOfSight(1.0)).omega == 0.5
+    assert law.update(LineOfSight(-1.0)).omega == -0.5
+    assert law.update(LineOfSight(0.2)).omega == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize("angle, wrapped", [(0.0, 0.0), (math.pi, -math.pi), (-math.pi, -math.pi),
+                                            (3 * math.pi / 2, -math.pi / 2), (-7.0, -7.0 + 2 * math.pi)])
+def test_wrap_angle_lands_in_minus_pi_to_pi(angle, wrapped):
+    assert wrap_angle(angle) == pytest.approx(wrapped, abs=1e-12)
