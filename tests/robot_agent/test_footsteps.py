@@ -2,6 +2,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from robot_agent.footsteps import FootstepOrientationQP, ObstacleSighting, avoidance_direction, obstacle_weight
 from robot_agent.params import FootstepParams
@@ -178,3 +180,64 @@ def test_one_footstep_has_the_closed_form_optimum_with_gain_kobs_w_over_d_square
         step = qp.solve(0.0, omega, 0.0, "pursuer", ObstacleSighting(distance, bearing))[0]
         assert abs(expected) < params.theta_max  # the closed form applies
         assert step == pytest.approx(expected, abs=1e-12), distance
+
+
+# --- (3) is solved to optimality ----------------------------------------------------------
+
+
+def cost_gradient(steps: np.ndarray, theta0: float, omega: float, ts: float, gain: float, target: float) -> np.ndarray:
+    """∂/∂d of (3) written in the steps d_j = θj − θj−1:
+    Σj (d_j/Ts − ω)² + gain·Σj (θ0 + Σ_{i≤j} d_i − θavo)²."""
+    heading_errors = theta0 + np.cumsum(steps) - target
+    tail_sums = np.cumsum(heading_errors[::-1])[::-1]  # Σ_{j≥k}
+    return 2.0 * (steps / ts - omega) / ts + 2.0 * gain * tail_sums
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    m=st.integers(1, 4),
+    ts=st.sampled_from([0.2, 0.3, 0.5]),
+    theta0=st.floats(-10.0, 10.0),
+    heading_offset=st.floats(-0.3, 0.3),
+    omega=st.floats(-3.0, 3.0),
+    role=st.sampled_from(["pursuer", "evader"]),
+    sighting=st.none() | st.tuples(st.floats(0.0, 3.0), st.floats(-math.pi, math.pi)),
+)
+def test_the_orientations_satisfy_the_box_qps_optimality_conditions(m, ts, theta0, heading_offset, omega, role,
+                                                                    sighting):
+    """KKT of (3) in the steps: every step within ±θmax; where a step is inside, the
+    gradient is zero; at +θmax it is ≤ 0, at −θmax ≥ 0. The problem is strictly convex, so
+    that is the optimum. The cost is written here from (3), with w and θavo from their
+    own tested functions."""
+    qp = FootstepOrientationQP(m, ts, P)
+    heading = theta0 + heading_offset
+    obstacle = None if sighting is None else ObstacleSighting(*sighting)
+    thetas = qp.solve(theta0, omega, heading, role, obstacle)
+    steps = np.diff(np.concatenate([[theta0], thetas]))
+    gain, target = 0.0, theta0
+    if obstacle is not None:
+        gain = P.k_obs * obstacle_weight(obstacle.bearing, role, P) / max(obstacle.distance, P.min_obstacle_distance) ** 2
+        target = theta0 + math.remainder(heading + avoidance_direction(obstacle.bearing) - theta0, 2 * math.pi)
+    gradient = cost_gradient(steps, theta0, omega, ts, gain, target)
+    scale = 1.0 + abs(omega) / ts + gain * m * (abs(target - theta0) + m * P.theta_max)
+    tol = 1e-9 * scale
+    bound = P.theta_max
+    assert np.all(np.abs(steps) <= bound + 1e-12)
+    for step, slope in zip(steps, gradient):
+        if step >= bound - 1e-12:
+            assert slope <= tol, (steps, gradient)
+        elif step <= -bound + 1e-12:
+            assert slope >= -tol, (steps, gradient)
+        else:
+            assert abs(slope) <= tol, (steps, gradient)
+
+
+@pytest.mark.parametrize("m", [0, 7])
+def test_the_footstep_count_is_bounded(m):
+    with pytest.raises(ValueError, match="n_footsteps: must be between 1 and 6"):
+        FootstepOrientationQP(m, 0.3, P)
+
+
+def test_six_footsteps_are_allowed_and_saturate_one_at_a_time():
+    thetas = FootstepOrientationQP(6, 0.3, P).solve(0.0, -5.0, 0.0, "pursuer", None)
+    assert thetas == pytest.approx(-P.theta_max * np.arange(1, 7))

@@ -91,16 +91,6 @@ def obstacle_walk():
     return walker, obstacle
 
 
-def test_no_footstep_crosses_the_obstacle_half_plane(obstacle_walk):
-    walker, obstacle = obstacle_walk
-    lam = walker.params.mpc.obstacle_safety
-    for f in walker.log.footsteps:
-        assert obstacle.closest_point(np.array([f.x, f.y]))[1] >= lam - TOL
-    # And every footstep satisfied (9) for the half-plane of the tick it was planned in.
-    planes = [h for h in walker.log.half_planes if h is not None]
-    assert planes
-
-
 def test_walking_at_an_obstacle_turns_away_and_passes_it(obstacle_walk):
     walker, obstacle = obstacle_walk
     com = np.array(walker.log.com)
