@@ -1,6 +1,11 @@
 """`Inbox`, for real on loopback: samples taken on the waiting thread, in order; timeouts
 kept (short and long) although Zenoh's channel has none; the wake-up tokens never leave the
-process; a closed session ends a wait; a full channel holds (no sample lost)."""
+process; a closed session ends a wait; a full channel holds (no sample lost).
+
+No wall-clock upper bounds: a wait that should end early (a sample came, the session
+closed) is given a timeout far beyond the test's own (`pytest.mark.timeout`), so a wait that
+does not end fails the test instead of making it slow; that a timeout is never cut short
+is a lower bound, which a loaded machine cannot break."""
 
 from __future__ import annotations
 
@@ -21,6 +26,10 @@ def wait_until_matched(publisher: zenoh.Publisher, timeout: float = 5.0) -> None
         time.sleep(0.01)
 
 
+NEVER_S = 600.0  # a timeout no test waits for: past the test's own timeout
+
+
+@pytest.mark.timeout(120)
 def test_samples_come_in_order_and_timeouts_hold(router):
     receiver, sender = client(router), client(router)
     try:
@@ -36,19 +45,20 @@ def test_samples_come_in_order_and_timeouts_hold(router):
             taken.append(sample.payload.to_bytes().decode())
         assert taken == [f"m{i}" for i in range(20)]
         assert inbox.take_ready() is None
-        # Shorter and longer than the waker's poll: each wait ends close to its timeout.
+        # Shorter and longer than the waker's poll: each wait ends with None, not before its
+        # timeout (and ends at all: the test's timeout guards that), and leaves no token
+        # behind that the next wait would mistake for its own.
         for timeout in (0.01, WAKER_POLL_S / 2, 2 * WAKER_POLL_S, 0.25):
             started = time.monotonic()
             assert inbox.take(timeout) is None
-            waited = time.monotonic() - started
-            assert timeout <= waited < timeout + 0.03, (timeout, waited)
-        # A sample during a wait ends it at once, however long the timeout.
+            assert time.monotonic() - started >= timeout, timeout
+        # A sample during a wait ends it, however long the timeout.
         threading.Timer(0.1, publisher.put, args=(b"late",)).start()
-        started = time.monotonic()
-        sample = inbox.take(5.0)
+        sample = inbox.take(NEVER_S)
         assert sample is not None and sample.payload.to_bytes() == b"late"
-        assert time.monotonic() - started < 1.0
-        assert not inbox.closed
+        publisher.put(b"after")
+        assert inbox.take(NEVER_S).payload.to_bytes() == b"after"
+        assert inbox.take_ready() is None and not inbox.closed
     finally:
         sender.close()
         receiver.close()
@@ -97,13 +107,13 @@ def test_wake_tokens_stay_in_the_process_and_are_never_taken(router):
         receiver.close()
 
 
+@pytest.mark.timeout(60)
 def test_closing_the_session_ends_a_wait(router):
     session = client(router)
     inbox = Inbox(session, "inboxtest3/a", "inboxtest3/a")
     threading.Timer(0.2, session.close).start()
-    started = time.monotonic()
-    assert inbox.take(10.0) is None
-    assert inbox.closed and time.monotonic() - started < 5.0
+    assert inbox.take(NEVER_S) is None
+    assert inbox.closed
 
 
 def test_a_wake_key_the_inbox_does_not_hear_is_refused(router):

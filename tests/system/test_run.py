@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -19,6 +18,8 @@ from robot_agent.process import STATUS_EVERY
 from track_compare import assert_same_tracks, load_tracks
 
 REPO = Path(__file__).resolve().parents[2]
+# A lockstep deadline no loaded machine misses, so that every tick uses that tick's command.
+EXACT_LOCKSTEP = ("--deadline-ms", "5000")
 
 SUMMARY_FIELDS = ("scenario", "fidelity", "seed", "sim_time_s", "wall_time_s", "real_time_factor", "captured",
                   "capture_time_s", "min_distance_m", "limit_cycle", "robots")
@@ -77,22 +78,21 @@ def recorded_losslessly(out: Path, summary: dict, ticks: int) -> None:
 
 
 def test_unicycle_lockstep_run_of_the_open_scenario(tmp_path):
-    summary = pursuit_run(tmp_path, "--scenario", "open", "--fidelity", "unicycle", "--duration", "20", "--seed", "3")
+    summary = pursuit_run(tmp_path, "--scenario", "open", "--fidelity", "unicycle", "--duration", "20", "--seed", "3",
+                          *EXACT_LOCKSTEP)
     for name in SUMMARY_FIELDS:
         assert name in summary
     assert (summary["scenario"], summary["fidelity"], summary["seed"], summary["end"]) == ("open", "unicycle", 3,
                                                                                          "duration")
-    assert summary["sim_time_s"] == pytest.approx(20.0) and summary["real_time_factor"] > 0.5
+    assert summary["sim_time_s"] == pytest.approx(20.0) and summary["real_time_factor"] > 0.0  # its speed: bench system
     red, blue = summary["robots"]["red"], summary["robots"]["blue"]
     for robot in (red, blue):
         for name in ROBOT_FIELDS:
             assert name in robot
         assert not robot["fell"] and robot["obstacle_contacts"] == 0 and robot["agent"]["dropped"] == {}
-        assert robot["agent"]["ticks"] >= 1990 and robot["late_commands"] + robot["missed_commands"] <= 20  # a loaded machine misses a few 100 ms deadlines
+        assert robot["agent"]["ticks"] == 2000 and robot["late_commands"] == robot["missed_commands"] == 0
     # The pursuer drove at v̄ = 0.1 m/s all along and came closer than the start (1.2 m);
     # the evader ran once it came within its safety radius (1 m: after about 2 s).
-    # Ticks whose command missed its deadline before the first one arrived leave the robot
-    # standing: on a loaded machine that is a few of the 2000.
     assert red["path_length_m"] == pytest.approx(2.0, abs=0.05)
     assert summary["min_distance_m"] < 1.0
     assert blue["evading_since_s"] == pytest.approx(2.0, abs=0.3)
@@ -147,14 +147,15 @@ def test_a_failing_agent_ends_the_run_at_once(tmp_path):
     text = (REPO / "deploy" / "scenarios" / "open.toml").read_text()
     assert "velocity = { v_bar = 0.1, k = 0.2 }" in text  # the line this test breaks
     bad.write_text(text.replace("velocity = { v_bar = 0.1, k = 0.2 }", "velocity = { v_bar = 0.1, k = -1.0 }"))  # agents refuse it
-    started = time.monotonic()
+    # Ending at once means not after the world's 60 s wait for its agents: a run that waited
+    # for it would outlast this timeout (a guard, not a speed), and fail the test.
     process = subprocess.run([sys.executable, "-m", "deploy.cli", "run", "--out", str(tmp_path / "out"), "--quiet",
                               "--scenario", str(bad), "--fidelity", "unicycle", "--duration", "30"],
-                             cwd=REPO, capture_output=True, text=True, timeout=60)
+                             cwd=REPO, capture_output=True, text=True, timeout=55)
     assert process.returncode == 1
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["failure"].startswith("agent-") and "velocity.k" in process.stderr
-    assert time.monotonic() - started < 30  # not the world's 60 s wait for agents
+    assert summary["sim_time_s"] == 0  # the episode never began
     for pid in summary["pids"].values():
         with pytest.raises(ProcessLookupError):
             os.killpg(pid, 0)
@@ -168,7 +169,7 @@ def test_the_peer_topology_runs_the_same_session(tmp_path):
     for topology in ("star", "peer"):
         out = tmp_path / topology
         summary = pursuit_run(out, "--scenario", "open", "--fidelity", "unicycle", "--duration", "3",
-                              "--deadline-ms", "5000", "--topology", topology)
+                              *EXACT_LOCKSTEP, "--topology", topology)
         assert summary["topology"] == topology and summary["end"] == "duration" and summary["failure"] is None
         assert summary["recording"]["lossless"], summary["recording"]
         for name, robot in summary["robots"].items():

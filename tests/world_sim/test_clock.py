@@ -1,7 +1,6 @@
 """The lockstep and real-time clocks, fed events without any network."""
 
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -91,26 +90,61 @@ def test_lockstep_late_early_duplicate_and_stale_commands():
         clock.open(2)
 
 
-def test_lockstep_wait_wakes_on_the_last_answer_and_gives_up_at_the_deadline():
-    clock = LockstepClock(["red", "blue"], deadline_s=0.5)
+class SteppingTime(FakeTime):
+    """Time that moves on by ``step`` each time it is read: a wait that keeps looking at
+    the clock sees its deadline pass after a known number of looks, whatever the machine."""
+
+    def __init__(self, step: float) -> None:
+        super().__init__()
+        self.step, self.reads = step, 0
+
+    def __call__(self) -> float:
+        self.reads += 1
+        self.now += self.step
+        return self.now
+
+
+NEVER_S = 600.0  # a deadline or poll no test waits for: past the test's own timeout
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_wait_wakes_on_the_last_answer():
+    """The last answer wakes the wait at once (it does not poll: the poll is longer than
+    the test may take, as is the deadline)."""
+    clock = LockstepClock(["red", "blue"], deadline_s=NEVER_S)
     clock.open(0)
     clock.offer(command("red", 0))
     threading.Timer(0.02, clock.offer, args=(command("blue", 0),)).start()
-    started = time.monotonic()
-    clock.wait()
-    assert time.monotonic() - started < 0.3 and clock.close().missed == ()
-    short = LockstepClock(["red"], deadline_s=0.03)
-    short.open(0)
-    started = time.monotonic()
-    short.wait()
-    assert 0.025 <= time.monotonic() - started < 0.3 and short.close().missed == ("red",)
+    clock.wait(poll=NEVER_S)
+    assert clock.complete() and clock.close().missed == ()
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_wait_gives_up_at_the_deadline():
+    """Nobody answers: the wait returns once its clock passes the deadline, and the
+    robot has missed the tick."""
+    now = SteppingTime(0.01)
+    clock = LockstepClock(["red"], deadline_s=0.05, clock=now)
+    clock.open(0)
+    opened_reads = now.reads
+    clock.wait(poll=1e-4)
+    assert clock.remaining() == 0.0
+    assert 5 <= now.reads - opened_reads <= 7  # 0.05 s of 0.01 s looks, give or take the last
+    assert clock.close().missed == ("red",)
+
+
+@pytest.mark.timeout(60)
+def test_lockstep_wait_ends_when_asked_to_stop():
     stop = threading.Event()
     stop.set()
-    stopped = LockstepClock(["red"], deadline_s=10.0)
-    stopped.open(0)
-    started = time.monotonic()
-    stopped.wait(stop)
-    assert time.monotonic() - started < 0.1
+    clock = LockstepClock(["red"], deadline_s=NEVER_S)
+    clock.open(0)
+    clock.wait(stop, poll=NEVER_S)
+    assert not clock.complete() and clock.remaining() > 0.0
+    threading.Timer(0.05, stop.set).start()
+    stop.clear()
+    clock.wait(stop, poll=0.01)  # set while waiting: seen at the next poll
+    assert stop.is_set() and clock.close().missed == ("red",)
 
 
 def test_realtime_keeps_to_the_wall_clock_and_uses_the_newest_command():
