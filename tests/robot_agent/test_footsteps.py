@@ -234,7 +234,7 @@ def test_the_orientations_satisfy_the_box_qps_optimality_conditions(m, ts, theta
 
 @pytest.mark.parametrize("m", [0, 7])
 def test_the_footstep_count_is_bounded(m):
-    with pytest.raises(ValueError, match="n_footsteps: must be between 1 and 6"):
+    with pytest.raises(ValueError, match="^n_footsteps: must be between 1 and 6$"):
         FootstepOrientationQP(m, 0.3, P)
 
 

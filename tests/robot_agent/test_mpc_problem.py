@@ -1,0 +1,205 @@
+"""The IS-MPC problem (robot_agent.ismpc.problem) tick by tick, against what the paper's
+equations say, written out here: the plan is the exact LIP motion (4) of its own ZMP, it
+meets the stability constraint (7), its footsteps the kinematic box (8) and the obstacle
+half-plane (9), pinned footsteps stay where they are pinned, and the velocity term of (5)
+drives the CoM along the heading. Short and sharp, for the mutation run; the long walks are
+in test_gait_lip."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_mpc_fallbacks import HALF_WIDTH, P, standing, walk_until_committed
+
+from robot_agent.ismpc import HalfPlane, IsMpc
+from robot_agent.lip import LipState
+from robot_agent.params import MpcParams
+from robot_agent.timeline import Footstep, GaitTimeline
+
+TOL = 2e-3  # m: OSQP's tolerance is 1e-3
+ETA = P.eta
+
+
+def lip_motion(state: LipState, zmp_velocity: np.ndarray, delta: float) -> tuple[np.ndarray, ...]:
+    """CoM, CoM velocity and ZMP at samples 1..N under ZMP velocities held over each δ, in
+    closed form: z(t) = z0 + u·t, c(t) = z(t) + (c0 − z0)·cosh(ηt) + (ċ0 − u)·sinh(ηt)/η."""
+    c, v, z = state.com.copy(), state.com_velocity.copy(), state.zmp.copy()
+    ch, sh = math.cosh(ETA * delta), math.sinh(ETA * delta)
+    coms, velocities, zmps = [], [], []
+    for u in zmp_velocity:
+        c, v, z = (z + u * delta + (c - z) * ch + (v - u) * sh / ETA,
+                   u + (c - z) * ETA * sh + (v - u) * ch,
+                   z + u * delta)
+        coms.append(c)
+        velocities.append(v)
+        zmps.append(z)
+    return np.array(coms), np.array(velocities), np.array(zmps)
+
+
+def stability_residual(state: LipState, zmp_velocity: np.ndarray, delta: float, periodic: bool = False) -> np.ndarray:
+    """(7) with the ZMP at rest after the horizon (truncated tail): x_u − z0 must equal
+    Σi ż_i·(e^{−η(i−1)δ} − e^{−ηiδ})/η, i.e. ∫ e^{−ηt} ż dt over the horizon; the periodic
+    tail divides by 1 − e^{−ηT}. Returns the difference per axis."""
+    n = len(zmp_velocity)
+    i = np.arange(1, n + 1)
+    weights = np.exp(-ETA * (i - 1) * delta) - np.exp(-ETA * i * delta)
+    if periodic:
+        weights = weights / (1.0 - math.exp(-ETA * n * delta))
+    return state.divergent_component(ETA) - state.zmp - weights @ zmp_velocity / ETA
+
+
+@pytest.fixture(scope="module")
+def committed_tick():
+    mpc = IsMpc(P)
+    timeline, state, window, solution = walk_until_committed(mpc)
+    return mpc, timeline, state, window, solution
+
+
+def test_the_plan_is_the_exact_lip_motion_of_its_own_zmp(committed_tick):
+    _, _, state, _, solution = committed_tick
+    com, velocity, zmp = lip_motion(state, solution.zmp_velocity, P.delta)
+    np.testing.assert_allclose(solution.com, com, atol=1e-9)
+    np.testing.assert_allclose(solution.com_velocity, velocity, atol=1e-9)
+    np.testing.assert_allclose(solution.zmp, zmp, atol=1e-9)
+    assert solution.fallback == 0 and solution.iterations > 0 and solution.solve_ms > 0
+
+
+@pytest.mark.parametrize("tail", ["truncated", "periodic"])
+def test_every_solved_tick_meets_the_stability_constraint(tail):
+    params = MpcParams(tail=tail)
+    mpc = IsMpc(params)
+    timeline = GaitTimeline(params, Footstep(0.0, HALF_WIDTH, 0.0, "left"), Footstep(0.0, -HALF_WIDTH, 0.0, "right"))
+    timeline.request(True)
+    state = LipState.at_rest(np.zeros(2))
+    worst, solved = 0.0, 0
+    for _ in range(150):
+        window = timeline.window(params.n_footsteps)
+        solution = mpc.solve(state, window, np.full(params.n_footsteps, 0.0), 0.1, 0.0, 0.0)
+        if solution.fallback == 0:
+            worst = max(worst, float(np.max(np.abs(stability_residual(state, solution.zmp_velocity, params.delta,
+                                                                      tail == "periodic")))))
+            solved += 1
+        state = state.step(solution.zmp_velocity[0], mpc.a, mpc.b)
+        x, y, theta = solution.footsteps[0]
+        timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
+    assert solved > 130
+    # An equality row: OSQP meets it far inside its 1e-3 tolerance (3e-7 here), and the
+    # other tails differ from it by 1e-3.
+    assert worst < 1e-4, worst
+
+
+def test_the_none_tail_leaves_the_divergent_component_free():
+    """Without (7) a runaway CoM is no reason to fall back: the problem stays feasible."""
+    mpc = IsMpc(MpcParams(tail="none"))
+    runaway = LipState(np.zeros(2), np.array([3.0, 0.0]), np.zeros(2))
+    solution = mpc.solve(runaway, standing().window(P.n_footsteps), np.zeros(P.n_footsteps), 0.0, 0.0, 0.0)
+    assert solution.fallback == 0
+    assert np.max(np.abs(stability_residual(runaway, solution.zmp_velocity, P.delta))) > 0.1
+
+
+def kinematic_offsets(support: Footstep, footsteps: np.ndarray, sides: tuple[str, ...]) -> np.ndarray:
+    """Each footstep in the frame of its predecessor, minus the nominal ±L sideways: (8)
+    asks for |x| ≤ x_f and |y| ≤ y_f (the box's half extents by default)."""
+    previous = (support.x, support.y, support.theta)
+    offsets = []
+    for (x, y, theta), side in zip(footsteps, sides):
+        c, s = math.cos(previous[2]), math.sin(previous[2])
+        dx, dy = x - previous[0], y - previous[1]
+        lateral = P.step_width if side == "left" else -P.step_width
+        offsets.append([c * dx + s * dy, -s * dx + c * dy - lateral])
+        previous = (x, y, theta)
+    return np.array(offsets)
+
+
+def test_turning_footsteps_stay_in_the_kinematic_box_and_the_box_binds():
+    """Asked for 0.3 m/s (three times what (8) allows), turning: every planned footstep
+    is in its predecessor's box, and the steps forwards press against its edge."""
+    mpc = IsMpc(P)
+    timeline = standing()
+    timeline.request(True)
+    state = LipState.at_rest(np.zeros(2))
+    worst, forward = -math.inf, 0.0
+    for k in range(200):
+        window = timeline.window(P.n_footsteps)
+        thetas = window.support.theta + np.array([0.05, 0.1])
+        solution = mpc.solve(state, window, thetas, 0.3, 0.15, window.support.theta)
+        if solution.fallback == 0 and window.single_support:
+            offsets = kinematic_offsets(window.support, solution.footsteps, window.sides)
+            worst = max(worst, float(np.max(np.abs(offsets) - [P.footstep_box_x, P.footstep_box_y])))
+            forward = max(forward, float(np.max(offsets[:, 0])))
+        state = state.step(solution.zmp_velocity[0], mpc.a, mpc.b)
+        x, y, theta = solution.footsteps[0]
+        timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
+    assert worst < TOL, worst
+    assert forward > P.footstep_box_x - TOL
+
+
+def test_standing_footsteps_are_pinned_to_their_nominal_places():
+    """No footstep lands while standing: each is pinned beside the one before, L apart."""
+    mpc = IsMpc(P)
+    window = standing().window(P.n_footsteps)
+    solution = mpc.solve(LipState.at_rest(np.zeros(2)), window, np.zeros(P.n_footsteps), 0.0, 0.0, 0.0)
+    assert solution.fallback == 0
+    # Left foot supports (at +L/2): footstep 1 is the right foot at −L/2, footstep 2 the left again.
+    np.testing.assert_allclose(solution.footsteps[:, :2], [[0.0, -HALF_WIDTH], [0.0, HALF_WIDTH]], atol=1e-6)
+    np.testing.assert_allclose(solution.zmp, 0.0, atol=TOL)  # standing still: the ZMP stays
+
+
+def test_a_committed_footstep_stays_where_it_was_planned_whatever_the_command(committed_tick):
+    """Once footstep 1 is committed, turning the command round (walk backwards) moves
+    footstep 2, not footstep 1, until it lands."""
+    mpc, timeline, state, window, planned = committed_tick
+    committed = planned.footsteps[0, :2].copy()
+    back = mpc.solve(state, window, np.zeros(P.n_footsteps), -0.1, 0.0, 0.0)
+    assert back.fallback == 0
+    np.testing.assert_allclose(back.footsteps[0, :2], committed, atol=TOL)
+    assert back.footsteps[1, 0] < planned.footsteps[1, 0] - 0.02
+
+
+def test_the_obstacle_half_plane_moves_only_the_footsteps_it_forbids(committed_tick):
+    """(9) through the nominal place of footstep 2: footstep 2 comes to its boundary,
+    footstep 1 (committed, and on the allowed side) stays."""
+    mpc, _, state, window, planned = committed_tick
+    f1, f2 = planned.footsteps[0, :2], planned.footsteps[1, :2]
+    boundary = np.array([f2[0] - 0.02, 0.0])
+    assert f1[0] < boundary[0]  # footstep 1 is allowed
+    wall = HalfPlane(np.array([-1.0, 0.0]), boundary)
+    solution = mpc.solve(state, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0, wall)
+    assert solution.fallback == 0
+    margins = (solution.footsteps[:, :2] - wall.point) @ wall.normal
+    assert margins[1] == pytest.approx(0.0, abs=TOL)
+    assert margins[0] > 0.0
+    np.testing.assert_allclose(solution.footsteps[0, :2], f1, atol=TOL)
+
+
+@pytest.mark.parametrize("heading", [0.0, math.pi / 2, -2.5])
+def test_the_velocity_term_drives_the_com_along_the_heading(heading):
+    """(5)'s k_vel (ẋc − v cos θ)² + (ẏc − v sin θ)²: with both feet turned to θ, after 3 s
+    of walking the CoM moves along θ at about v̄ (the cost weighs it against ZMP motion)."""
+    c, s = math.cos(heading), math.sin(heading)
+    side = np.array([-s, c]) * HALF_WIDTH
+    mpc = IsMpc(P)
+    timeline = GaitTimeline(P, Footstep(*side, heading, "left"), Footstep(*-side, heading, "right"))
+    timeline.request(True)
+    state = LipState.at_rest(np.zeros(2))
+    velocities = []
+    for k in range(400):
+        window = timeline.window(P.n_footsteps)
+        solution = mpc.solve(state, window, np.full(P.n_footsteps, heading), 0.1, 0.0, heading)
+        state = state.step(solution.zmp_velocity[0], mpc.a, mpc.b)
+        x, y, theta = solution.footsteps[0]
+        timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
+        if k >= 250:
+            velocities.append(state.com_velocity.copy())
+    mean = np.mean(velocities, axis=0)
+    assert mean @ [c, s] == pytest.approx(0.1, rel=0.2)
+    assert abs(mean @ [-s, c]) < 0.02  # no drift sideways on average
+
+
+def test_every_attempt_is_counted_by_its_solver_status(committed_tick):
+    mpc = committed_tick[0]
+    attempts = mpc.stats.ticks + mpc.stats.fallbacks  # a fallback tick tries twice
+    assert sum(mpc.stats.statuses.values()) == attempts
+    assert mpc.stats.statuses.get("solved", 0) > 0
