@@ -109,6 +109,16 @@ def recorded(tmp_path_factory):
     return entity_rows(path), decoded, keys, EpisodeInfo.decode(messages[0][1])
 
 
+def placed(link_pose: np.ndarray, position: np.ndarray, quaternion: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A geom at ``position``, turned by ``quaternion`` (w, x, y, z) in a link at
+    ``link_pose`` (x, y, z, w, x, y, z): its world centre and its orientation (x, y, z, w)."""
+    w, v = link_pose[3], link_pose[4:]
+    rotated = position + 2.0 * np.cross(v, np.cross(v, position) + w * position)  # q p q*
+    w2, v2 = quaternion[0], quaternion[1:]
+    product = np.concatenate([[w * w2 - v @ v2], w * v2 + w2 * v + np.cross(v, v2)])  # link ⊗ geom
+    return link_pose[:3] + rotated, np.concatenate([product[1:], product[:1]])
+
+
 def test_every_world_state_is_drawn_once_at_its_own_time_with_its_values(recorded):
     rows, decoded, keys, info = recorded
     states = decoded[keys.world_state()]
@@ -123,16 +133,18 @@ def test_every_world_state_is_drawn_once_at_its_own_time_with_its_values(recorde
     assert [r["tick"] for r in com] == list(range(TICKS))
     for row, s in zip(com, states):
         np.testing.assert_array_equal(row["positions"], [s.robots[0].com.astype(np.float32)])
-    # The links, placed one tick at a time here, against the batch placement.
+    # The links' boxes, placed here one geom at a time from the link poses the message
+    # carries and each box's pose in its link (the model's), against the batch placement.
     shapes = AllShapes.of(nao_link_shapes(tuple(info.link_names)))
     boxes = rows["/world/robots/red/links/boxes"]
     linked = [s for s in states if s.robots[0].link_poses is not None]
     assert [r["tick"] for r in boxes] == [s.tick for s in linked] and len(linked) == TICKS - 3
-    box_rows = next(rows_ for shape, rows_ in shapes.groups if shape.kind == "box")
+    box = next(shape for shape, _ in shapes.groups if shape.kind == "box")
     for row, s in zip(boxes, linked):
-        centers, _, xyzw = shapes.place(s.robots[0].link_poses)
-        np.testing.assert_array_equal(row["centers"], centers[box_rows].astype(np.float32))
-        np.testing.assert_array_equal(row["quaternions"], xyzw[box_rows].astype(np.float32))
+        centers, xyzw = zip(*(placed(s.robots[0].link_poses[link], position, quaternion)
+                              for link, position, quaternion in zip(box.link_rows, box.positions, box.quaternions)))
+        np.testing.assert_allclose(row["centers"], np.array(centers, dtype=np.float32), rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(row["quaternions"], np.array(xyzw, dtype=np.float32), rtol=1e-6, atol=1e-6)
     assert [r["tick"] for r in rows["/world/robots/red/base"]] == [30, 31, 32]  # the torso box without links
 
 

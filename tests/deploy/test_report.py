@@ -79,10 +79,14 @@ def synthetic_run(out: Path, captured_at: float | None = 7.0, duration: float = 
         metrics.on_state(WorldState(tick=tick, time=float(time), robots=tuple(robots)))
     metrics.save_tracks(out / "tracks.npz")
     shutil.copyfile(scenario, out / "scenario.toml")
+    # The made-up motion's own figures: the last state is at duration − 0.05 s, where the
+    # gap 1.2 − 0.05·t is smallest.
+    last = duration - 0.05
+    speeds = {"red": 0.1, "blue": 0.05}
     summary = {"scenario": "open", "fidelity": "unicycle", "sim_time_s": duration,
                "captured": captured_at is not None, "capture_time_s": captured_at,
-               "min_distance_m": metrics.min_distance(),
-               "robots": {name: {"role": role, "path_length_m": round(metrics.path_length(name), 4)}
+               "min_distance_m": 1.2 - 0.05 * last,
+               "robots": {name: {"role": role, "path_length_m": round(speeds[name] * last, 4)}
                           for name, role in metrics.roles.items()}}
     (out / "summary.json").write_text(json.dumps(summary))
     return out

@@ -60,6 +60,28 @@ def test_the_knot_grid_follows_the_gait_phases():
     assert checked > 500
 
 
+def support_box(window, footsteps: np.ndarray, t: float) -> tuple[np.ndarray, float, np.ndarray]:
+    """The ZMP box of (6) at time t from now, from the timeline's schedule and the planned
+    footsteps, by the rules the MPC documents: the centre goes from footstep a to footstep
+    b as the segment's α says, turned as they are; while both feet already stand on the
+    floor (the current double support, or standing) the box spans both feet's centres.
+    A sample on a phase boundary takes the box of the phase ending there. Returns the
+    centre, the orientation and how much wider than (6)'s half extents the box is."""
+    segment = window.segment_at(t - 1e-9)
+    feet = [(window.previous.x, window.previous.y, window.previous.theta),
+            (window.support.x, window.support.y, window.support.theta), *map(tuple, footsteps)]
+    a, b = np.array(feet[segment.a + 1]), np.array(feet[segment.b + 1])
+    if segment.b == 0 and not segment.alpha0 == segment.alpha1 == 1.0:  # both feet down
+        theta = 0.5 * (a[2] + b[2])
+        c, s = math.cos(theta), math.sin(theta)
+        gap = b[:2] - a[:2]
+        widen = 0.5 * np.abs([c * gap[0] + s * gap[1], -s * gap[0] + c * gap[1]])
+        return 0.5 * (a[:2] + b[:2]), theta, widen
+    alpha = segment.alpha(t)
+    blended = a + alpha * (b - a)
+    return blended[:2], float(blended[2]), np.zeros(2)
+
+
 def test_balance_at_the_knots_holds_at_every_sample_of_the_plan():
     walker = LipWalker(ControllerParams())
     mpc = walker.gait.mpc
@@ -71,13 +93,12 @@ def test_balance_at_the_knots_holds_at_every_sample_of_the_plan():
         sol = out.solution
         if sol.fallback:
             continue
-        plan = mpc.plan_support(out.window, sol.footsteps[:, 2], command.v, command.omega)
-        region = plan.regions(mpc.sample_times)
-        centre = region.coef @ sol.footsteps[:, :2] + region.const
-        c, s = np.cos(region.theta), np.sin(region.theta)
-        offset = sol.zmp - centre
-        local = np.column_stack([c * offset[:, 0] + s * offset[:, 1], -s * offset[:, 0] + c * offset[:, 1]])
-        worst = max(worst, float(np.max(np.abs(local) - (half + region.widen))))
+        for t, zmp in zip(mpc.sample_times, sol.zmp):
+            centre, theta, widen = support_box(out.window, sol.footsteps, t)
+            c, s = math.cos(theta), math.sin(theta)
+            offset = zmp - centre
+            local = np.array([c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]])
+            worst = max(worst, float(np.max(np.abs(local) - (half + widen))))
         solved += 1
     assert solved > 700
     assert worst < mpc.p.solver_inexact_tolerance, worst  # inside, up to the solver's tolerance

@@ -68,7 +68,7 @@ def test_commands_of_another_fidelity_or_robot_are_refused():
     assert make_physics(scenario(), "unicycle").command_type is BodyVelocityCommand
     with pytest.raises(ValueError, match="fidelity"):
         make_physics(scenario(), "hover")
-    assert JointCommand  # the mujoco fidelity's, tested with its backend
+    assert make_physics(scenario(), "mujoco").command_type is JointCommand  # its physics: test_physics
 
 
 def test_lip_integrates_the_pendulum_and_places_the_landing_foot():
