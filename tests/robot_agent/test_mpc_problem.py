@@ -176,7 +176,7 @@ def test_the_obstacle_half_plane_moves_only_the_footsteps_it_forbids(committed_t
 
 @pytest.mark.parametrize("heading", [0.0, math.pi / 2, -2.5])
 def test_the_velocity_term_drives_the_com_along_the_heading(heading):
-    """(5)'s k_vel (ẋc − v cos θ)² + (ẏc − v sin θ)²: with both feet turned to θ, after 3 s
+    """(5)'s k_vel (ẋc − v cos θ)² + (ẏc − v sin θ)²: with both feet turned to θ, from 2 s to 3 s
     of walking the CoM moves along θ at about v̄ (the cost weighs it against ZMP motion)."""
     c, s = math.cos(heading), math.sin(heading)
     side = np.array([-s, c]) * HALF_WIDTH
@@ -185,13 +185,13 @@ def test_the_velocity_term_drives_the_com_along_the_heading(heading):
     timeline.request(True)
     state = LipState.at_rest(np.zeros(2))
     velocities = []
-    for k in range(400):
+    for k in range(300):
         window = timeline.window(P.n_footsteps)
         solution = mpc.solve(state, window, np.full(P.n_footsteps, heading), 0.1, 0.0, heading)
         state = state.step(solution.zmp_velocity[0], mpc.a, mpc.b)
         x, y, theta = solution.footsteps[0]
         timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
-        if k >= 250:
+        if k >= 200:
             velocities.append(state.com_velocity.copy())
     mean = np.mean(velocities, axis=0)
     assert mean @ [c, s] == pytest.approx(0.1, rel=0.2)

@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from world_sim.oracle import FULL_CIRCLE, Pose, SensingOracle, SensorNoise, wrap_angle
@@ -184,6 +186,82 @@ def test_answers_are_invariant_under_a_rigid_motion_of_the_world():
                 t = moved_oracle.line_of_sight(far, moved(other, dx, dy, dyaw), fov, True)
                 assert s.visible == t.visible and same_angle(s.bearing, t.bearing)
                 assert s.range is None and t.range is None or abs(s.range - t.range) < 1e-9
+
+
+def outline_distance(point: np.ndarray, o: Obstacle) -> float:
+    """How far ``point`` is from the obstacle's outline (0 on it), from its geometry."""
+    if o.kind == "cylinder":
+        return abs(math.hypot(point[0] - o.x, point[1] - o.y) - o.radius)
+    c, s = math.cos(o.yaw), math.sin(o.yaw)
+    dx, dy = point[0] - o.x, point[1] - o.y
+    local = np.abs([c * dx + s * dy, -s * dx + c * dy])
+    outside = np.maximum(local - [o.half_x, o.half_y], 0.0)
+    if outside.any():
+        return float(np.linalg.norm(outside))
+    return float(min(o.half_x - local[0], o.half_y - local[1]))
+
+
+def segment_gap(a: Pose, b: Pose, o: Obstacle) -> float:
+    """Distance from the segment a-b to a cylinder's centre, minus its radius: ≈ 0 grazes."""
+    p, q, centre = np.array([a.x, a.y]), np.array([b.x, b.y]), np.array([o.x, o.y])
+    d = q - p
+    t = 0.0 if not d @ d else min(max(float((centre - p) @ d / (d @ d)), 0.0), 1.0)
+    return float(np.linalg.norm(centre - (p + t * d))) - o.radius
+
+
+coordinates = st.floats(-3.0, 3.0, allow_nan=False)
+angles = st.floats(-math.pi, math.pi, allow_nan=False)
+poses = st.builds(Pose, coordinates, coordinates, angles)
+cylinders = st.builds(lambda x, y, r: cylinder(x, y, r), coordinates, coordinates, st.floats(0.05, 1.0))
+boxes = st.builds(lambda x, y, hx, hy, yaw: box(x, y, hx, hy, yaw), coordinates, coordinates, st.floats(0.05, 1.0),
+                  st.floats(0.05, 1.0), angles)
+motions = st.tuples(st.floats(-20.0, 20.0), st.floats(-20.0, 20.0), st.floats(-7.0, 7.0))
+fields_of_view = st.sampled_from([FULL_CIRCLE]) | st.floats(0.1, FULL_CIRCLE - 0.01)
+
+
+@settings(max_examples=200, deadline=None)
+@given(obstacles=st.lists(cylinders | boxes, max_size=5), asker=poses, motion=motions, fov=fields_of_view,
+       max_range=st.floats(0.1, 10.0))
+def test_the_closest_obstacle_is_the_same_in_a_moved_world(obstacles, asker, motion, fov, max_range):
+    """Range and bearing are the asker's own: moving the whole world rigidly changes
+    neither. Where two obstacle points tie for closest, rounding may pick the other one:
+    then the moved answer must still be a point of an outline at the same range, in view."""
+    base = SensingOracle(obstacles).closest_obstacle(asker, fov, max_range)
+    moved_world = SensingOracle([moved_obstacle(o, *motion) for o in obstacles])
+    answer = moved_world.closest_obstacle(moved(asker, *motion), fov, max_range)
+    assert answer.found == base.found or abs((base.range or answer.range) - max_range) < 1e-9
+    if not (base.found and answer.found):
+        return
+    assert answer.range == pytest.approx(base.range, abs=1e-9)
+    if not same_angle(answer.bearing, base.bearing):
+        direction = asker.yaw + answer.bearing
+        point = np.array([asker.x, asker.y]) + answer.range * np.array([math.cos(direction), math.sin(direction)])
+        assert min(outline_distance(point, o) for o in obstacles) < 1e-6 or answer.range == 0.0
+        assert abs(answer.bearing) <= fov / 2 + 1e-9 or fov >= FULL_CIRCLE
+
+
+@settings(max_examples=200, deadline=None)
+@given(obstacles=st.lists(cylinders, max_size=5), asker=poses, other=poses, motion=motions, fov=fields_of_view,
+       with_range=st.booleans())
+def test_the_line_of_sight_is_the_same_in_a_moved_world(obstacles, asker, other, motion, fov, with_range):
+    """Visibility, bearing and range do not change when the world moves rigidly, except
+    where the line of sight grazes a cylinder (to rounding) or lies on the view's edge, or
+    the two robots stand on the same spot (no bearing to speak of)."""
+    assume(math.hypot(other.x - asker.x, other.y - asker.y) > 1e-6)
+    base = SensingOracle(obstacles).line_of_sight(asker, other, fov, with_range)
+    moved_world = SensingOracle([moved_obstacle(o, *motion) for o in obstacles])
+    answer = moved_world.line_of_sight(moved(asker, *motion), moved(other, *motion), fov, with_range)
+    bearing = wrap_angle(math.atan2(other.y - asker.y, other.x - asker.x) - asker.yaw)
+    on_edge = fov < FULL_CIRCLE and abs(abs(bearing) - fov / 2) < 1e-9
+    grazing = any(abs(segment_gap(asker, other, o)) < 1e-9 for o in obstacles)
+    if on_edge or grazing:
+        return
+    assert answer.visible == base.visible
+    assert same_angle(answer.bearing, base.bearing)
+    assert (answer.range is None) == (base.range is None) == (not (with_range and base.visible))
+    if base.range is not None:
+        assert answer.range == pytest.approx(base.range, abs=1e-9)
+        assert base.range == pytest.approx(math.hypot(other.x - asker.x, other.y - asker.y), abs=1e-12)
 
 
 # --- the service that answers the wire requests -------------------------------------------
