@@ -8,8 +8,8 @@ sessions, judged on what the paper shows, at the fast fidelities and lengths tha
 - `two-pursuers`: three agents, pairs named in the summary;
 - frame invariance: a scenario moved rigidly gives the same motion, moved;
 - the MuJoCo acceptance: each of the four paper scenarios for its full 120 s with two
-  walking NAOs (`test_mujoco_scenario`, about 1.5 min each on two cores; `-s` prints
-  each run's figures). How fast MuJoCo runs against lip is a speed: `pursuit bench system`.
+  walking NAOs (`test_mujoco_scenario`, one run each; `-s` prints each run's figures and
+  wall time). How fast MuJoCo runs against lip is a speed: `pursuit bench system`.
 """
 
 from __future__ import annotations
