@@ -73,8 +73,11 @@ def value_of(spec: F.Spec) -> st.SearchStrategy:
 
 
 def unit_quaternion(q: np.ndarray) -> np.ndarray:
-    norm = float(np.linalg.norm(q))
-    return np.array([1.0, 0.0, 0.0, 0.0]) if not 1e-3 < norm < 1e150 else q / norm
+    largest = float(np.max(np.abs(q)))
+    if largest < 1e-3:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    scaled = q / largest  # no overflow squaring huge components
+    return scaled / np.linalg.norm(scaled)
 
 
 def _line_of_sight(v: dict) -> None:
@@ -128,9 +131,19 @@ def record_of(record_type: type) -> st.SearchStrategy:
     return st.fixed_dictionaries(fields).map(build)
 
 
-@pytest.mark.parametrize("name", sorted(TYPES))
-@SETTINGS
-@given(data=st.data())
+def for_every_type(test):
+    """A property run for each message type, drawing with hypothesis's ``data``."""
+    return pytest.mark.parametrize("name", sorted(TYPES))(SETTINGS(given(data=st.data())(test)))
+
+
+def wire_body(message) -> dict:
+    """The message's msgpack map, envelope included, as `encode` packs it."""
+    body = message.to_map()
+    body[SCHEMA_KEY], body[TYPE_KEY] = SCHEMA_VERSION, type(message).__name__
+    return body
+
+
+@for_every_type
 def test_every_allowed_message_round_trips_bit_for_bit(name, data):
     message = data.draw(record_of(TYPES[name]))
     payload = message.encode()
@@ -142,7 +155,8 @@ def test_every_allowed_message_round_trips_bit_for_bit(name, data):
 def out_of_bounds(spec: F.Spec, wire_value, draw) -> list:
     """Wire values the spec must refuse, given the field's valid wire value."""
     if isinstance(spec, F.Optional):
-        return out_of_bounds(spec.inner, wire_value, draw) if wire_value is not None else [b"\x00", "x"]
+        # Left out: a map is no value of any optional field's kind.
+        return out_of_bounds(spec.inner, wire_value, draw) if wire_value is not None else [{"k": 1}]
     if isinstance(spec, F.Float):
         bad = [math.nan, math.inf, -math.inf, "1.0", True]
         if spec.hi < BIGGEST:
@@ -190,14 +204,10 @@ def out_of_bounds(spec: F.Spec, wire_value, draw) -> list:
     raise TypeError(type(spec).__name__)
 
 
-@pytest.mark.parametrize("name", sorted(TYPES))
-@SETTINGS
-@given(data=st.data())
+@for_every_type
 def test_a_payload_with_one_field_out_of_bounds_is_refused_naming_the_field(name, data):
     message_type = TYPES[name]
-    message = data.draw(record_of(message_type))
-    body = message.to_map()
-    body[SCHEMA_KEY], body[TYPE_KEY] = SCHEMA_VERSION, name
+    body = wire_body(data.draw(record_of(message_type)))
     field, spec = data.draw(st.sampled_from(message_type._specs))
     if spec.optional and data.draw(st.booleans()):
         return  # an optional field may be left out; the others are checked below
@@ -213,13 +223,10 @@ def test_a_payload_with_one_field_out_of_bounds_is_refused_naming_the_field(name
             decode(msgpack.packb(missing, use_bin_type=True))
 
 
-@pytest.mark.parametrize("name", sorted(TYPES))
-@SETTINGS
-@given(data=st.data())
+@for_every_type
 def test_an_unknown_field_or_a_wrong_envelope_is_refused(name, data):
     message = data.draw(record_of(TYPES[name]))
-    body = message.to_map()
-    body[SCHEMA_KEY], body[TYPE_KEY] = SCHEMA_VERSION, name
+    body = wire_body(message)
     extra = data.draw(st.text(min_size=1, max_size=20).filter(lambda k: k not in body))
     with pytest.raises(WireError, match="unknown field"):
         decode(msgpack.packb(dict(body, **{extra: 1}), use_bin_type=True))
