@@ -184,12 +184,12 @@ def bench_system(ticks: int) -> dict:
     return run_system(ticks)
 
 
-def bench_mutation(modules: tuple[str, ...] | None, rerun: bool) -> dict:
+def bench_mutation(modules: tuple[str, ...] | None, rerun: bool, jobs: int) -> dict:
     """Mutation scores of the control core and the sensing oracle (`deploy.mutation`): per
     module killed, survived, timeout and the score, with the survivors' names."""
     from deploy.mutation import bench_mutation as run_mutation
 
-    return run_mutation(modules, run=rerun)
+    return run_mutation(modules, run=rerun, max_children=jobs)
 
 
 BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
@@ -198,9 +198,9 @@ BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "s
 
 def run(args: argparse.Namespace) -> int:
     if args.target == "mutation":
-        result = bench_mutation(tuple(args.module) or None, not args.results_only)
-    elif args.module or args.results_only:
-        raise UsageError("--module and --results-only belong to `bench mutation`")
+        result = bench_mutation(tuple(args.module) or None, not args.results_only, args.jobs)
+    elif args.module or args.results_only or args.jobs != 1:
+        raise UsageError("--module, --results-only and --jobs belong to `bench mutation`")
     else:
         result = BENCHMARKS[args.target](args.ticks)
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
@@ -215,4 +215,5 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="mutation: only this module (e.g. robot_agent/swing.py; repeatable)")
     parser.add_argument("--results-only", action="store_true",
                         help="mutation: print the last run's scores without running mutmut")
+    parser.add_argument("--jobs", type=int, default=1, help="mutation: mutants tested at once (default 1)")
     parser.set_defaults(run=run)

@@ -36,3 +36,13 @@ def test_velocity_is_the_derivative_of_position():
 def test_progress_outside_the_swing_is_clamped():
     assert np.allclose(sample(-0.5).position, sample(0.0).position)
     assert np.allclose(sample(1.5).position, sample(1.0).position)
+
+
+def test_yaw_blends_from_the_lift_off_yaw_to_the_target_yaw():
+    """Turning from 0.3 rad to −0.2 rad: both ends, halfway (the quintic is ½ at s = ½),
+    and the rate (negative, 30·s²(1−s)²·Δ/T at mid-swing: 1.875·(−0.5)/0.2)."""
+    at = lambda s: swing_sample(LIFT, 0.3, TARGET, -0.2, s, 0.2, 0.02)  # noqa: E731
+    assert at(0.0).yaw == pytest.approx(0.3) and at(1.0).yaw == pytest.approx(-0.2)
+    assert at(0.5).yaw == pytest.approx(0.05)
+    assert at(0.5).yaw_rate == pytest.approx(1.875 * -0.5 / 0.2)
+    assert at(0.5).position[:2] == pytest.approx((LIFT + TARGET) / 2)
