@@ -33,8 +33,9 @@ REPO = Path(__file__).resolve().parents[1]
 SCRATCH = REPO / ".mutation"
 KILLED = ("killed", "timeout", "caught by type check", "segfault")
 NOT_RUN = ("not checked", "skipped", "check was interrupted by user")
-# Fail fast (the first failing test kills a mutant), and leave nothing behind in the copy.
-PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider"]
+# Fail fast (the first failing test kills a mutant), leave nothing behind in the copy, and
+# draw the same property-test examples for every mutant (a kill does not depend on luck).
+PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "--hypothesis-seed=0"]
 
 
 def mutated_modules(repo: Path = REPO) -> dict[str, list[str]]:
