@@ -1,7 +1,9 @@
 import math
 
+import pytest
+
 from robot_agent.params import MpcParams
-from robot_agent.timeline import Footstep, GaitTimeline
+from robot_agent.timeline import STAND, Footstep, GaitTimeline, Segment, Slot, other_side
 
 P = MpcParams()
 
@@ -64,10 +66,6 @@ def test_stop_lands_a_final_footstep_then_stands():
 
 
 # --- the schedule the MPC sees, value by value ----------------------------------------------
-
-import pytest  # noqa: E402
-
-from robot_agent.timeline import STAND, Segment, Slot, other_side  # noqa: E402
 
 DS, SS, START = P.double_support, P.single_support, P.start_double_support  # 0.1, 0.2, 0.3 s
 
@@ -157,15 +155,119 @@ def walking_to_a_landing() -> GaitTimeline:
 
 def test_a_footstep_landing_on_the_wrong_side_or_none_is_refused():
     tl = walking_to_a_landing()
-    with pytest.raises(ValueError, match="the swing foot must land on its own side"):
+    refused = "^next_footstep: the swing foot must land on its own side$"
+    with pytest.raises(ValueError, match=refused):
         tl.advance(Footstep(0.0, 0.0, 0.0, other_side(tl.window(1).sides[0])))
-    with pytest.raises(ValueError, match="the swing foot must land on its own side"):
+    with pytest.raises(ValueError, match=refused):
         walking_to_a_landing().advance(None)
 
 
 def test_feet_must_carry_their_own_sides_and_slots_know_their_length():
-    with pytest.raises(ValueError, match="left/right"):
+    with pytest.raises(ValueError, match="^left/right: footsteps must carry their own side$"):
         GaitTimeline(P, Footstep(0, 0.06, 0, "right"), Footstep(0, -0.06, 0, "right"))
     assert other_side("left") == "right" and other_side("right") == "left"
     assert Footstep(0.1, -0.2, 0.3, "left").xy.tolist() == [0.1, -0.2]
     assert Slot(10, 20, 0.0, 1.0).ticks == 30 and STAND.ticks == math.inf
+
+
+def segments_of(win) -> list[tuple]:
+    return [(s.start, s.end, s.a, s.b, s.alpha0, s.alpha1) for s in win.segments]
+
+
+def stopped_after_walking() -> tuple[GaitTimeline, int]:
+    """Walk 0.6 s, ask to stop, run until the final footstep lands: (timeline, ticks run)."""
+    tl = make()
+    tl.request(True)
+    run(tl, 60)
+    tl.request(False)
+    for ticks in range(1, 100):
+        if run(tl, 1):
+            return tl, ticks
+    raise AssertionError("the final footstep never landed")
+
+
+def test_standing_is_one_endless_segment_whose_start_keeps_the_clock():
+    """Standing: the ZMP between the feet for ever; the segment's start goes back a tick per
+    tick, so the MPC's knot grid keeps its phase (blocking)."""
+    tl = make()
+    assert segments_of(tl.window(2)) == [(0.0, math.inf, -1, 0, 0.5, 0.5)]
+    for _ in range(7):
+        tl.advance(None)
+    assert tl.window(2).segments[0].start == pytest.approx(-0.07)
+    assert tl.state == "standing"
+
+
+def test_the_default_first_swing_is_the_left_foot():
+    tl = make()
+    tl.request(True)
+    assert tl.window(2).support.side == "right" and tl.window(2).sides[0] == "left"
+
+
+def test_after_a_landing_the_slot_shifts_the_weight_onto_the_new_foot_then_single_support():
+    tl = make()
+    tl.request(True)
+    landed = run(tl, 50)  # the first footstep lands at the end of tick 49
+    assert len(landed) == 1
+    win = tl.window(2)
+    assert segments_of(win)[:2] == [pytest.approx((0.0, DS, -1, 0, 0.0, 1.0)), pytest.approx((DS, DS + SS, -1, 0, 1.0, 1.0))]
+    assert win.support == landed[0] and not win.single_support
+    run(tl, 9)
+    assert not tl.window(2).single_support
+    run(tl, 1)  # ds ticks after the landing: single support begins, at progress 0
+    win = tl.window(2)
+    assert win.single_support and win.swing_progress == 0.0
+
+
+def test_repeated_requests_change_nothing():
+    """The gait asks every tick: asking to walk while walking never stops, asking to stop
+    while stopping never resumes."""
+    tl = make()
+    tl.request(True)
+    for _ in range(100):
+        tl.request(True)
+        run(tl, 1)
+        assert tl.window(2).final_index is None and tl.state == "walking"
+    tl.request(False)
+    for _ in range(5):
+        tl.request(False)
+        assert tl.window(2).final_index == 1 and tl.state == "stopping"
+
+
+def test_the_final_footstep_shifts_the_weight_between_the_feet_for_one_double_support_then_stands():
+    tl, _ = stopped_after_walking()
+    win = tl.window(2)
+    assert win.final_index is None and tl.state == "stopping"
+    assert segments_of(win) == [pytest.approx((0.0, DS, -1, 0, 0.0, 0.5)), (DS, math.inf, -1, 0, 0.5, 0.5)]
+    assert win.landing == (math.inf, math.inf)
+    for _ in range(P.ticks(DS) - 1):
+        run(tl, 1)
+        assert tl.state == "stopping"
+    run(tl, 1)
+    assert tl.state == "standing" and tl.window(2).segments[0].start == 0.0
+
+
+def test_asked_to_walk_during_the_final_weight_shift_it_starts_again_once_it_ends():
+    tl, _ = stopped_after_walking()
+    tl.request(True)
+    assert tl.state == "stopping"
+    run(tl, P.ticks(DS))
+    assert tl.state == "walking"
+    win = tl.window(2)
+    assert win.segments[0].alpha0 == 0.5 and win.landing[0] == pytest.approx(START + SS)
+
+
+def test_a_walk_restarted_from_standing_lands_its_first_footstep_on_time():
+    tl, _ = stopped_after_walking()
+    run(tl, 30)
+    assert tl.state == "standing"
+    tl.request(True)
+    ticks = next(k for k in range(1, 200) if run(tl, 1))
+    assert ticks == P.ticks(START + SS)
+
+
+def test_a_one_tick_double_support_is_scheduled_as_a_segment():
+    params = MpcParams(double_support=0.01, zmp_block=0.01)
+    tl = GaitTimeline(params, Footstep(0, 0.0625, 0, "left"), Footstep(0, -0.0625, 0, "right"))
+    tl.request(True)
+    segments = segments_of(tl.window(2))
+    assert segments[2] == pytest.approx((0.5, 0.51, 0, 1, 0.0, 1.0))
