@@ -149,6 +149,79 @@ def test_noise_is_seeded_unbiased_and_keeps_replies_in_bounds():
         SensorNoise(range_std=-1.0)
 
 
+def test_noise_is_the_generators_next_normals_scaled_bearing_first_then_range():
+    """Noise on a true sighting is std × the generator's next standard normal, the bearing's
+    drawn first, then the range's; each std alone adds noise to its own reading only."""
+    other = Pose(2.0, 1.0, 0.0)
+    for bearing_std, range_std in ((0.02, 0.05), (0.0, 0.05), (0.02, 0.0)):
+        oracle = SensingOracle([], SensorNoise(bearing_std=bearing_std, range_std=range_std))
+        noisy = oracle.line_of_sight(ORIGIN, other, FULL_CIRCLE, True, np.random.default_rng(9))
+        z = np.random.default_rng(9).standard_normal(2)
+        assert noisy.bearing == pytest.approx(math.atan2(1.0, 2.0) + bearing_std * z[0], abs=1e-15)
+        assert noisy.range == pytest.approx(math.hypot(2.0, 1.0) + range_std * z[1], abs=1e-15)
+    wall = SensingOracle([cylinder(1.0, 0.0, 0.5)], SensorNoise(bearing_std=0.01, range_std=0.02))
+    seen = wall.closest_obstacle(ORIGIN, FULL_CIRCLE, 2.0, np.random.default_rng(4))
+    z = np.random.default_rng(4).standard_normal(2)
+    assert (seen.bearing, seen.range) == pytest.approx((0.01 * z[0], 0.5 + 0.02 * z[1]), abs=1e-15)
+
+
+def test_a_noisy_range_is_clipped_at_zero_not_above():
+    """A 1 cm range with 5 cm of noise: some draws go below zero and read 0 exactly, the
+    others keep their small positive values."""
+    oracle = SensingOracle([cylinder(0.51, 0.0, 0.5)], SensorNoise(range_std=0.05))
+    rng = np.random.default_rng(2)
+    ranges = [oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 1.0, rng).range for _ in range(200)]
+    assert min(ranges) == 0.0 and 0.0 < np.median(ranges) < 0.05
+
+
+def test_occlusion_between_the_robots_only_and_by_the_interior_only():
+    """A cylinder behind the asker does not block; a short sight line (0.8 m) through a
+    cylinder does; a line tangent to a cylinder grazes it and sees; of two cylinders, the
+    one on the line blocks; a line touching only a box's corner sees; of two boxes, the one
+    on the line blocks, one beyond the target does not."""
+    behind = SensingOracle([cylinder(-0.5, 0.0, 0.2)])
+    assert behind.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    assert not SensingOracle([cylinder(0.4, 0.0, 0.1)]).line_of_sight(ORIGIN, Pose(0.8, 0.0, 0.0), FULL_CIRCLE,
+                                                                      False).visible
+    tangent = SensingOracle([cylinder(1.0, 0.5, 0.5)])
+    assert tangent.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    two = SensingOracle([cylinder(1.0, 0.0, 0.1), cylinder(-3.0, 4.0, 0.5)])
+    assert not two.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    corner = SensingOracle([box(1.0, 1.0, 0.5, 0.5)])  # its corner (0.5, 0.5) is on the line
+    assert corner.line_of_sight(Pose(0.0, 1.0, 0.0), Pose(1.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    boxes = SensingOracle([box(1.0, 0.0, 0.1, 0.1), box(-2.0, 3.0, 0.2, 0.2)])
+    assert not boxes.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    beyond = SensingOracle([box(3.0, 0.0, 0.2, 0.2)])
+    assert beyond.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+
+
+def test_a_robot_on_the_askers_own_spot_is_seen_at_range_zero():
+    oracle = SensingOracle([cylinder(1.0, 0.0, 0.3)])
+    seen = oracle.line_of_sight(ORIGIN, ORIGIN, FULL_CIRCLE, True)
+    assert seen.visible and seen.range == 0.0 and seen.bearing == 0.0
+    hidden = oracle.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, True)
+    assert hidden.visible is False and hidden.bearing is None and hidden.range is None
+
+
+def test_the_left_edge_of_the_view_and_a_box_entered_within_a_metre():
+    """Facing +y with ±45°, a cylinder on the left is seen where the left edge ray (world
+    135°) enters it, at bearing +π/4; a box the right edge ray enters 0.5·√2 m away reads
+    that range."""
+    left = SensingOracle([cylinder(-1.0, 0.0, 0.8)])
+    seen = left.closest_obstacle(Pose(0.0, 0.0, math.pi / 2), math.pi / 2, 2.0)
+    assert seen.found and seen.bearing == pytest.approx(math.pi / 4)
+    assert seen.range == pytest.approx(math.sqrt(0.5) - math.sqrt(0.14))
+    near_wall = SensingOracle([box(1.0, 1.0, 0.5, 2.0)])  # x in [0.5, 1.5]: the ray y = x enters at x = 0.5
+    seen = near_wall.closest_obstacle(Pose(0.0, 0.0, math.pi / 2), math.pi / 2, 2.0)
+    assert seen.found and seen.bearing == pytest.approx(-math.pi / 4) and seen.range == pytest.approx(0.5 * math.sqrt(2))
+
+
+def test_an_obstacle_exactly_at_the_maximum_range_is_found():
+    oracle = SensingOracle([cylinder(1.5, 0.0, 0.5)])  # its surface 1.0 m away
+    assert oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 1.0).found
+    assert not oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 1.0 - 1e-9).found
+
+
 # --- moving the whole world changes nothing a robot sees ----------------------------------
 
 
