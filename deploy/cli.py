@@ -31,8 +31,13 @@ COMMANDS: tuple[Command, ...] = (
     Command("walk", "deploy.commands.walk", "walk one NAO in MuJoCo with the walking controller in-process"),
     Command("bench", "deploy.commands.bench", "run a timing benchmark (JSON output)"),
     Command("router", "deploy.commands.router", "run the zenoh router every process of a run connects to"),
+    Command("credentials", "deploy.commands.credentials",
+            "make a session's passwords, access rules (and TLS certificates) for the router and every process"),
     Command("world", "deploy.commands.world", "run the world: MuJoCo physics, sensing oracle, episode"),
     Command("agent", "deploy.commands.agent", "run one robot's agent: its own sensing, velocity laws, gait"),
+    Command("nao-bridge", "deploy.commands.nao_bridge",
+            "run on a NAO v6: its LoLA socket on the wire, with the safety layer between agent and motors"),
+    Command("lola-sim", "deploy.commands.lola_sim", "serve LoLA's socket from a simulated NAO (MuJoCo), as a NAO v6 does"),
     Command("run", "deploy.commands.run",
             "run a whole session here: router, world, agents (and recorder) as processes"),
     Command("record", "deploy.commands.record", "record a session into a Rerun file (.rrd)"),
@@ -40,11 +45,14 @@ COMMANDS: tuple[Command, ...] = (
     Command("report", "deploy.commands.report",
             "draw a run's figures: DIR/topdown.png (paths, footsteps, obstacles) and DIR/timeplots.png"),
     Command("compare", "deploy.commands.compare", "overlay two runs' top-down paths in one figure"),
+    Command("schema", "deploy.commands.schema",
+            "write the wire (messages, encoding, key layout) as Markdown and JSON Schema for other languages"),
 )
 
 # The packages a job may need that a robot or a lean install may lack, and where they come from.
 OPTIONAL_PACKAGES = {"mujoco": "mujoco", "pinocchio": "pin", "osqp": "osqp", "rerun": "rerun-sdk",
-                     "scipy": "scipy", "matplotlib": "matplotlib", "pyarrow": "pyarrow"}
+                     "scipy": "scipy", "matplotlib": "matplotlib", "pyarrow": "pyarrow",
+                     "cryptography": "cryptography"}
 
 
 def _command_named(argv: list[str]) -> Command | None:

@@ -14,9 +14,11 @@ has three duties:
 Arrays travel as msgpack ``bin`` holding little-endian float64, with the shape taken from
 the spec rather than from the payload: the receiver must know the shape to validate it
 anyway, and a free leading dimension (a list of footsteps) follows from the byte count.
-Raw bytes rather than float lists, measured on a Proprioception's eleven arrays: encode
-3.3 µs instead of 8.2, decode 9 µs instead of 14, 1330 bytes instead of 1465; and
-``frombuffer`` gives read-only arrays over msgpack's immutable bytes for free.
+Raw bytes rather than float lists: msgpack copies a ``bin`` in one piece where a list
+costs a Python float per element each way, so encoding and decoding take about half the
+time; a float takes 8 bytes instead of 9 (a Proprioception's eleven arrays: 1330 bytes
+instead of 1465); and ``frombuffer`` gives read-only arrays over msgpack's immutable bytes
+for free.
 """
 
 from __future__ import annotations
@@ -24,11 +26,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
 from messages.errors import WireError
+from messages.frames import FRAMES
 from messages.names import name_problem
 
 _F64 = np.dtype("<f8")
@@ -39,18 +42,41 @@ _NUMPY_CHECK_SIZE = 64
 _INT_MAX = 2**63 - 1
 
 
-def wire(spec: Spec, *, unit: str | None = None, frame: str | None = None, doc: str | None = None) -> Any:
+def wire(spec: Spec, *, unit: str | None = None, frame: str | None = None, doc: str | None = None,
+         axes: tuple[tuple[str, ...] | None, ...] | None = None) -> Any:
     """Declare a dataclass field by its spec; optional fields default to None so a sender
     may leave out what its body does not measure (a real NAO has no centre of pressure).
 
-    ``unit`` (SI, e.g. "rad/s"), ``frame`` (what the numbers are expressed in) and ``doc``
-    (one line for a reader of the wire in another language) travel with the spec, so the
-    schema document is made from the declarations themselves and cannot drift from them.
+    ``unit`` (SI, e.g. "rad/s"; "1" for a ratio; for an array whose components differ, one
+    unit per component of the last axis, e.g. "m, m, rad"), ``frame`` (a name of
+    ``messages.frames.FRAMES``), ``doc`` (one line for a reader of the wire in another
+    language) and, for an array, ``axes`` (per dimension, the names of its entries, or None)
+    travel with the spec, so the wire document is made from the declarations themselves
+    and cannot drift from them. A declaration they contradict is refused here, at import.
     """
-    metadata = {"wire": spec, "unit": unit, "frame": frame, "doc": doc}
+    _check_metadata(spec, unit, frame, axes)
+    metadata = {"wire": spec, "unit": unit, "frame": frame, "doc": doc, "axes": axes}
     if spec.optional:
         return dataclasses.field(default=None, metadata=metadata)
     return dataclasses.field(metadata=metadata)
+
+
+def _check_metadata(spec: Spec, unit: str | None, frame: str | None,
+                    axes: tuple[tuple[str, ...] | None, ...] | None) -> None:
+    if frame is not None and frame not in FRAMES:
+        raise TypeError(f"unknown frame {frame!r}: one of {', '.join(FRAMES)} (or add it to messages/frames.py)")
+    array = spec.inner if isinstance(spec, Optional) else spec
+    shape = array.shape if isinstance(array, Array) else ()
+    if axes is not None:
+        if len(axes) != len(shape):
+            raise TypeError(f"axes {axes!r} name {len(axes)} dimensions of an array of {len(shape)}")
+        for size, names in zip(shape, axes):
+            if names is not None and len(names) != size:
+                raise TypeError(f"{len(names)} names {names!r} for a dimension of {size}")
+    if unit is not None and ", " in unit:
+        count = len(unit.split(", "))
+        if not shape or shape[-1] != count:
+            raise TypeError(f"{count} units {unit!r}, but the last axis has {shape[-1] if shape else 'no'} components")
 
 
 class Spec:
@@ -154,7 +180,11 @@ class Name(Spec):
 
 
 class Choice(Spec):
-    def __init__(self, options: tuple[str, ...]) -> None:
+    """One of a few strings; ``options`` may map each to its meaning, for the wire document."""
+
+    def __init__(self, options: tuple[str, ...] | Mapping[str, str]) -> None:
+        self.choices = tuple(options)  # in their declared order
+        self.meanings = dict(options) if isinstance(options, Mapping) else {}
         self.options = frozenset(options)
         self._listed = ", ".join(options)
 
@@ -289,10 +319,10 @@ class FixedArrays:
     """Decodes (and, for a constructor, checks) every fixed-shape array field of one record
     type in a single numpy pass.
 
-    Checking arrays one by one costs about 2 µs each, mostly interpreter overhead, which
-    put a full Proprioception (eleven arrays) near 45 µs per round trip. Joining their
-    bytes and comparing against per-element bound vectors does them all in about 4 µs; the
-    per-field search then runs only to name the culprit of a failure.
+    Checked one by one, each array costs a few numpy calls, mostly interpreter overhead,
+    which made a full Proprioception (eleven arrays) the most expensive message to decode.
+    Joining their bytes and comparing against per-element bound vectors does them all in
+    the calls of one; the per-field search then runs only to name the culprit of a failure.
     """
 
     def __init__(self, arrays: dict[str, Array]) -> None:

@@ -8,9 +8,9 @@ the joint torques that hold the commanded configuration while its CoM accelerate
 LIP says, c̈ = η²(c − z), against the ground reaction m(c̈, g) through the planned ZMP z.
 Sending q* = q + τ/kp makes the servos settle where the kinematic controller wanted them.
 
-Which foot carries how much is measured, not planned (the notes saw feed-forward from the
-planned contact state destabilise a walk whenever the real contacts differed): the load
-share comes from the FSRs. Each foot carries its share at a centre of pressure shifted from
+Which foot carries how much is measured, not planned (a feed-forward from the planned
+contact state destabilised the walk whenever the real contacts differed): the load share
+comes from the FSRs. Each foot carries its share at a centre of pressure shifted from
 its sole origin by the same offset, the one that puts the combined centre at the ZMP.
 Measured centres of pressure are not used: feeding them back made the walk oscillate.
 
@@ -34,7 +34,6 @@ from messages.robot import FOOT_NAMES, JOINT_NAMES
 from robot_agent.kinematics.configuration import Configuration
 from robot_agent.robot_model import BASE_DOF, RobotModel
 
-GRAVITY = 9.81
 
 
 def servo_stiffness(path: str | Path = nao.MODEL_PATH) -> np.ndarray:
@@ -71,9 +70,9 @@ class ComplianceCompensation:
             raise ValueError("ComplianceCompensation needs a Configuration evaluated with Jacobians")
         model = self._model
         ax, ay = float(com_acceleration[0]), float(com_acceleration[1])
-        model.gravity.linear = np.array([-ax, -ay, -GRAVITY])
+        model.gravity.linear = np.array([-ax, -ay, -nao.GRAVITY])
         total = self.robot.reduce(pin.computeGeneralizedGravity(model, self._data, configuration.q))
-        fx, fy, fz = self.mass * ax, self.mass * ay, self.mass * GRAVITY
+        fx, fy, fz = self.mass * ax, self.mass * ay, self.mass * nao.GRAVITY
         left = min(max(float(left_share), 0.0), 1.0)
         shares = (left, 1.0 - left)
         soles = [configuration.data.oMf[frame].translation for frame in self._sole_frames]

@@ -9,10 +9,14 @@ import argparse
 import json
 import os
 import platform
+import tempfile
 import time
+from pathlib import Path
 
 from deploy.errors import UsageError
-from deploy.lip_walker import Cylinder, LipWalker, percentiles
+from deploy.lip_walker import Cylinder, LipWalker
+from deploy.recording import live
+from messages.runtime import percentiles
 from robot_agent.params import ControllerParams
 from robot_agent.velocity import VelocityCommand
 
@@ -64,22 +68,21 @@ def bench_gait(ticks: int) -> dict:
     }
 
 
-def bench_record(ticks: int) -> dict:
+def bench_record(ticks: int, view: str | None = None) -> dict:
     """The recorder's cost per message at the full rate of two robots: every tick one world
     state (with link poses) and per robot one proprioception, command, plan and status,
     decoded and logged into a .rrd file exactly as `pursuit record` does (without Zenoh,
-    whose share is a queue put per sample). The drawings are buffered rows sent in batches
+    whose share is a queue put per sample), and streamed live into the viewer at ``view``
+    too if given. The drawings are buffered rows sent in batches
     (deploy.recording.columns), so a message's time is its decode and drawing, plus, for
     the one that fills the buffer, the send; the CPU per tick counts every thread of the
     process (Rerun encodes and writes in its own) from the first timed message through the
     last row sent and the file flushed."""
-    import tempfile
     from collections import defaultdict
-    from pathlib import Path
 
     import rerun as rr
 
-    from deploy.recording import synthetic
+    from deploy.recording import live, synthetic
     from deploy.recording.recorder import APP_ID, SessionLog
     from deploy.recording.scene import blueprint
     from messages.keys import Keys
@@ -91,7 +94,7 @@ def bench_record(ticks: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.rrd"
         rec = rr.RecordingStream(APP_ID)
-        rec.save(out, default_blueprint=blueprint())
+        live.open_sinks(rec, out, view, blueprint())
         book = SessionLog(rec, keys)
         per_message = []
         states = [i for i, (key, _) in enumerate(messages) if key == keys.world_state()]
@@ -117,20 +120,20 @@ def bench_record(ticks: int) -> dict:
         rec.flush()
         flush_s = time.perf_counter() - t0
         cpu = time.process_time() - cpu_start
-        rec.disconnect()
+        live.close(rec, view)
         size = out.stat().st_size
     n = len(per_message)
-    us = lambda values: {k: round(v * 1e6, 1) for k, v in percentiles(values).items()}  # noqa: E731
     return {
         "benchmark": "record",
         "ticks": ticks,
         "scenario": "2 robots (25 links, 27 geoms each) at 100 Hz: per tick 1 world state + 2 x (sensors, command, plan, status)",
+        "live_view": view is not None,
         "messages": n,
         "messages_per_s": round(n / wall, 1),
         "ticks_per_s": round(n / wall / 9, 1),
         "realtime_factor": round(n / wall / 9 * synthetic.PERIOD, 2),
-        "per_message_us": us(per_message),
-        "per_kind_us": {kind: us(values) for kind, values in sorted(by_kind.items())},
+        "per_message_us": percentiles(per_message, scale=1e6),
+        "per_kind_us": {kind: percentiles(values, scale=1e6) for kind, values in sorted(by_kind.items())},
         "mean_message_us": round(1e6 * sum(per_message) / n, 1),
         "cpu_per_tick_us": round(1e6 * cpu / ticks, 1),
         "main_thread_cpu_per_tick_us": round(1e6 * main_cpu / ticks, 1),
@@ -146,7 +149,7 @@ def bench_walk(ticks: int) -> dict:
     controller in-process (`deploy.mujoco_walker`): per tick the kinematic controller's step,
     the whole controller tick (estimator + footstep QP + MPC + kinematic control + servo
     compensation), and the physics' real-time factor (10 ms of MuJoCo at 2 ms steps)."""
-    from deploy.mujoco_walker import MujocoWalker, Segment, percentiles as walk_percentiles
+    from deploy.mujoco_walker import MujocoWalker, Segment
 
     warmup = 100  # the first second: standing, then the first steps
     walker = MujocoWalker()
@@ -161,12 +164,12 @@ def bench_walk(ticks: int) -> dict:
         "ticks": ticks,
         "scenario": "MuJoCo, one NAO, v=0.1 m/s, omega=0.15 rad/s, controller in-process",
         "fell": log.fell is not None,
-        "kinematic_control_ms": walk_percentiles(log.kinematics_ms[warmup:]),
-        "compensation_ms": walk_percentiles(log.compensation_ms[warmup:]),
-        "estimator_ms": walk_percentiles(log.estimator_ms[warmup:]),
-        "gait_ms": walk_percentiles(log.gait_ms[warmup:]),
-        "controller_tick_ms": walk_percentiles(log.tick_ms[warmup:]),
-        "physics_tick_ms": walk_percentiles(log.physics_ms[warmup:]),
+        "kinematic_control_ms": percentiles(log.kinematics_ms[warmup:]),
+        "compensation_ms": percentiles(log.compensation_ms[warmup:]),
+        "estimator_ms": percentiles(log.estimator_ms[warmup:]),
+        "gait_ms": percentiles(log.gait_ms[warmup:]),
+        "controller_tick_ms": percentiles(log.tick_ms[warmup:]),
+        "physics_tick_ms": percentiles(log.physics_ms[warmup:]),
         "physics_real_time_factor": sim_s / physics_s if physics_s > 0 else None,
         "loop_real_time_factor": walker.sim_s / walker.wall_s if walker.wall_s > 0 else None,
         "qp_fallbacks": int(sum(1 for f in log.fallback[warmup:] if f)),
@@ -178,10 +181,19 @@ def bench_walk(ticks: int) -> dict:
 def bench_system(ticks: int) -> dict:
     """The distributed runtime end to end (`deploy.bench_system`): world→agent→world tick
     latency, and the real-time factor of lockstep runs with the recorder for 2, 4 and 8
-    robots; each run ``ticks`` control ticks long, at most 1000 (10 s)."""
+    robots, in the secure star and, for two robots, the open star and peers beside it; each
+    run ``ticks`` control ticks long, at most 1000 (10 s)."""
     from deploy.bench_system import bench_system as run_system
 
     return run_system(ticks)
+
+
+def bench_bridge(ticks: int) -> dict:
+    """The NAO bridge's cycle, packet in to packet out, and its CPU per cycle, at LoLA's
+    real-time pace against `pursuit lola-sim` (`deploy.bench_bridge`); ``ticks`` cycles."""
+    from deploy.bench_bridge import bench_bridge as run_bridge
+
+    return run_bridge(ticks)
 
 
 def bench_mutation(modules: tuple[str, ...] | None, rerun: bool, jobs: int) -> dict:
@@ -193,16 +205,22 @@ def bench_mutation(modules: tuple[str, ...] | None, rerun: bool, jobs: int) -> d
 
 
 BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
-              "mutation": bench_mutation}
+              "bridge": bench_bridge, "mutation": bench_mutation}
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.target == "mutation":
-        result = bench_mutation(tuple(args.module) or None, not args.results_only, args.jobs)
-    elif args.module or args.results_only or args.jobs != 1:
+    if args.target != "mutation" and (args.module or args.results_only or args.jobs != 1):
         raise UsageError("--module, --results-only and --jobs belong to `bench mutation`")
-    else:
+    if args.target == "mutation":
+        if args.view is not None:
+            raise UsageError("--view: only the record benchmark streams into a viewer")
+        result = bench_mutation(tuple(args.module) or None, not args.results_only, args.jobs)
+    elif args.view is None:
         result = BENCHMARKS[args.target](args.ticks)
+    elif args.target == "record":
+        result = bench_record(args.ticks, live.resolve_view(args.view, Path(tempfile.gettempdir()) / "bench.viewer.log"))
+    else:
+        raise UsageError("--view: only the record benchmark streams into a viewer")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
     return 0
 
@@ -216,4 +234,5 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--results-only", action="store_true",
                         help="mutation: print the last run's scores without running mutmut")
     parser.add_argument("--jobs", type=int, default=1, help="mutation: mutants tested at once (default 1)")
+    live.add_view_option(parser)
     parser.set_defaults(run=run)

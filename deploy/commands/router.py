@@ -2,11 +2,13 @@
 
 No zenoh router binary comes with the Python packages, but a Python session in mode
 "router" is one: it forwards between its clients (world, agents, recorder), and it is
-where access control, when configured, is enforced.
+where authentication and access control are enforced, with a config that `pursuit
+credentials` made (see deploy/zenoh/README.md); on any other it warns that it is open.
 
-    pursuit router                                  # deploy/zenoh/router.json5: tcp/127.0.0.1:7447
+    pursuit router --config DIR/router.json5        # made by `pursuit credentials --out DIR`
+    pursuit router                                  # deploy/zenoh/router.json5: OPEN, tcp/127.0.0.1:7447
     pursuit router --listen tcp/127.0.0.1:7500      # another port
-    pursuit router --config deploy/zenoh/multi-host-router.json5
+    pursuit router --config DIR/router.json5 --listen tls/192.168.1.10:7447   # one interface only
 
 Also runnable as `python -m deploy.commands.router`.
 """
@@ -14,42 +16,43 @@ Also runnable as `python -m deploy.commands.router`.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
-import signal
-import sys
 import threading
-from pathlib import Path
 
+import zenoh
+
+from deploy.commands.common import add_zenoh_options, log_to_stderr
 from deploy.errors import UsageError
+from deploy.paths import ROUTER_CONFIG
+from messages.runtime import stop_on_signals
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session
-
-DEFAULT_ROUTER_CONFIG = Path(__file__).resolve().parents[1] / "zenoh" / "router.json5"
 
 log = logging.getLogger("router")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = "A zenoh session in router mode, running until SIGINT or SIGTERM."
-    parser.add_argument("--config", type=Path, default=DEFAULT_ROUTER_CONFIG, metavar="FILE",
-                        help="zenoh JSON5 config (default: deploy/zenoh/router.json5); its mode is forced to router")
-    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                        help="replace the config's listen endpoints, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    add_zenoh_options(parser, ROUTER_CONFIG, connect=False, listen=True, retry=False,
+                      config_note=", e.g. DIR/router.json5 from `pursuit credentials` (the default is OPEN); "
+                                  "its mode is forced to router")
     parser.set_defaults(run=run)
 
 
+def enforces_access(config: zenoh.Config) -> bool:
+    """Whether a router with this config checks who its clients are and what they may do."""
+    def value(key: str) -> object:
+        return json.loads(config.get_json(key))
+
+    return value("access_control/enabled") is True and value("transport/auth/usrpwd/dictionary_file") is not None
+
+
 def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
-    if not logging.getLogger().handlers:
-        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
+    log_to_stderr()
     stop = stop or threading.Event()
     # Handlers first: a client may connect, and a launcher send SIGTERM, as soon as the
     # router listens, which is before `open_session` returns.
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        def handler(signum: int, _frame: object) -> None:
-            stop.set()
-
-        previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with stop_on_signals(stop):
         try:
             config = load_config(args.config, mode="router", listen=tuple(args.listen))
             session = open_session(config)
@@ -57,12 +60,13 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             raise UsageError(str(exc)) from None
         try:
             log.info("router: up, listening on %s (zid %s)", config.get_json("listen/endpoints"), session.zid())
+            if not enforces_access(config):
+                log.warning("router: OPEN: this config has no user/password authentication and no access control, "
+                            "so whoever reaches %s reads every robot's sensors and commands them. Make a secure "
+                            "one with `pursuit credentials` (deploy/zenoh/README.md).", config.get_json("listen/endpoints"))
             while not stop.wait(0.5):
                 pass
             log.info("router: stopping")
         finally:
             session.close()
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
     return 0

@@ -4,23 +4,25 @@ its own process (see `deploy.launcher`).
     pursuit run --scenario open --fidelity unicycle --duration 20 --out runs/open-uni
     pursuit run --scenario cylinder --fidelity lip --duration 60 --out runs/cyl-lip --realtime --seed 3
     pursuit run --scenario cylinder --fidelity mujoco --duration 30 --out runs/cyl-mujoco
+    pursuit run --scenario cylinder --fidelity lip --out runs/cyl-lip --view   # watched live
 
 Writes DIR/summary.json (and prints it), DIR/controller.toml (the scenario's controller
-table, as the agents read it) and DIR/logs/.
+table, as the agents read it), DIR/session.rrd and DIR/logs/. The run's credentials live in
+DIR/credentials/ while it goes on (deploy/zenoh/README.md). `--view` also streams the
+recording into a Rerun viewer while the session runs (see deploy/recording/live.py).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import logging
 import sys
 from pathlib import Path
 
-from deploy.errors import UsageError
+from deploy.commands.common import check_names, log_to_stderr
 from deploy.commands.world import find_scenario, resolve_scenario, with_overrides
-from deploy.launcher import RunOptions, run_session
-from messages.names import name_problem
+from deploy.launcher import SECURE_TOPOLOGY, TOPOLOGIES, RunOptions, run_session
+from deploy.recording import live  # without Rerun: a run that does not record needs none
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -38,25 +40,26 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--session", default=None, metavar="NAME", help="default: a fresh name")
     parser.add_argument("--deadline-ms", type=float, default=100.0, metavar="N", help="lockstep deadline per tick")
     parser.add_argument("--sensor-rate", type=float, default=50.0, metavar="HZ", help="agents' exteroception rate")
-    parser.add_argument("--topology", choices=("star", "peer"), default="star",
-                        help="star (default): every process a client of the router, which can then enforce access "
-                             "control; peer: processes find each other through the router and talk directly "
-                             "(faster, for trusted machines)")
+    parser.add_argument("--topology", choices=TOPOLOGIES, default=SECURE_TOPOLOGY,
+                        help="star (default): every process a client of the router, each with its own fresh "
+                             "password, and the router lets each do only its part (access control); open-star: the "
+                             "same star, OPEN (no authentication, no access control); peer: processes find each "
+                             "other through the router and talk directly, OPEN (faster, for a trusted machine)")
     parser.add_argument("--quiet", action="store_true", help="no progress line, no summary on stdout")
+    live.add_view_option(parser)
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    if not logging.getLogger().handlers:
-        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
-    if args.session is not None and name_problem(args.session):
-        raise UsageError(f"--session: {name_problem(args.session)}")
+    log_to_stderr()
+    check_names(session=args.session)
     path = find_scenario(args.scenario)
     scenario = with_overrides(resolve_scenario(str(path)), args.seed, args.duration)
     options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
                          clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
                          sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr,
-                         topology=args.topology)
+                         topology=args.topology,
+                         view=live.resolve_view(args.view, args.out / "logs" / "viewer.log"))
     summary = run_session(options)
     if not args.quiet:
         print(json.dumps(summary, indent=2))

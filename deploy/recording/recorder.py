@@ -13,7 +13,8 @@ SIGTERM the loop stops, the session is closed, what is queued is still logged, t
 buffered rows are sent (drawings are rows buffered per entity and sent as columns, see
 columns.py; also whenever the queue is idle), the counts are written (``FILE.counts.json``
 next to the recording, and as a text log entry), and the recording is flushed and closed
-so that it verifies.
+so that it verifies. With a live viewer (``view``, see live.py) the same stream also goes
+to the viewer as it is logged; the file does not depend on it.
 
 Timelines: ``sim_time`` (a duration, the message's own simulation time) and ``tick`` (a
 sequence). Messages without a time of their own (commands, liveliness) take the last
@@ -25,42 +26,34 @@ from __future__ import annotations
 import json
 import logging
 import queue
-import signal
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import rerun as rr
 import zenoh
 
+from deploy.recording import live
 from deploy.recording.columns import Sink
 from deploy.recording.logs import LogsView
 from deploy.recording.plans import PlansView
 from deploy.recording.robots import RobotsView, Sensing
-from deploy.recording.scene import blueprint, log_scene, scene_extent
+from deploy.recording.scene import blueprint, camera_on, log_scene, scene_extent
 from deploy.recording.series import SeriesView
-from messages.body import JointCommand, Proprioception
+from deploy.recording.style import robot_colors
+from messages.body import Proprioception
 from messages.errors import WireError
 from messages.keys import Keys, Kind
+from messages.runtime import DropCounter, percentiles, stop_on_signals
 from messages.schema import decode
-from messages.telemetry import Plan, Status
-from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors
-from messages.world import EpisodeEvent, EpisodeInfo, WorldState
+from messages.world import EpisodeInfo, WorldState
 from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("recorder")
 
 APP_ID = "humanoid-pursuit"
-# What each kind of key may carry. Bodies speak the message types of their fidelity: joint
-# level for MuJoCo (and a real NAO), velocity or LIP level for the template fidelities.
-EXPECTED: dict[Kind, tuple[type, ...]] = {
-    Kind.SENSORS: (Proprioception, TemplateSensors),
-    Kind.COMMAND: (JointCommand, BodyVelocityCommand, LipCommand),
-    Kind.PLAN: (Plan,), Kind.STATUS: (Status,),
-    Kind.WORLD_STATE: (WorldState,), Kind.WORLD_EVENTS: (EpisodeEvent,), Kind.EPISODE: (EpisodeInfo,),
-}
 REFUSALS_LOGGED_FIRST = 5
 REFUSALS_LOGGED_EVERY = 100
 EPISODE_QUERY_TIMEOUT_S = 1.0
@@ -69,10 +62,10 @@ EPISODE_RETRY_S = 1.0
 # 5 s before SIGKILL); the rest is counted as received but not logged.
 DRAIN_S = 3.0
 # Between batches of the queue, the loop sleeps this long. A blocking get per sample woke
-# the loop (and made the Zenoh thread that put it hand over) ~8 times a tick, each wake-up
-# on a cold cache among the world's and agents' processes: measured in two-NAO runs, the
-# recorder's CPU per tick fell ~15% at 5 ms and ~25% at 20 ms (50 ms: no better). Nobody
-# waits on the recorder, so drawing a sample 20 ms later costs nothing.
+# the loop (and made the Zenoh thread that put it hand over) several times a tick, each
+# wake-up on a cold cache among the world's and agents' processes; waking once per batch
+# costs the recorder less CPU, and in two-NAO runs 20 ms saved more than 5 ms and as much
+# as 50 ms. Nobody waits on the recorder, so drawing a sample 20 ms later costs nothing.
 BATCH_WAIT_S = 0.02
 PARSED_KEPT = 1024  # keys whose parse is remembered (a flood of made-up keys is parsed each time)
 _STOP = object()
@@ -85,18 +78,25 @@ def counts_path(out: Path) -> Path:
 
 class SessionLog:
     """Decodes one session's payloads and draws them; knows nothing of Zenoh (the
-    benchmark and the process both feed it)."""
+    benchmark and the process both feed it).
 
-    def __init__(self, rec: rr.RecordingStream, keys: Keys, sensing: Sensing = Sensing()) -> None:
+    ``descriptions`` are the scenarios' descriptions by name (not on the wire), shown
+    with the episode of that name. Once the episode is known, its first world state sends
+    the layout again (active and default), its camera on the robots where they stand."""
+
+    def __init__(self, rec: rr.RecordingStream, keys: Keys, sensing: Sensing = Sensing(),
+                 descriptions: Mapping[str, str] | None = None) -> None:
         self.rec = rec
         self.keys = keys
+        self.descriptions = dict(descriptions or {})
+        self.framed = False  # the layout's camera is on the robots
         self.sink = Sink(rec)
         self.robots = RobotsView(self.sink, sensing)
         self.plans = PlansView(self.sink)
         self.series = SeriesView(self.sink)
         self.logs = LogsView(self.sink)
         self.received: dict[str, int] = {}
-        self.malformed: dict[str, int] = {}
+        self.refused = DropCounter(log, "recorder", by_key=True)
         self.info: EpisodeInfo | None = None
         self.info_from_query = False
         self.sim_time = 0.0
@@ -129,15 +129,22 @@ class SessionLog:
         except WireError as exc:
             self._refuse(key, str(exc))
             return
-        expected = EXPECTED.get(kind, ())
-        if type(message) not in expected:
-            self._refuse(key, f"a {type(message).__name__} on a {kind} key")
+        if type(message) not in self._carried(kind):
+            at = f" at fidelity {self.info.fidelity}" if self.info is not None else ""
+            self._refuse(key, f"a {type(message).__name__} on a {kind} key{at}")
             return
         if robot is not None and getattr(message, "robot", robot) != robot:
             self._refuse(key, f"names robot {message.robot!r}")
             return
         self._draw(kind, message)
         self.handle_s.append(time.perf_counter() - started)
+
+    def _carried(self, kind: Kind) -> tuple[type, ...]:
+        """What the key layout lets ``kind`` carry: at the episode's fidelity once it is
+        known, at any fidelity before."""
+        if self.info is None or not kind.types:
+            return kind.types
+        return (kind.type_at(self.info.fidelity),)
 
     def token(self, key: str, alive: bool) -> None:
         try:
@@ -175,6 +182,8 @@ class SessionLog:
         if kind is Kind.EPISODE:
             self._episode(m)
             return
+        if kind is Kind.POSE:
+            return  # a tracker's pose: counted; the world state draws the robots
         if kind is Kind.COMMAND:
             period = self.info.control_period if self.info is not None else None
             t = m.tick * period if period is not None else self.sim_time
@@ -184,6 +193,8 @@ class SessionLog:
         if m.tick >= self.tick:
             self.sim_time, self.tick = max(self.sim_time, t), m.tick
         if kind is Kind.WORLD_STATE:
+            if not self.framed:
+                self._frame(m)
             self.plans.note_world(m)
             self.robots.log(m)
         elif kind is Kind.PLAN:
@@ -194,6 +205,8 @@ class SessionLog:
             self.logs.status(m)
         elif kind is Kind.WORLD_EVENTS:
             self.logs.event(m)
+        elif kind is Kind.BODY:
+            self.logs.body(m)
         elif kind is Kind.SENSORS and isinstance(m, Proprioception):
             self.series.log_sensors(m)  # template bodies have no foot forces to plot
         # Commands are counted (and their ticks advance the timelines); nothing to draw.
@@ -202,31 +215,40 @@ class SessionLog:
         if self.info is not None and self.info == info:
             return
         self.info = info
-        self.robots.set_episode(info)
-        log_scene(self.rec, info, scene_extent(info, []))
+        self.framed = False
+        colors = robot_colors((r.name, r.role) for r in info.robots)
+        self.robots.set_episode(info, colors)
+        self.series.set_colors(colors)
+        log_scene(self.rec, info, scene_extent(info, []), self.descriptions.get(info.scenario, ""))
         for p in info.robots:
             for e in info.robots:
                 if p.role == "pursuer" and e.role == "evader":
-                    self.series.style_pair(f"{p.name}-{e.name}")
+                    self.series.style_pair(p.name, e.name)
         log.info("recorder: episode %s (%s, %s), robots %s", info.scenario, info.fidelity, info.clock,
                  ", ".join(r.name for r in info.robots))
 
+    @property
+    def malformed(self) -> dict[str, int]:
+        """Refused payloads per key."""
+        return self.refused.counts()
+
+    def _frame(self, state: WorldState) -> None:
+        if self.info is None:
+            return
+        self.framed = True
+        camera = camera_on([(float(r.base_pose[0]), float(r.base_pose[1])) for r in state.robots],
+                           [(float(o.pose[0]), float(o.pose[1])) for o in self.info.obstacles])
+        self.rec.send_blueprint(blueprint(camera), make_active=True, make_default=True)
+
     def _refuse(self, key: str, reason: str) -> None:
-        count = self.malformed.get(key, 0) + 1
-        self.malformed[key] = count
-        if count <= REFUSALS_LOGGED_FIRST or count % REFUSALS_LOGGED_EVERY == 0:
-            log.warning("recorder: refused a payload on %s: %s (%d so far)", key, reason, count)
+        count = self.refused.drop("a payload", key, reason)
+        if DropCounter.logs(count):  # the recording's text log shows the same ones as the log
             self._at(self.sim_time, self.tick)
             self.logs.refused(key, reason[:200], count)
 
     # --- the end -----------------------------------------------------------------------
 
     def summary(self) -> dict[str, Any]:
-        ordered = sorted(self.handle_s)
-
-        def pct(q: float) -> float | None:
-            return round(1e6 * ordered[min(len(ordered) - 1, int(q * len(ordered)))], 1) if ordered else None
-
         return {
             "session": self.keys.session,
             "received": dict(sorted(self.received.items())),
@@ -236,7 +258,7 @@ class SessionLog:
             "episode": None if self.info is None else self.info.scenario,
             "episode_from_query": self.info_from_query,
             "plans_not_anchored": dict(self.plans.unanchored),
-            "handle_us": {"p50": pct(0.5), "p99": pct(0.99)},
+            "handle_us": percentiles(self.handle_s, scale=1e6),
         }
 
 
@@ -248,7 +270,9 @@ class RecorderOptions:
     connect: tuple[str, ...] = ()
     name: str = "recorder"
     sensing: Sensing = field(default_factory=Sensing)
+    descriptions: Mapping[str, str] = field(default_factory=dict)  # the scenarios', by name
     connect_retry_s: float = 10.0
+    view: str | None = None  # a live viewer's URL (`live.resolve_view`)
 
 
 class Recorder:
@@ -270,9 +294,9 @@ class Recorder:
         session = open_session(config, o.connect_retry_s, self.stop)  # before the file: no empty one on failure
         try:
             rec = rr.RecordingStream(APP_ID, recording_id=f"{o.session}-{int(time.time())}")
-            rec.save(o.out, default_blueprint=blueprint())
+            live.open_sinks(rec, o.out, o.view, blueprint())
             rec.send_recording_name(f"pursuit session {o.session}")
-            book = SessionLog(rec, self.keys, o.sensing)
+            book = SessionLog(rec, self.keys, o.sensing, o.descriptions)
             self._declare(session)
             threading.Thread(target=self._fetch_episode, args=(session, book), daemon=True,
                              name="episode-query").start()
@@ -307,8 +331,7 @@ class Recorder:
             log.warning("recorder: %d queued message(s) not logged: no time left after the stop", unlogged)
         counts_path(o.out).write_text(json.dumps(summary, indent=2) + "\n")
         book.logs.note("counts: " + json.dumps(summary))  # a direct log: nothing left buffered
-        rec.flush()
-        rec.disconnect()
+        live.close(rec, o.view)
         return summary
 
     def _declare(self, session: zenoh.Session) -> None:
@@ -367,16 +390,8 @@ class Recorder:
 
 
 def run_recorder(options: RecorderOptions, stop: threading.Event | None = None) -> dict[str, Any]:
+    """Record until ``stop`` is set or SIGINT/SIGTERM, then close the recording so that it
+    verifies; the counts."""
     stop = stop or threading.Event()
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        def handler(signum: int, _frame: object) -> None:
-            log.info("recorder: %s, closing the recording", signal.Signals(signum).name)
-            stop.set()
-
-        previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with stop_on_signals(stop, log):
         return Recorder(options, stop).run()
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)

@@ -22,7 +22,7 @@ Only the standard library here: `messages` must stay importable everywhere.
 
 from pathlib import Path
 
-from messages.robot import FOOT_NAMES
+from messages.robot import FOOT_NAMES, JOINT_NAMES
 
 MODEL_PATH: Path = Path(__file__).resolve().parent / "nao_h25.xml"
 
@@ -49,6 +49,21 @@ FSR_POSITIONS: dict[str, tuple[tuple[float, float], ...]] = {
     "right": ((0.07025, 0.0231), (0.07025, -0.0299), (-0.02965, 0.0191), (-0.03025, -0.0299)),
 }
 
+# Standard gravity, m/s²: MuJoCo's default, which our scenes keep, and the agent's models'.
+GRAVITY = 9.81
+
+# The nominal walk, defaults of the agent's gait (`mpc.com_height`, `mpc.step_width`) and of
+# the world's LIP robots, which must plan and move alike: the CoM height of a NAO walking
+# with bent knees, and the distance between the feet of the paper's NAO (L, Section V).
+COM_HEIGHT = 0.26  # m
+STEP_WIDTH = 0.125  # m
+
+# The robot seen from above, in the stand pose: a disc of this radius about the torso's
+# vertical holds every part of it. The farthest parts are the hands, 0.154 m out in our
+# MJCF's stand pose (shoulders at ±98 mm, arms hanging a little outwards); the feet reach
+# 0.10 m ahead. Used to keep robots' bodies apart, and off obstacles, where they start.
+FOOTPRINT_RADIUS = 0.155
+
 # The standing pose of the `stand` keyframe; every joint not listed is at 0. Hip pitch
 # + knee + ankle pitch = 0 keeps the sole parallel to the torso.
 STAND_POSE: dict[str, float] = {
@@ -57,6 +72,11 @@ STAND_POSE: dict[str, float] = {
     "LShoulderPitch": 1.50, "LShoulderRoll": 0.15, "LElbowRoll": -0.10,
     "RShoulderPitch": 1.50, "RShoulderRoll": -0.15, "RElbowRoll": 0.10,
 }
+
+
+def stand_pose() -> tuple[float, ...]:
+    """The standing pose's joint angles in wire order (`messages.robot.JOINT_NAMES`)."""
+    return tuple(STAND_POSE.get(name, 0.0) for name in JOINT_NAMES)
 
 
 def sole_rectangle(foot: str) -> tuple[float, float, float, float]:
@@ -109,8 +129,9 @@ STAND_KEYFRAME = "stand"
 
 __all__ = [
     "MODEL_PATH", "HIP_OFFSET_Y", "HIP_OFFSET_Z", "THIGH_LENGTH", "TIBIA_LENGTH", "FOOT_HEIGHT",
-    "SOLE_FRONT", "SOLE_BACK", "SOLE_INNER", "SOLE_OUTER", "IMU_POSITION", "FSR_POSITIONS",
-    "STAND_POSE", "sole_rectangle", "position_actuator_name", "velocity_actuator_name",
+    "SOLE_FRONT", "SOLE_BACK", "SOLE_INNER", "SOLE_OUTER", "IMU_POSITION", "FSR_POSITIONS", "FOOTPRINT_RADIUS",
+    "GRAVITY", "COM_HEIGHT", "STEP_WIDTH",
+    "STAND_POSE", "stand_pose", "sole_rectangle", "position_actuator_name", "velocity_actuator_name",
     "sole_site_name", "sole_geom_name", "foot_contact_sensor_name", "fsr_site_name",
     "TORSO_BODY", "IMU_SITE", "IMU_ACCELEROMETER", "IMU_GYRO", "IMU_ORIENTATION",
     "STAND_KEYFRAME", "COLLIDE_ENVIRONMENT", "COLLIDE_BODY", "COLLIDE_FOOT",

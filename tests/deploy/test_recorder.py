@@ -24,7 +24,9 @@ from deploy.recording import synthetic
 from deploy.recording.geometry import Planar
 from deploy.recording.recorder import SessionLog, counts_path
 from messages.keys import Keys
+from messages.sensing import LineOfSightRequest
 from messages.telemetry import Plan
+from messages.template import BodyVelocityCommand, TemplateSensors
 from messages.world import EpisodeEvent, EpisodeInfo, RobotState, WorldState
 
 import rerun as rr
@@ -174,7 +176,8 @@ def test_every_published_message_is_recorded_and_the_file_verifies(tmp_path, rou
                        "forbidden_half_plane", "support_region"):
             assert rows[f"/world/robots/{robot}/plan/{entity}"] == good_plans, entity
         assert rows[f"/world/robots/{robot}/plan"] == 1  # one anchor of the odometry frame
-        for entity in (f"commands/{robot}", f"timing/{robot}", f"late/{robot}", f"heading/{robot}/error"):
+        for entity in (f"speed/{robot}", f"turn_rate/{robot}", f"timing/{robot}", f"late/{robot}",
+                       f"heading/{robot}/error"):
             assert rows[f"/plots/{entity}"] == good_status, entity
         assert rows[f"/plots/feet/{robot}"] == pub.counts[keys.sensors(robot)]
         assert rows[f"/plots/heading/{robot}/next_step_turn"] == good_plans
@@ -257,7 +260,7 @@ def test_sigterm_mid_stream_leaves_a_verifying_file_and_a_late_recorder_asks_for
     assert rows["/world/robots/red/links/boxes"] == received[state_key]
     assert rows["/plots/distance/red-blue"] == received[state_key]
     assert rows["/world/robots/blue/plan/footsteps"] == received[keys.plan("blue")]
-    assert rows["/plots/commands/red"] == received[keys.status("red")]
+    assert rows["/plots/speed/red"] == received[keys.status("red")]
     assert {"/world/floor", "/world/obstacles/0"} <= static_entities(out)
 
 
@@ -293,9 +296,9 @@ def test_a_real_world_episode_is_recorded_without_loss(tmp_path, router):
     agents: every world state it published is in the file."""
     from messages import nao
     from messages.body import JointCommand, Proprioception
-    from messages.robot import JOINT_NAMES, N_JOINTS
+    from messages.robot import N_JOINTS
 
-    stand = np.array([nao.STAND_POSE.get(name, 0.0) for name in JOINT_NAMES])
+    stand = np.array(nao.stand_pose())
     scenario = tmp_path / "record-test.toml"
     scenario.write_text(WORLD_SCENARIO)
     keys = Keys("worldrec")
@@ -393,6 +396,26 @@ def test_malformed_payloads_are_counted_never_fatal(tmp_path):
         book.sample(key, payload)
     assert sum(book.malformed.values()) == 5 and sum(book.received.values()) == 5
     book.flush()  # the drawings are buffered rows until then
+    rec.flush()
+    rec.disconnect()
+
+
+def test_what_a_key_may_carry_is_the_key_layouts_at_the_episodes_fidelity(tmp_path):
+    book, rec = _book(tmp_path)
+    keys = Keys("unit")
+    messages = list(synthetic.messages("unit", 2))  # a mujoco episode: joint-level bodies
+    sensed = next(p for k, p in messages if k == keys.sensors("red"))
+    template = TemplateSensors(robot="red", tick=1, time=0.01, fidelity="unicycle", pose=np.zeros(3), v=0.0,
+                               omega=0.0).encode()
+    book.sample(keys.sensors("red"), template)  # before the episode, any fidelity's type is taken
+    book.sample(keys.episode(), messages[0][1])
+    book.sample(keys.sensors("red"), sensed)
+    book.sample(keys.sensors("red"), template)  # a unicycle's sensors in a mujoco episode
+    assert book.malformed == {keys.sensors("red"): 1}
+    book.sample(keys.command("red"), BodyVelocityCommand(robot="red", tick=1, v=0.1, omega=0.0).encode())
+    book.sample(keys.los_query("red"), LineOfSightRequest(robot="red", tick=1).encode())  # asked, never published
+    assert book.malformed == {keys.sensors("red"): 1, keys.command("red"): 1, keys.los_query("red"): 1}
+    book.flush()
     rec.flush()
     rec.disconnect()
 

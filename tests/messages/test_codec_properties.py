@@ -108,7 +108,7 @@ def _template_sensors(v: dict) -> None:
             v[name] = np.zeros(3 if name.endswith("foot") else 2)
 
 
-def _robot_state(v: dict) -> None:
+def _robot_state(v: dict) -> None:  # RobotState and TrackedPose: a unit quaternion
     v["base_pose"] = np.concatenate([v["base_pose"][:3], unit_quaternion(v["base_pose"][3:])])
 
 
@@ -118,7 +118,8 @@ def _obstacle(v: dict) -> None:
 
 
 REPAIRS = {"LineOfSightReply": _line_of_sight, "ObstacleReply": _obstacle_reply, "LipCommand": _lip_command,
-           "TemplateSensors": _template_sensors, "RobotState": _robot_state, "Obstacle": _obstacle}
+           "TemplateSensors": _template_sensors, "RobotState": _robot_state, "TrackedPose": _robot_state,
+           "Obstacle": _obstacle}
 
 
 def record_of(record_type: type) -> st.SearchStrategy:

@@ -67,7 +67,7 @@ def support_box(window, footsteps: np.ndarray, t: float) -> tuple[np.ndarray, fl
     floor (the current double support, or standing) the box spans both feet's centres.
     A sample on a phase boundary takes the box of the phase ending there. Returns the
     centre, the orientation and how much wider than (6)'s half extents the box is."""
-    segment = window.segment_at(t - 1e-9)
+    segment = next((seg for seg in window.segments if t - 1e-9 <= seg.end), window.segments[-1])
     feet = [(window.previous.x, window.previous.y, window.previous.theta),
             (window.support.x, window.support.y, window.support.theta), *map(tuple, footsteps)]
     a, b = np.array(feet[segment.a + 1]), np.array(feet[segment.b + 1])

@@ -11,9 +11,10 @@ import pytest
 
 from messages import nao
 from messages.robot import FOOT_NAMES, N_JOINTS
-from robot_agent.estimator import GRAVITY, ComFilter, EstimatorSettings, ProprioceptiveEstimator, ProprioceptiveReading
+from robot_agent.estimator import ComFilter, ProprioceptiveEstimator, ProprioceptiveReading
 from robot_agent.kinematics import Configuration, FlatPose, KinematicController, KinematicTargets
 from robot_agent.kinematics.frames import rebase, roll_pitch_of, rotation_from_euler, yaw_of, yaw_rotation
+from robot_agent.params import EstimatorSettings
 from robot_agent.robot_model import load_robot_model, other_foot
 from world_sim.contacts import foot_pressures, fsr_values
 from world_sim.scene import RobotHandles, RobotPlacement, build_scene, initial_data
@@ -142,7 +143,7 @@ def test_com_filter_is_the_matrix_kalman_filter():
         if zmp is None:
             a, b = coast, np.zeros((2, 1))
         else:
-            eta = math.sqrt(GRAVITY / (x[0, 2] - zmp[2]))
+            eta = math.sqrt(nao.GRAVITY / (x[0, 2] - zmp[2]))
             ch, sh = math.cosh(eta * dt), math.sinh(eta * dt)
             a, b = np.array([[ch, sh / eta], [eta * sh, ch]]), np.array([[1.0 - ch], [-eta * sh]])
         for axes, model, drive, p in ((slice(0, 2), a, b, p_h), (slice(2, 3), coast, np.zeros((2, 1)), p_v)):

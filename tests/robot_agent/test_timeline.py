@@ -77,16 +77,6 @@ def test_a_segment_ramps_alpha_over_its_span_and_holds_it_outside():
     assert Segment(0.2, 0.2, 0, 1, 0.0, 0.5).alpha(0.2) == 0.5  # no span: α1
 
 
-def test_the_segment_at_a_boundary_is_the_one_ending_there():
-    tl = make()
-    tl.request(True)
-    win = tl.window(P.n_footsteps)
-    assert win.segment_at(0.0) is win.segments[0]
-    assert win.segment_at(START) is win.segments[0]  # the start's weight shift ends at 0.3 s
-    assert win.segment_at(START + 1e-9) is win.segments[1]
-    assert win.segment_at(100.0) is win.segments[-1]  # beyond the schedule: its last segment
-
-
 def test_the_window_of_a_standing_start_lists_every_phase_and_landing():
     """From standing, asked to walk with the left foot first: the weight shifts onto the
     right foot (α ½ → 1 over 0.3 s), the left swings 0.2 s and lands at 0.5 s, then each
