@@ -4,7 +4,7 @@ mutmut (a test dependency) makes small changes ("mutants") to a module — a fli
 comparison, a changed constant, a dropped argument — and runs, for each, the module's tests
 that reach the changed function. A mutant the tests notice is killed; one they do not
 notice survived: a hole in the tests, or a change that cannot alter behaviour (an
-equivalent mutant). tests/MUTATION.md lists the survivors with the reason for each.
+equivalent mutant). deploy/MUTATION.md lists the survivors with the reason for each.
 
 Each module of `[tool.pursuit.mutation]` in pyproject.toml is mutated on its own, against
 the fast tests listed with it, in a scratch copy of its package under `.mutation/<module>/`

@@ -212,6 +212,38 @@ def test_frame_invariance_a_moved_world_gives_the_moved_motion_lip(clutter_lip_r
     reference, first_summary = clutter_lip_run
     for name, robot in first_summary["robots"].items():
         assert robot["late_commands"] == 0 and robot["missed_commands"] == 0, name
+    dx, dy, dyaw = 3.0, -2.0, 2.0
+    moved = load_scenario(SCENARIOS / "clutter.toml").transformed(dx, dy, dyaw)
+    data = tomllib.loads((SCENARIOS / "clutter.toml").read_text())
+    for table, items in (("robots", moved.robots), ("obstacles", moved.obstacles)):
+        for raw, item in zip(data[table], items):
+            raw.update(x=item.x, y=item.y, yaw=item.yaw)
+    path = tmp_path / "clutter-moved.toml"
+    path.write_text(toml_text(data))
+    out = tmp_path / "run"
+    summary = pursuit_run(out, "--scenario", str(path), "--fidelity", "lip", "--duration", "20",
+                          *EXACT_LOCKSTEP, timeout=150.0)
+    assert summary["end"] == "duration"
+    for name, robot in summary["robots"].items():  # else the world used an older command: runs differ
+        assert robot["late_commands"] == 0 and robot["missed_commands"] == 0, name
+    first, second = tracks(reference), tracks(out)
+    rotation = np.array([[math.cos(dyaw), -math.sin(dyaw)], [math.sin(dyaw), math.cos(dyaw)]])
+    worst = {}
+    for name, track in second.items():
+        original = first[name]
+        # The same world ticks of both runs (the launcher may join a tick late).
+        common, i, j = np.intersect1d(np.round(original["time"] / 0.01), np.round(track["time"] / 0.01),
+                                      return_indices=True)
+        assert len(common) > 0.95 * len(track["time"]), name
+        expected = original["torso_xy"][i] @ rotation.T + [dx, dy]
+        worst[name] = float(np.max(np.linalg.norm(track["torso_xy"][j] - expected, axis=1)))
+        heading = np.abs(np.angle(np.exp(1j * (track["yaw"][j] - original["yaw"][i] - dyaw))))
+        print(f"\nframe invariance (clutter, lip, 20 s), {name}: torso within {worst[name]:.2e} m, heading "
+              f"within {heading.max():.2e} rad")
+        assert heading.max() < 1e-6, name
+    assert max(worst.values()) < 1e-6, worst
+
+
 def test_two_pursuers_three_agents_and_named_pairs(tmp_path):
     """Three agents (two pursuers, one evader), unicycle, 20 s: every robot moved, the summary
     holds one entry per pursuer-evader pair naming both, and the overall minimum distance
