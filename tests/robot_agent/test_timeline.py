@@ -93,6 +93,9 @@ def test_the_window_of_a_standing_start_lists_every_phase_and_landing():
     assert got == [pytest.approx(e) for e in expected]
     assert (win.final_index, win.committed, win.single_support, win.swing_progress) == (None, False, False, 0.0)
     assert tl.state == "walking"
+    by_default = make()
+    by_default.request(True)  # the left foot swings first unless asked otherwise
+    assert by_default.window(2) == win
 
 
 def test_first_swing_right_swaps_the_feet_and_the_window_moves_with_the_clock():
@@ -115,7 +118,12 @@ def test_a_stop_schedules_a_final_footstep_and_a_resume_cancels_it():
     assert tl.state == "stopping" and win.final_index == 1
     assert math.isfinite(win.landing[0]) and win.landing[1] == math.inf  # nothing after the final one
     last = win.segments[-1]
-    assert (last.end, last.alpha0, last.alpha1) == (math.inf, 0.5, 0.5) and win.segments[-2].alpha1 == 0.5
+    assert (last.end, last.alpha0, last.alpha1) == (math.inf, 0.5, 0.5)
+    # The final footstep's double support: the weight moves from the support foot (α 0)
+    # to halfway between the feet (α ½), from the landing on.
+    shift = win.segments[-2]
+    assert (shift.start, shift.a, shift.b, shift.alpha0, shift.alpha1) == (win.landing[0], 0, 1, 0.0, 0.5)
+    assert shift.alpha(shift.start) == 0.0 and shift.alpha(shift.end) == 0.5
     tl.request(True)  # asked to walk again before the final footstep landed
     assert tl.state == "walking" and tl.window(2).final_index is None
     assert all(math.isfinite(t) for t in tl.window(2).landing)
@@ -261,3 +269,18 @@ def test_a_one_tick_double_support_is_scheduled_as_a_segment():
     tl.request(True)
     segments = segments_of(tl.window(2))
     assert segments[2] == pytest.approx((0.5, 0.51, 0, 1, 0.0, 1.0))
+
+
+@pytest.mark.parametrize("first_swing", [None, "left", "right"])
+def test_a_walk_restarted_from_standing_swings_the_asked_foot_first_whichever_foot_landed_last(first_swing):
+    """After a stop either foot may have landed last; the first swing is the one asked
+    for (the left by default), whichever it was."""
+    tl, _ = stopped_after_walking()
+    run(tl, 30)
+    assert tl.state == "standing"
+    # The right foot landed last: a left first swing needs no swap of the feet, a right one does.
+    assert (tl.previous.side, tl.support.side) == ("left", "right")
+    tl.request(True) if first_swing is None else tl.request(True, first_swing=first_swing)
+    win = tl.window(2)
+    swing = first_swing or "left"
+    assert win.sides[0] == swing and win.previous.side == swing and win.support.side == other_side(swing)
