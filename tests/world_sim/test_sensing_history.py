@@ -101,7 +101,7 @@ def test_answers_computed_ahead_are_the_answers_asked_for_and_are_computed_once(
     for tick in range(12):
         ahead.update(tick, tick * 0.01, poses_at(tick))
         if tick % 2 == 0:
-            ahead.prepare(tick, line_of_sight=("red", "blue", "nobody"), obstacle=("red", "blue"))
+            ahead.prepare(tick, line_of_sight=("red", "blue", "nobody"), obstacle=("red", "blue", "nobody"))
     ahead.prepare(99, line_of_sight=("red",))  # a tick not held: nothing to do
     for tick in range(2, 12):
         for robot in ("red", "blue"):
@@ -115,3 +115,93 @@ def test_answers_computed_ahead_are_the_answers_asked_for_and_are_computed_once(
     assert sorted(measured) == sorted(["red", "blue"] * 6)
     with pytest.raises(SensingError, match="no robot"):
         ahead.answer(ObstacleRequest(robot="nobody", tick=5))
+
+
+def three_robots(blue: tuple[float, float], red: tuple[float, float], green: tuple[float, float], **sensing) -> dict:
+    return dict(SCENARIO, obstacles=[], sensing=dict(max_range_m=10.0, **sensing), robots=[
+        {"name": "red", "role": "pursuer", "x": red[0], "y": red[1], "yaw": 0.0},
+        {"name": "green", "role": "pursuer", "x": green[0], "y": green[1], "yaw": 0.0},
+        {"name": "blue", "role": "evader", "x": blue[0], "y": blue[1], "yaw": 0.0}])
+
+
+@pytest.mark.parametrize("red, green, nearest", [
+    ((1.0, 0.3), (2.0, 0.1), "red"),  # red nearer, though green is nearer across
+    ((0.5, 1.0), (1.0, 0.2), "green"),  # green nearer, though red is nearer along
+])
+def test_the_evader_looks_for_the_nearest_pursuer_it_sees(red, green, nearest):
+    """Two pursuers, both in view (a full circle, no obstacles), offsets from blue at
+    (5, -3): the line of sight is to the nearer, by Euclidean distance in the plane."""
+    bx, by = 5.0, -3.0
+    place = lambda offset: (bx + offset[0], by + offset[1])  # noqa: E731
+    mapping = three_robots((bx, by), place(red), place(green))
+    service = SensingService(scenario_from_mapping(mapping))
+    service.update(0, 0.0, {r["name"]: Pose(r["x"], r["y"], r["yaw"]) for r in mapping["robots"]})
+    reply = service.line_of_sight(LineOfSightRequest(robot="blue", tick=0))
+    offset = red if nearest == "red" else green
+    assert reply.visible and reply.target == nearest
+    assert reply.range == pytest.approx(math.hypot(*offset), abs=1e-12)
+    assert reply.bearing == pytest.approx(math.atan2(offset[1], offset[0]), abs=1e-12)
+
+
+NOISE_TICKS = 400
+
+
+@pytest.mark.parametrize("bearing_std, range_std", [(0.05, 0.0), (0.0, 0.1), (0.05, 0.1)])
+def test_each_noise_is_applied_with_its_own_std_and_only_where_configured(bearing_std, range_std):
+    """The evader 2 m straight behind the pursuer: the exact bearing is 0 and the exact
+    range 2 m, so every reply's error is its noise. Over 400 ticks each error has the
+    configured spread (within 20 %, from 400 draws) and is exactly 0 where its std is 0."""
+    mapping = dict(SCENARIO, obstacles=[], sensing=dict(max_range_m=10.0, bearing_noise_std_rad=bearing_std,
+                                                        range_noise_std_m=range_std), robots=[
+        {"name": "red", "role": "pursuer", "x": -2.0, "y": 0.0, "yaw": 0.0},
+        {"name": "blue", "role": "evader", "x": 0.0, "y": 0.0, "yaw": math.pi}])
+    service = SensingService(scenario_from_mapping(mapping), history_ticks=NOISE_TICKS)
+    poses = {"red": Pose(-2.0, 0.0, 0.0), "blue": Pose(0.0, 0.0, math.pi)}
+    bearings, ranges = [], []
+    for tick in range(NOISE_TICKS):
+        service.update(tick, tick * 0.01, poses)
+        reply = service.line_of_sight(LineOfSightRequest(robot="blue", tick=tick))
+        assert reply.visible and reply.tick == tick  # no camera rate: measured every tick
+        bearings.append(reply.bearing)
+        ranges.append(reply.range - 2.0)
+    for errors, std in ((bearings, bearing_std), (ranges, range_std)):
+        spread = math.sqrt(sum(e * e for e in errors) / len(errors))
+        if std == 0.0:
+            assert spread == pytest.approx(0.0, abs=1e-12)
+        else:
+            assert 0.8 * std < spread < 1.2 * std, (std, spread)
+
+
+def test_a_camera_as_fast_as_the_control_loop_measures_every_tick():
+    scenario = scenario_from_mapping(dict(SCENARIO, sensing=dict(SCENARIO["sensing"], line_of_sight_rate_hz=100.0)))
+    service = stepped(SensingService(scenario), range(5))
+    assert service.hold_ticks == 1
+    assert [service.line_of_sight(LineOfSightRequest(robot="red", tick=t)).tick for t in range(5)] == list(range(5))
+
+
+def test_a_camera_measures_again_on_its_ticks_or_once_its_period_has_passed_when_ticks_are_skipped():
+    """A 50 Hz camera (every 2nd tick) fed ticks 1, 3, 4, 7: the first tick is measured,
+    3 because 2 ticks passed, 4 because it is a camera tick, 7 because 3 ticks passed;
+    8 is a camera tick again, 9 holds 8's measurement."""
+    scenario = scenario_from_mapping(SCENARIO)  # line_of_sight_rate_hz = 50
+    service = SensingService(scenario)
+    measured = {}
+    for tick in (1, 3, 4, 7, 8, 9):
+        service.update(tick, tick * 0.01, poses_at(tick))
+        measured[tick] = service.line_of_sight(LineOfSightRequest(robot="red", tick=tick)).tick
+    assert measured == {1: 1, 3: 3, 4: 4, 7: 7, 8: 8, 9: 8}
+
+
+def test_the_services_errors_say_what_is_wrong():
+    scenario = scenario_from_mapping(SCENARIO)
+    service = SensingService(scenario)
+    with pytest.raises(SensingError, match=r"^the episode has not begun: no measurement yet$"):
+        service.line_of_sight(LineOfSightRequest(robot="red", tick=0))
+    with pytest.raises(ValueError, match=r"^poses lack robots \['blue'\]$"):
+        service.update(0, 0.0, {"red": Pose(0.0, 0.0, 0.0)})
+    alone = dict(SCENARIO, robots=[{"name": "red", "role": "pursuer", "x": 0.0, "y": 0.0, "yaw": 0.0},
+                                   {"name": "green", "role": "pursuer", "x": 1.0, "y": 1.0, "yaw": 0.0}])
+    lonely = SensingService(scenario_from_mapping(alone))
+    lonely.update(0, 0.0, {"red": Pose(0.0, 0.0, 0.0), "green": Pose(1.0, 1.0, 0.0)})
+    with pytest.raises(SensingError, match=r"^red has no opponent in this scenario$"):
+        lonely.line_of_sight(LineOfSightRequest(robot="red", tick=0))
