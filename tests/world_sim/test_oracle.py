@@ -410,3 +410,13 @@ def test_service_noise_depends_on_seed_robot_and_tick_not_on_query_order():
     other_seed = SensingService(scenario.with_seed(4))
     other_seed.update(0, 0.0, poses_of(scenario))
     assert other_seed.closest_obstacle(ObstacleRequest(robot="red", tick=0)) != a[0]
+
+
+@pytest.mark.parametrize("a, b", [((-0.5, 0.0), (0.5, 0.0)), ((0.0, -0.5), (0.0, 0.5)), ((0.5, 0.1), (-0.5, 0.1))])
+def test_a_segment_along_an_axis_through_an_axis_aligned_box_is_occluded(a, b):
+    """The segment's direction in the box's frame is exactly (±1, 0) or (0, 1): one
+    component 0 (parallel to two faces), the other ±1, and the box lies across it."""
+    oracle = SensingOracle([box(0.0, 0.0, 0.2, 0.2)])
+    assert oracle.occluded(a, b)
+    side = (0.3, 0.0) if a[0] == b[0] else (0.0, 0.3)  # the same segment moved 0.3 m sideways misses it
+    assert not oracle.occluded((a[0] + side[0], a[1] + side[1]), (b[0] + side[0], b[1] + side[1]))
