@@ -7,6 +7,7 @@ in test_gait_lip."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -113,10 +114,14 @@ def kinematic_offsets(support: Footstep, footsteps: np.ndarray, sides: tuple[str
     return np.array(offsets)
 
 
-def test_turning_footsteps_stay_in_the_kinematic_box_and_the_box_binds():
+@pytest.mark.parametrize("halved", [False, True])
+def test_turning_footsteps_stay_in_the_kinematic_box_and_the_box_binds(halved):
     """Asked for 0.3 m/s (three times what (8) allows), turning: every planned footstep
-    is in its predecessor's box, and the steps forwards press against its edge."""
-    mpc = IsMpc(P)
+    is in its predecessor's box, and the steps forwards press against its edge. With
+    `footstep_box_halved` the box's half extents are half of x_f^max and y_f^max."""
+    params = dataclasses.replace(P, footstep_box_halved=halved)
+    half = np.array([P.footstep_box_x, P.footstep_box_y]) / (2.0 if halved else 1.0)
+    mpc = IsMpc(params)
     timeline = standing()
     timeline.request(True)
     state = LipState.at_rest(np.zeros(2))
@@ -127,13 +132,13 @@ def test_turning_footsteps_stay_in_the_kinematic_box_and_the_box_binds():
         solution = mpc.solve(state, window, thetas, 0.3, 0.15, window.support.theta)
         if solution.fallback == 0 and window.single_support:
             offsets = kinematic_offsets(window.support, solution.footsteps, window.sides)
-            worst = max(worst, float(np.max(np.abs(offsets) - [P.footstep_box_x, P.footstep_box_y])))
+            worst = max(worst, float(np.max(np.abs(offsets) - half)))
             forward = max(forward, float(np.max(offsets[:, 0])))
         state = state.step(solution.zmp_velocity[0], mpc.a, mpc.b)
         x, y, theta = solution.footsteps[0]
         timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
     assert worst < TOL, worst
-    assert forward > P.footstep_box_x - TOL
+    assert forward > half[0] - TOL
 
 
 def test_standing_footsteps_are_pinned_to_their_nominal_places():
