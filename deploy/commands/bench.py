@@ -1,4 +1,5 @@
-"""`pursuit bench TARGET`: timing benchmarks with JSON output (medians and p99 of one run).
+"""`pursuit bench TARGET`: timing benchmarks with JSON output (medians and p99 of one run),
+and the mutation score of the control core (`bench mutation`, minutes per module).
 
 Speed is measured here, never asserted in tests: the machines are shared and noisy."""
 
@@ -195,12 +196,26 @@ def bench_bridge(ticks: int) -> dict:
     return run_bridge(ticks)
 
 
+def bench_mutation(modules: tuple[str, ...] | None, rerun: bool, jobs: int) -> dict:
+    """Mutation scores of the control core and the sensing oracle (`deploy.mutation`): per
+    module killed, survived, timeout and the score, with the survivors' names."""
+    from deploy.mutation import bench_mutation as run_mutation
+
+    return run_mutation(modules, run=rerun, max_children=jobs)
+
+
 BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
-              "bridge": bench_bridge}
+              "bridge": bench_bridge, "mutation": bench_mutation}
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.view is None:
+    if args.target != "mutation" and (args.module or args.results_only or args.jobs != 1):
+        raise UsageError("--module, --results-only and --jobs belong to `bench mutation`")
+    if args.target == "mutation":
+        if args.view is not None:
+            raise UsageError("--view: only the record benchmark streams into a viewer")
+        result = bench_mutation(tuple(args.module) or None, not args.results_only, args.jobs)
+    elif args.view is None:
         result = BENCHMARKS[args.target](args.ticks)
     elif args.target == "record":
         result = bench_record(args.ticks, live.resolve_view(args.view, Path(tempfile.gettempdir()) / "bench.viewer.log"))
@@ -214,5 +229,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", choices=sorted(BENCHMARKS), help="what to measure")
     parser.add_argument("--ticks", type=int, default=2000, help="control ticks to time (≥ 2000 for the README)")
     parser.add_argument("--json", action="store_true", help="one JSON object on one line")
+    parser.add_argument("--module", action="append", default=[], metavar="PATH",
+                        help="mutation: only this module (e.g. robot_agent/swing.py; repeatable)")
+    parser.add_argument("--results-only", action="store_true",
+                        help="mutation: print the last run's scores without running mutmut")
+    parser.add_argument("--jobs", type=int, default=1, help="mutation: mutants tested at once (default 1)")
     live.add_view_option(parser)
     parser.set_defaults(run=run)

@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from messages.angles import FULL_CIRCLE, wrap_angle
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
@@ -148,6 +150,79 @@ def test_noise_is_seeded_unbiased_and_keeps_replies_in_bounds():
         SensorNoise(range_std=-1.0)
 
 
+def test_noise_is_the_generators_next_normals_scaled_bearing_first_then_range():
+    """Noise on a true sighting is std × the generator's next standard normal, the bearing's
+    drawn first, then the range's; each std alone adds noise to its own reading only."""
+    other = Pose(2.0, 1.0, 0.0)
+    for bearing_std, range_std in ((0.02, 0.05), (0.0, 0.05), (0.02, 0.0)):
+        oracle = SensingOracle([], SensorNoise(bearing_std=bearing_std, range_std=range_std))
+        noisy = oracle.line_of_sight(ORIGIN, other, FULL_CIRCLE, True, np.random.default_rng(9))
+        z = np.random.default_rng(9).standard_normal(2)
+        assert noisy.bearing == pytest.approx(math.atan2(1.0, 2.0) + bearing_std * z[0], abs=1e-15)
+        assert noisy.range == pytest.approx(math.hypot(2.0, 1.0) + range_std * z[1], abs=1e-15)
+    wall = SensingOracle([cylinder(1.0, 0.0, 0.5)], SensorNoise(bearing_std=0.01, range_std=0.02))
+    seen = wall.closest_obstacle(ORIGIN, FULL_CIRCLE, 2.0, np.random.default_rng(4))
+    z = np.random.default_rng(4).standard_normal(2)
+    assert (seen.bearing, seen.range) == pytest.approx((0.01 * z[0], 0.5 + 0.02 * z[1]), abs=1e-15)
+
+
+def test_a_noisy_range_is_clipped_at_zero_not_above():
+    """A 1 cm range with 5 cm of noise: some draws go below zero and read 0 exactly, the
+    others keep their small positive values."""
+    oracle = SensingOracle([cylinder(0.51, 0.0, 0.5)], SensorNoise(range_std=0.05))
+    rng = np.random.default_rng(2)
+    ranges = [oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 1.0, rng).range for _ in range(200)]
+    assert min(ranges) == 0.0 and 0.0 < np.median(ranges) < 0.05
+
+
+def test_occlusion_between_the_robots_only_and_by_the_interior_only():
+    """A cylinder behind the asker does not block; a short sight line (0.8 m) through a
+    cylinder does; a line tangent to a cylinder grazes it and sees; of two cylinders, the
+    one on the line blocks; a line touching only a box's corner sees; of two boxes, the one
+    on the line blocks, one beyond the target does not."""
+    behind = SensingOracle([cylinder(-0.5, 0.0, 0.2)])
+    assert behind.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    assert not SensingOracle([cylinder(0.4, 0.0, 0.1)]).line_of_sight(ORIGIN, Pose(0.8, 0.0, 0.0), FULL_CIRCLE,
+                                                                      False).visible
+    tangent = SensingOracle([cylinder(1.0, 0.5, 0.5)])
+    assert tangent.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    two = SensingOracle([cylinder(1.0, 0.0, 0.1), cylinder(-3.0, 4.0, 0.5)])
+    assert not two.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    corner = SensingOracle([box(1.0, 1.0, 0.5, 0.5)])  # its corner (0.5, 0.5) is on the line
+    assert corner.line_of_sight(Pose(0.0, 1.0, 0.0), Pose(1.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    boxes = SensingOracle([box(1.0, 0.0, 0.1, 0.1), box(-2.0, 3.0, 0.2, 0.2)])
+    assert not boxes.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+    beyond = SensingOracle([box(3.0, 0.0, 0.2, 0.2)])
+    assert beyond.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, False).visible
+
+
+def test_a_robot_on_the_askers_own_spot_is_seen_at_range_zero():
+    oracle = SensingOracle([cylinder(1.0, 0.0, 0.3)])
+    seen = oracle.line_of_sight(ORIGIN, ORIGIN, FULL_CIRCLE, True)
+    assert seen.visible and seen.range == 0.0 and seen.bearing == 0.0
+    hidden = oracle.line_of_sight(ORIGIN, Pose(2.0, 0.0, 0.0), FULL_CIRCLE, True)
+    assert hidden.visible is False and hidden.bearing is None and hidden.range is None
+
+
+def test_the_left_edge_of_the_view_and_a_box_entered_within_a_metre():
+    """Facing +y with ±45°, a cylinder on the left is seen where the left edge ray (world
+    135°) enters it, at bearing +π/4; a box the right edge ray enters 0.5·√2 m away reads
+    that range."""
+    left = SensingOracle([cylinder(-1.0, 0.0, 0.8)])
+    seen = left.closest_obstacle(Pose(0.0, 0.0, math.pi / 2), math.pi / 2, 2.0)
+    assert seen.found and seen.bearing == pytest.approx(math.pi / 4)
+    assert seen.range == pytest.approx(math.sqrt(0.5) - math.sqrt(0.14))
+    near_wall = SensingOracle([box(1.0, 1.0, 0.5, 2.0)])  # x in [0.5, 1.5]: the ray y = x enters at x = 0.5
+    seen = near_wall.closest_obstacle(Pose(0.0, 0.0, math.pi / 2), math.pi / 2, 2.0)
+    assert seen.found and seen.bearing == pytest.approx(-math.pi / 4) and seen.range == pytest.approx(0.5 * math.sqrt(2))
+
+
+def test_an_obstacle_exactly_at_the_maximum_range_is_found():
+    oracle = SensingOracle([cylinder(1.5, 0.0, 0.5)])  # its surface 1.0 m away
+    assert oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 1.0).found
+    assert not oracle.closest_obstacle(ORIGIN, FULL_CIRCLE, 1.0 - 1e-9).found
+
+
 # --- moving the whole world changes nothing a robot sees ----------------------------------
 
 
@@ -185,6 +260,82 @@ def test_answers_are_invariant_under_a_rigid_motion_of_the_world():
                 t = moved_oracle.line_of_sight(far, moved(other, dx, dy, dyaw), fov, True)
                 assert s.visible == t.visible and same_angle(s.bearing, t.bearing)
                 assert s.range is None and t.range is None or abs(s.range - t.range) < 1e-9
+
+
+def outline_distance(point: np.ndarray, o: Obstacle) -> float:
+    """How far ``point`` is from the obstacle's outline (0 on it), from its geometry."""
+    if o.kind == "cylinder":
+        return abs(math.hypot(point[0] - o.x, point[1] - o.y) - o.radius)
+    c, s = math.cos(o.yaw), math.sin(o.yaw)
+    dx, dy = point[0] - o.x, point[1] - o.y
+    local = np.abs([c * dx + s * dy, -s * dx + c * dy])
+    outside = np.maximum(local - [o.half_x, o.half_y], 0.0)
+    if outside.any():
+        return float(np.linalg.norm(outside))
+    return float(min(o.half_x - local[0], o.half_y - local[1]))
+
+
+def segment_gap(a: Pose, b: Pose, o: Obstacle) -> float:
+    """Distance from the segment a-b to a cylinder's centre, minus its radius: ≈ 0 grazes."""
+    p, q, centre = np.array([a.x, a.y]), np.array([b.x, b.y]), np.array([o.x, o.y])
+    d = q - p
+    t = 0.0 if not d @ d else min(max(float((centre - p) @ d / (d @ d)), 0.0), 1.0)
+    return float(np.linalg.norm(centre - (p + t * d))) - o.radius
+
+
+coordinates = st.floats(-3.0, 3.0, allow_nan=False)
+angles = st.floats(-math.pi, math.pi, allow_nan=False)
+poses = st.builds(Pose, coordinates, coordinates, angles)
+cylinders = st.builds(lambda x, y, r: cylinder(x, y, r), coordinates, coordinates, st.floats(0.05, 1.0))
+boxes = st.builds(lambda x, y, hx, hy, yaw: box(x, y, hx, hy, yaw), coordinates, coordinates, st.floats(0.05, 1.0),
+                  st.floats(0.05, 1.0), angles)
+motions = st.tuples(st.floats(-20.0, 20.0), st.floats(-20.0, 20.0), st.floats(-7.0, 7.0))
+fields_of_view = st.sampled_from([FULL_CIRCLE]) | st.floats(0.1, FULL_CIRCLE - 0.01)
+
+
+@settings(max_examples=200, deadline=None)
+@given(obstacles=st.lists(cylinders | boxes, max_size=5), asker=poses, motion=motions, fov=fields_of_view,
+       max_range=st.floats(0.1, 10.0))
+def test_the_closest_obstacle_is_the_same_in_a_moved_world(obstacles, asker, motion, fov, max_range):
+    """Range and bearing are the asker's own: moving the whole world rigidly changes
+    neither. Where two obstacle points tie for closest, rounding may pick the other one:
+    then the moved answer must still be a point of an outline at the same range, in view."""
+    base = SensingOracle(obstacles).closest_obstacle(asker, fov, max_range)
+    moved_world = SensingOracle([moved_obstacle(o, *motion) for o in obstacles])
+    answer = moved_world.closest_obstacle(moved(asker, *motion), fov, max_range)
+    assert answer.found == base.found or abs((base.range or answer.range) - max_range) < 1e-9
+    if not (base.found and answer.found):
+        return
+    assert answer.range == pytest.approx(base.range, abs=1e-9)
+    if not same_angle(answer.bearing, base.bearing):
+        direction = asker.yaw + answer.bearing
+        point = np.array([asker.x, asker.y]) + answer.range * np.array([math.cos(direction), math.sin(direction)])
+        assert min(outline_distance(point, o) for o in obstacles) < 1e-6 or answer.range == 0.0
+        assert abs(answer.bearing) <= fov / 2 + 1e-9 or fov >= FULL_CIRCLE
+
+
+@settings(max_examples=200, deadline=None)
+@given(obstacles=st.lists(cylinders, max_size=5), asker=poses, other=poses, motion=motions, fov=fields_of_view,
+       with_range=st.booleans())
+def test_the_line_of_sight_is_the_same_in_a_moved_world(obstacles, asker, other, motion, fov, with_range):
+    """Visibility, bearing and range do not change when the world moves rigidly, except
+    where the line of sight grazes a cylinder (to rounding) or lies on the view's edge, or
+    the two robots stand on the same spot (no bearing to speak of)."""
+    assume(math.hypot(other.x - asker.x, other.y - asker.y) > 1e-6)
+    base = SensingOracle(obstacles).line_of_sight(asker, other, fov, with_range)
+    moved_world = SensingOracle([moved_obstacle(o, *motion) for o in obstacles])
+    answer = moved_world.line_of_sight(moved(asker, *motion), moved(other, *motion), fov, with_range)
+    bearing = wrap_angle(math.atan2(other.y - asker.y, other.x - asker.x) - asker.yaw)
+    on_edge = fov < FULL_CIRCLE and abs(abs(bearing) - fov / 2) < 1e-9
+    grazing = any(abs(segment_gap(asker, other, o)) < 1e-9 for o in obstacles)
+    if on_edge or grazing:
+        return
+    assert answer.visible == base.visible
+    assert same_angle(answer.bearing, base.bearing)
+    assert (answer.range is None) == (base.range is None) == (not (with_range and base.visible))
+    if base.range is not None:
+        assert answer.range == pytest.approx(base.range, abs=1e-9)
+        assert base.range == pytest.approx(math.hypot(other.x - asker.x, other.y - asker.y), abs=1e-12)
 
 
 # --- the service that answers the wire requests -------------------------------------------
@@ -259,3 +410,13 @@ def test_service_noise_depends_on_seed_robot_and_tick_not_on_query_order():
     other_seed = SensingService(scenario.with_seed(4))
     other_seed.update(0, 0.0, poses_of(scenario))
     assert other_seed.closest_obstacle(ObstacleRequest(robot="red", tick=0)) != a[0]
+
+
+@pytest.mark.parametrize("a, b", [((-0.5, 0.0), (0.5, 0.0)), ((0.0, -0.5), (0.0, 0.5)), ((0.5, 0.1), (-0.5, 0.1))])
+def test_a_segment_along_an_axis_through_an_axis_aligned_box_is_occluded(a, b):
+    """The segment's direction in the box's frame is exactly (±1, 0) or (0, 1): one
+    component 0 (parallel to two faces), the other ±1, and the box lies across it."""
+    oracle = SensingOracle([box(0.0, 0.0, 0.2, 0.2)])
+    assert oracle.occluded(a, b)
+    side = (0.3, 0.0) if a[0] == b[0] else (0.0, 0.3)  # the same segment moved 0.3 m sideways misses it
+    assert not oracle.occluded((a[0] + side[0], a[1] + side[1]), (b[0] + side[0], b[1] + side[1]))
