@@ -4,12 +4,14 @@ this process (the distributed version goes over Zenoh).
 Each tick the body's proprioception (encoders, IMU, FSRs: what a NAO gives) goes to the
 controller with a velocity command and, when the scene has obstacles, the closest obstacle
 as the sensing oracle computes it from the scene geometry (range and bearing in the robot's
-frame); the joint targets go back to the servos; the world steps 10 ms. The controller never
-sees ground truth; this harness reads it only to judge the walk.
+frame); the joint targets go back to the servos; the world steps one control period (10 ms;
+a NAO's LoLA cycle is 12 ms). The controller never sees ground truth; this harness reads it
+only to judge the walk.
 
 Perturbations, in the simulated robot only (the controller keeps its own model): pushes on
 the torso (a force at the torso's centre of mass for a while, in the torso's heading frame),
-the torso's centre of mass moved, link masses scaled.
+the torso's centre of mass moved, link masses scaled. A body that applies its commands
+late (`actuation_delay` ticks, 1 on LoLA) is played by holding each command back that long.
 
 How the walk is judged (the summary's keys):
 - `cop_inside_fraction`: of the single-support ticks, those after which the measured CoP
@@ -49,13 +51,11 @@ from robot_agent.params import ControllerParams
 from robot_agent.support_polygon import distance_outside, sole_corners
 from robot_agent.velocity import VelocityCommand
 from robot_agent.walking import WalkingController, WalkingOutput
-from world_sim.contacts import foot_pressures
+from world_sim.contacts import COP_MARGIN, TOUCH_FORCE, foot_pressures
 from world_sim.oracle import SensingOracle
 from world_sim.physics import MujocoWorld, yaw_of_matrix
 from world_sim.scenario import Scenario, scenario_from_mapping
 
-COP_MARGIN = 0.002  # m: a CoP closer than this to the sole's edge means the foot is tipping
-TOUCH_FORCE = 0.5  # N: a swing sole pressing the floor harder than this scuffs it
 
 
 @dataclass(frozen=True)
@@ -92,9 +92,10 @@ class Segment:
     omega: float
 
 
-def single_robot_scenario(name: str = "nao", x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> Scenario:
+def single_robot_scenario(name: str = "nao", x: float = 0.0, y: float = 0.0, yaw: float = 0.0,
+                          control_period_s: float = 0.01) -> Scenario:
     return scenario_from_mapping({
-        "name": "walk", "duration_s": 1.0, "capture_radius_m": 0.3,
+        "name": "walk", "duration_s": 1.0, "capture_radius_m": 0.3, "control_period_s": control_period_s,
         "robots": [{"name": name, "role": "pursuer", "x": x, "y": y, "yaw": yaw}],
     })
 
@@ -139,15 +140,24 @@ class WalkLog:
 class MujocoWalker:
     def __init__(self, scenario: Scenario | None = None, params: ControllerParams | None = None,
                  perturbation: Perturbation = Perturbation(), pushes: tuple[Push, ...] = (),
-                 clearance_every: int = 5) -> None:
+                 clearance_every: int = 5, actuation_delay: int = 0) -> None:
         """``params``: the controller's whole parameter set (walking settings included);
-        None: the scenario's [controller] table over the defaults."""
+        None: the scenario's [controller] table over the defaults. Either way the gait
+        timing follows the scenario's control period (`ControllerParams.at_period`).
+        ``actuation_delay``: ticks the body applies each command late, as LoLA does (1):
+        until then the previous command stays in force. The controller is told only what
+        its parameters say (`walking.actuation_delay`)."""
         scenario = only_robot(scenario if scenario is not None else single_robot_scenario())
         self.scenario = scenario
         self.world = MujocoWorld(scenario)
         self.name = scenario.robots[0].name
         self.handles = self.world.handles[self.name]
-        self.params = params if params is not None else ControllerParams.from_mapping(dict(scenario.controller))
+        params = params if params is not None else ControllerParams.from_mapping(dict(scenario.controller))
+        self.params = params.at_period(scenario.control_period_s)
+        if actuation_delay < 0:
+            raise ValueError(f"actuation_delay: must be >= 0 ticks, got {actuation_delay}")
+        self.actuation_delay = actuation_delay
+        self._in_flight: list = []  # the commands sent and not yet applied, oldest first
         self.controller = WalkingController(self.params, scenario.robots[0].role)
         self.perturbation = perturbation
         self.pushes = pushes
@@ -212,6 +222,10 @@ class MujocoWalker:
         return reading_of(self.world.proprioception(self.name, self.tick))
 
     def _send(self, joints) -> None:
+        self._in_flight.append(joints)
+        if len(self._in_flight) <= self.actuation_delay:
+            return
+        joints = self._in_flight.pop(0)
         self.world.apply(self.name, JointCommand(robot=self.name, tick=self.tick, joint_position=joints.position,
                                                  joint_velocity=joints.velocity, stiffness=np.ones(N_JOINTS)))
 

@@ -90,11 +90,39 @@ class GaitGenerator:
         )
 
     def _swing(self, window: GaitWindow, solution: MpcSolution) -> SwingSample:
-        lift = window.previous
-        if not window.single_support:
-            return swing_sample(lift.xy, lift.theta, lift.xy, lift.theta, 0.0, 1.0, 0.0)
+        return self.swing_ahead(window, solution, 0)[0]
+
+    def swing_ahead(self, window: GaitWindow, solution: MpcSolution, lead: int) -> tuple[SwingSample, float | None]:
+        """The swing foot's reference at the end of the tick that begins ``lead`` ticks from
+        now (a body that applies commands that many ticks late executes this tick's command
+        then), and its progress through the single support there; the progress is None when
+        the foot is on the floor over that tick (double support, standing, or landed
+        already), and the sample is then the foot at rest where it stands or landed. With
+        ``lead`` = 0 this is the tick's own swing, at the end of the tick: the reference
+        leads the foot by one tick, as the servos trail their targets by about that much.
+
+        Times are counted in whole ticks (the window's times are sums of ticks, and a
+        rounding error must not move a phase by one): a double support `lead` ticks or
+        fewer before its lift-off already swings, a single support as close to its end
+        has landed."""
         mp = self.params.mpc
+        duration = mp.single_support
+        lift = window.previous
+        if window.single_support:
+            swung = window.swing_progress * duration  # s of the swing done at the start of this tick
+        else:
+            segments = window.segments
+            swings_next = len(segments) > 1 and math.isfinite(segments[1].end)  # not standing, not the last step
+            swung = -segments[0].end if swings_next else -math.inf  # the lift-off is this far ahead
+        begins = round(swung / mp.delta + lead) * mp.delta if math.isfinite(swung) else swung
+        if not 0.0 <= begins < duration - 1e-9:
+            if begins < 0.0:
+                xy, yaw = lift.xy, lift.theta
+            else:
+                landed = solution.footsteps[0]
+                xy, yaw = np.asarray(landed[:2], dtype=float), float(landed[2])
+            return swing_sample(xy, yaw, xy, yaw, 0.0, 1.0, 0.0), None
         target = solution.footsteps[0]
-        # Progress at the end of this tick, so the reference leads the foot by one tick.
-        progress = window.swing_progress + mp.delta / mp.single_support
-        return swing_sample(lift.xy, lift.theta, target[:2], float(target[2]), progress, mp.single_support, self.params.swing.height)
+        progress = (begins + mp.delta) / duration
+        return swing_sample(lift.xy, lift.theta, target[:2], float(target[2]), progress, duration,
+                            self.params.swing.height), progress

@@ -1,5 +1,5 @@
 """The walking controller: one robot's whole pipeline from proprioception to joint targets,
-one 10 ms tick at a time (Fig. 2 from the velocity command down). Pure: no simulator, no
+one control tick at a time (Fig. 2 from the velocity command down). Pure: no simulator, no
 network; the same object runs in the in-process MuJoCo harness, in the agent process and
 on a NAO.
 
@@ -76,6 +76,7 @@ from robot_agent.footsteps import ObstacleSighting
 from robot_agent.gait import GaitGenerator, GaitOutput
 from robot_agent.kinematics import FlatPose, JointTargets, KinematicController, KinematicTargets
 from robot_agent.kinematics.configuration import Configuration
+from robot_agent.kinematics.frames import roll_pitch_of
 from robot_agent.lip import LipState
 from robot_agent.params import ControllerParams
 from robot_agent.robot_model import RobotModel, load_robot_model
@@ -204,25 +205,30 @@ class WalkingController:
         out = gait.tick(state, command, obstacle)
         planned = time.perf_counter()
 
-        solution, window, swing = out.solution, out.window, out.swing
+        solution, window = out.solution, out.window
+        # The references of the tick in which the body will apply this command (see
+        # `walking.actuation_delay`): `lead` ticks further along the plan.
+        lead = self.settings.actuation_delay
+        swing, progress = gait.swing_ahead(window, solution, lead)
+        in_air = progress is not None
         offset = self._start_offset * (1.0 - self._ramp())
         sole_velocity = self._sole_velocity(swing)
         targets = KinematicTargets(
             support=window.support.side,
             support_pose=self._sole_of(window.support),
-            com_position=np.array([*solution.com[0], self.params.mpc.com_height]) + offset,
-            com_velocity=np.array([*solution.com_velocity[0], 0.0]),
-            swing_position=self._swing_position(window, swing, sole_velocity),
+            com_position=np.array([*solution.com[lead], self.params.mpc.com_height]) + offset,
+            com_velocity=np.array([*solution.com_velocity[lead], 0.0]),
+            swing_position=self._swing_position(progress, swing, sole_velocity),
             swing_velocity=sole_velocity,
             swing_yaw=swing.yaw,
             swing_yaw_rate=swing.yaw_rate,
             torso_yaw=gait.heading(),
-            torso_yaw_rate=0.5 * swing.yaw_rate if window.single_support else 0.0,
-            double_support=not window.single_support,
+            torso_yaw_rate=0.5 * swing.yaw_rate if in_air else 0.0,
+            double_support=not in_air,
         )
         commanded = self.kinematics.step(targets)
         kinematic = time.perf_counter()
-        joints = self._joint_targets(commanded, reading, solution, window)
+        joints = self._joint_targets(commanded, reading, solution, window.support.side, in_air, lead)
         done = time.perf_counter()
 
         # The MPC's prediction for the next tick: sample 1 of the plan it just made.
@@ -252,24 +258,36 @@ class WalkingController:
             return self._last_walk
         return command
 
-    def _damping(self, reading: ProprioceptiveReading, window) -> np.ndarray | None:
-        """Gyro damping at the ankles of the feet on the floor: the targets move with the
-        torso's roll and pitch rates so that the servos resist the whole body rotating
-        about a sole edge. None when off or without a gyroscope."""
-        gains = self.settings.gyro_feedback
-        if reading.gyroscope is None or not any(gains):
+    def _damping(self, reading: ProprioceptiveReading, support: str, in_air: bool) -> np.ndarray | None:
+        """Gyro damping at the ankles of the feet on the floor (``in_air``: the swing foot is
+        off it when the command acts): the targets move with the torso's roll and pitch
+        rates so that the servos resist the whole body rotating about a sole edge, and with
+        `tilt_feedback`, with its tilt away from the commanded torso's. None when off or
+        without the sensors."""
+        gains, tilt_gains = self.settings.gyro_feedback, self.settings.tilt_feedback
+        rate = reading.gyroscope is not None and any(gains)
+        tilt = reading.torso_angles is not None and any(tilt_gains)
+        if not (rate or tilt):
             return None
-        roll_rate, pitch_rate = float(reading.gyroscope[0]), float(reading.gyroscope[1])
+        roll_term = pitch_term = 0.0
+        if rate:
+            roll_term += gains[0] * float(reading.gyroscope[0])
+            pitch_term += gains[1] * float(reading.gyroscope[1])
+        if tilt:
+            commanded_roll, commanded_pitch = roll_pitch_of(self.kinematics.torso_pose().rotation)
+            roll_term += tilt_gains[0] * (float(reading.torso_angles[0]) - commanded_roll)
+            pitch_term += tilt_gains[1] * (float(reading.torso_angles[1]) - commanded_pitch)
         offsets = np.zeros(len(JOINT_NAMES))
-        for foot in ([window.support.side] if window.single_support else ["left", "right"]):
+        for foot in ([support] if in_air else ["left", "right"]):
             roll, pitch = self._ankles[foot]
-            offsets[roll] = gains[0] * roll_rate
-            offsets[pitch] = gains[1] * pitch_rate
+            offsets[roll] = roll_term
+            offsets[pitch] = pitch_term
         return offsets
 
-    def _compensation(self, reading: ProprioceptiveReading, solution) -> np.ndarray | None:
-        """The sag the planned load causes (what to raise the kinematic controller's angles
-        by), the load shared between the feet as the FSRs measure it. None when off."""
+    def _compensation(self, reading: ProprioceptiveReading, solution, lead: int) -> np.ndarray | None:
+        """The sag the planned load causes when the command acts, ``lead`` ticks along the
+        plan (what to raise the kinematic controller's angles by), the load shared between
+        the feet as the FSRs measure it. None when off."""
         scale = self.settings.compliance
         if scale <= 0.0:
             return None
@@ -278,13 +296,14 @@ class WalkingController:
         left, total = float(self._foot_force[:4].sum()), float(self._foot_force.sum())
         share = left / total if total > 1e-6 else 0.5
         eta2 = self.params.mpc.eta ** 2
-        acceleration = eta2 * (solution.com[0] - solution.zmp[0])
-        return scale * self.compliance.offsets(self.kinematics.configuration, solution.zmp[0], acceleration, share)
+        acceleration = eta2 * (solution.com[lead] - solution.zmp[lead])
+        return scale * self.compliance.offsets(self.kinematics.configuration, solution.zmp[lead], acceleration, share)
 
-    def _joint_targets(self, commanded: JointTargets, reading: ProprioceptiveReading, solution, window) -> JointTargets:
+    def _joint_targets(self, commanded: JointTargets, reading: ProprioceptiveReading, solution, support: str,
+                       in_air: bool, lead: int) -> JointTargets:
         """The kinematic controller's angles, compensated and damped, within the joint ranges."""
         position = commanded.position
-        for offsets in (self._compensation(reading, solution), self._damping(reading, window)):
+        for offsets in (self._compensation(reading, solution, lead), self._damping(reading, support, in_air)):
             if offsets is not None:
                 position = position + offsets
         return JointTargets(self.kinematics.limits.clip(position), commanded.velocity)
@@ -321,17 +340,16 @@ class WalkingController:
         o = self.settings.sole_offset
         return swing.velocity + o * swing.yaw_rate * np.array([math.sin(swing.yaw), -math.cos(swing.yaw), 0.0])
 
-    def _swing_position(self, window, swing, sole_velocity: np.ndarray) -> np.ndarray:
-        """The swing sole's reference at the start of this tick (see `swing_lead`), lifted
-        by the clearance while the foot is in the air."""
+    def _swing_position(self, progress: float | None, swing, sole_velocity: np.ndarray) -> np.ndarray:
+        """The swing sole's reference at the start of the tick (see `swing_lead`), lifted by
+        the clearance while the foot is in the air (``progress``: through the single support
+        at the end of the tick, None on the floor)."""
         mp = self.params.mpc
         o = self.settings.sole_offset
         sole = swing.position - o * np.array([math.cos(swing.yaw), math.sin(swing.yaw), 0.0])
         position = sole - (1.0 - self.settings.swing_lead) * mp.delta * sole_velocity
-        if window.single_support:
-            end = window.swing_progress + mp.delta / mp.single_support  # progress at the end of the tick
-            if end < 1.0 - 1e-9:
-                position = position + np.array([0.0, 0.0, self.settings.swing_clearance * min(1.0, end / 0.1)])
+        if progress is not None and progress < 1.0 - 1e-9:
+            position = position + np.array([0.0, 0.0, self.settings.swing_clearance * min(1.0, progress / 0.1)])
         return position
 
     def _beyond_deadband(self, residual: np.ndarray) -> np.ndarray | None:

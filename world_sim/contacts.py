@@ -30,6 +30,10 @@ from messages.robot import FOOT_NAMES
 
 # FL, FR, RL, RR walked around the quadrilateral counter-clockwise.
 _HULL_ORDER = (0, 2, 3, 1)
+# How a walk is judged from the contacts: a CoP closer than COP_MARGIN to its sole's edge
+# means the foot is tipping; a sole pressing the floor harder than TOUCH_FORCE touches it.
+COP_MARGIN = 0.002  # m
+TOUCH_FORCE = 0.5  # N
 
 
 @dataclass(frozen=True)
@@ -148,6 +152,14 @@ def foot_pressure(data: mujoco.MjData, sensor_adr: int, sole_site: int, foot: st
         return FootPressure(False, 0.0, np.zeros(2), origin, np.zeros(4))
     normal, cx, cy, forces = sole
     return FootPressure(True, normal, np.array([cx, cy]), np.array(reading[7:10]), np.array(forces))
+
+
+def sole_margin(cop_sole: np.ndarray, foot: str) -> float:
+    """How far a CoP (x, y in the sole frame of ``foot``) lies inside that sole's rectangle,
+    m: the distance to the nearest edge, < 0 outside."""
+    x_min, x_max, y_min, y_max = nao.sole_rectangle(foot)
+    x, y = float(cop_sole[0]), float(cop_sole[1])
+    return min(x - x_min, x_max - x, y - y_min, y_max - y)
 
 
 def foot_pressures(data: mujoco.MjData, handles) -> dict[str, FootPressure]:

@@ -15,6 +15,7 @@ names only what it changes:
 
     [walking]                       # the walking controller: WalkingSettings
     sole_offset = 0.025
+    actuation_delay = 1             # ticks: a NAO through LoLA
     gyro_feedback = [0.05, 0.03]    # a tuple is a TOML array
     [walking.correction]            # DcmCorrection
     gain = 0.05
@@ -32,6 +33,13 @@ or keys, wrong types and out-of-range values raise `ParamsError` naming the file
 field (``controller.toml: walking.correction.gain: must be in [0, 1]``), so a typo never
 silently falls back to a default. The control period is `mpc.delta`; the estimator and
 the kinematic control step at it (there is no second time step to set).
+
+A body's period. The gait timing follows the period of the body the controller drives, in
+one place: `ControllerParams.at_period(period)` (`MpcParams.at_period`) makes δ the period
+and rounds the ZMP blocks, the support durations and the horizon to whole ticks and blocks;
+the agent applies it with its `--control-period` after reading the file, so a file written
+for the world's 10 ms drives a NAO's 12 ms as well. The body's actuation delay is
+`walking.actuation_delay` (ticks).
 """
 
 from __future__ import annotations
@@ -44,7 +52,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from robot_agent.params.errors import ParamsError
+from robot_agent.params.errors import ParamsError, check
 from robot_agent.params.gait import STABILITY_TAILS, FootstepParams, MpcParams, SwingParams, Tail, VelocityParams
 from robot_agent.params.walking import (DcmCorrection, EstimatorSettings, JointLimits, KinematicSettings, TaskWeights,
                                         WalkingSettings)
@@ -62,11 +70,22 @@ class ControllerParams:
         for section in (self.velocity, self.footsteps, self.mpc, self.swing):
             section.validate()
         self.walking.kinematics.check_period(self.mpc.delta)
+        check(self.walking.actuation_delay < self.mpc.n_samples, "walking.actuation_delay",
+              f"must be shorter than the MPC's horizon ({self.mpc.n_samples} ticks)")
 
     @classmethod
     def from_mapping(cls, data: dict[str, Any], source: str = "parameters") -> ControllerParams:
         """Defaults overridden by `data` ({section: {key: value}}, as TOML parses)."""
         return cls().with_overrides(data, source)
+
+    def at_period(self, period: float) -> ControllerParams:
+        """The same controller for a body that ticks every ``period`` s: the gait timing in
+        whole ticks of it (`MpcParams.at_period`); the identity at the paper's 10 ms."""
+        return dataclasses.replace(self, mpc=self.mpc.at_period(period))
+
+    def with_actuation_delay(self, ticks: int) -> ControllerParams:
+        """The same controller for a body that applies its commands ``ticks`` ticks late."""
+        return dataclasses.replace(self, walking=dataclasses.replace(self.walking, actuation_delay=ticks))
 
     @classmethod
     def from_toml(cls, path: str | Path) -> ControllerParams:

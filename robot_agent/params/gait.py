@@ -7,6 +7,7 @@ a NAO and say so.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -119,6 +120,32 @@ class MpcParams:
 
     def ticks(self, seconds: float) -> int:
         return int(round(seconds / self.delta))
+
+    def at_period(self, period: float) -> MpcParams:
+        """These parameters for a controller that ticks every ``period`` s: the MPC samples at
+        δ = period and the gait's durations become whole ticks. This is the one place where
+        the gait timing follows the body's period (the MPC is not resampled).
+
+        A ZMP block is the nearest whole number of ticks to ``zmp_block``; single support,
+        double support and the first weight shift are each the nearest whole number of
+        blocks (at least one), so that every support phase starts on a knot; the horizon is
+        the whole number of blocks that fits in ``horizon``. At the paper's 10 ms this
+        changes nothing (blocks of 5 ticks; 20 + 10 ticks a step; 0.6 s). At a NAO's 12 ms
+        (LoLA's cycle): blocks of 4 ticks (48 ms), 16 + 8 ticks a step (0.192 + 0.096 s
+        instead of 0.2 + 0.1), a first shift of 24 ticks (0.288 s) and a horizon of 12
+        blocks (0.576 s): two steps, as in the paper."""
+        check(isinstance(period, (int, float)) and math.isfinite(period) and period > 0.0, "control period",
+              f"must be a number > 0, got {period!r}")
+        block = max(1, round(self.zmp_block / period))
+
+        def whole_blocks(seconds: float) -> float:
+            return max(1, round(seconds / (block * period))) * block * period
+
+        horizon_blocks = max(1, math.floor(self.horizon / (block * period) + 1e-9))
+        return dataclasses.replace(
+            self, delta=float(period), zmp_block=block * period, single_support=whole_blocks(self.single_support),
+            double_support=whole_blocks(self.double_support),
+            start_double_support=whole_blocks(self.start_double_support), horizon=horizon_blocks * block * period)
 
     def validate(self) -> None:
         for name in ("k_vel_x", "k_vel_y", "footstep_regularization"):

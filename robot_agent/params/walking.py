@@ -25,6 +25,11 @@ from messages import nao
 from robot_agent.params.errors import check
 
 
+# Ticks: a body that applies commands later than this is not one the plan's references can
+# be read ahead for (the MPC's horizon is 50-60 ticks; a step's single support 16-20).
+MAX_ACTUATION_DELAY = 5
+
+
 def _finite(value: float) -> bool:
     return isinstance(value, (int, float)) and math.isfinite(value)
 
@@ -153,6 +158,16 @@ class WalkingSettings:
     sole_offset: float = 0.025  # m: the sole's centre
     # Ankle roll and pitch targets of the feet on the floor += gain · torso roll / pitch rate.
     gyro_feedback: tuple[float, float] = (0.05, 0.03)  # s
+    # Ankle roll and pitch targets of the feet on the floor += gain · (measured − commanded)
+    # torso roll / pitch (the IMU's angles against the kinematic controller's torso): a
+    # proportional term beside the gyro's rate term. Off by default.
+    tilt_feedback: tuple[float, float] = (0.0, 0.0)  # 1 (rad per rad)
+    # Control ticks between the tick a command answers and the one from which the body
+    # applies it: 0 for the world's bodies (the command of tick k drives the step from k to
+    # k+1), 1 on LoLA (an actuator packet is in force from the next cycle on). The
+    # references (CoM, swing foot, ZMP of the compensation) are read that many ticks further
+    # along the plan, so that they are the plan's when the command acts.
+    actuation_delay: int = 0  # ticks
 
     def __post_init__(self) -> None:
         for name in ("height_ramp", "compliance", "compliance_time_constant", "swing_clearance"):
@@ -163,6 +178,11 @@ class WalkingSettings:
               f"must lie on the sole, in [-{nao.SOLE_BACK}, {nao.SOLE_FRONT}] m from the sole frame")
         check(len(self.gyro_feedback) == 2 and all(_finite(g) and g >= 0.0 for g in self.gyro_feedback),
               "walking.gyro_feedback", "must be two gains >= 0")
+        check(len(self.tilt_feedback) == 2 and all(_finite(g) for g in self.tilt_feedback),
+              "walking.tilt_feedback", "must be two finite gains")
+        check(isinstance(self.actuation_delay, int) and not isinstance(self.actuation_delay, bool)
+              and 0 <= self.actuation_delay <= MAX_ACTUATION_DELAY, "walking.actuation_delay",
+              f"must be a whole number of ticks in [0, {MAX_ACTUATION_DELAY}]")
 
 
-__all__ = ["DcmCorrection", "EstimatorSettings", "JointLimits", "KinematicSettings", "TaskWeights", "WalkingSettings"]
+__all__ = ["MAX_ACTUATION_DELAY", "DcmCorrection", "EstimatorSettings", "JointLimits", "KinematicSettings", "TaskWeights", "WalkingSettings"]

@@ -192,3 +192,50 @@ def test_reading_the_parameters_needs_neither_pinocchio_nor_mujoco():
     done = subprocess.run([sys.executable, "-c", probe], cwd=repo, capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+def test_at_the_papers_10_ms_the_period_changes_nothing():
+    params = ControllerParams()
+    assert params.at_period(0.01) == params
+
+
+def test_at_a_naos_12_ms_the_gait_is_whole_blocks_of_whole_ticks():
+    params = ControllerParams().with_overrides({"walking": {"actuation_delay": 1}}).at_period(0.012)
+    mp = params.mpc
+    assert mp.delta == 0.012 and mp.block_samples == 4
+    assert [mp.ticks(t) for t in (mp.single_support, mp.double_support, mp.start_double_support)] == [16, 8, 24]
+    assert mp.step_duration == pytest.approx(0.288) and mp.horizon == pytest.approx(0.576)
+    assert mp.n_samples == 48 and mp.n_footsteps == 2  # two steps in the horizon, as in the paper
+    assert params.walking.actuation_delay == 1 and params.velocity == ControllerParams().velocity
+    # Rounded to blocks: a longer block and support give whole blocks of the new period.
+    slow = ControllerParams.from_mapping({"mpc": {"zmp_block": 0.1, "single_support": 0.4,
+                                                  "double_support": 0.2, "start_double_support": 0.4,
+                                                  "horizon": 1.2}}).at_period(0.012)
+    assert slow.mpc.block_samples == 8 and slow.mpc.ticks(slow.mpc.single_support) == 32
+    assert slow.mpc.ticks(slow.mpc.double_support) == 16 and slow.mpc.n_samples == 96
+
+
+@pytest.mark.parametrize("period", [0.0, -0.01, math.nan, math.inf])
+def test_a_bad_period_is_refused_naming_it(period):
+    with pytest.raises(ParamsError, match="control period: must be a number > 0"):
+        ControllerParams().at_period(period)
+
+
+def test_the_actuation_delay_is_read_from_the_file_and_checked(tmp_path):
+    path = tmp_path / "lola.toml"
+    path.write_text("[walking]\nactuation_delay = 1\ntilt_feedback = [-0.5, 0.0]\n")
+    params = ControllerParams.from_toml(path)
+    assert params.walking.actuation_delay == 1 and params.walking.tilt_feedback == (-0.5, 0.0)
+    assert ControllerParams().walking.actuation_delay == 0  # the world's bodies apply at once
+    assert params.with_actuation_delay(0).walking.actuation_delay == 0
+    for text, message in [("actuation_delay = 1.0", "walking.actuation_delay: expected an integer"),
+                          ("actuation_delay = -1", "walking.actuation_delay: must be a whole number of ticks"),
+                          ("actuation_delay = 6", "walking.actuation_delay: must be a whole number of ticks in [0, 5]"),
+                          ("tilt_feedback = [0.1]", "walking.tilt_feedback: expected an array of 2")]:
+        path.write_text(f"[walking]\n{text}\n")
+        with pytest.raises(ParamsError) as err:
+            ControllerParams.from_toml(path)
+        assert str(err.value).startswith(f"{path}: ") and message in str(err.value), str(err.value)
+    short = {"mpc": {"horizon": 0.05, "zmp_block": 0.01}, "walking": {"actuation_delay": 5}}
+    with pytest.raises(ParamsError, match="walking.actuation_delay: must be shorter than the MPC's horizon"):
+        ControllerParams.from_mapping(short)
