@@ -55,7 +55,18 @@ Kinematic control. Two proprioceptive loops that do make the walk more robust:
   torques the planned load needs, the load shared between the feet as the FSRs measure it;
 - gyro damping: the ankle roll and pitch targets of the feet on the floor move with the
   torso's roll and pitch rates, so the servos resist the whole body rotating about a sole
-  edge (after a push a stiff body rocks heel to toe and edge to edge for seconds without it).
+  edge (after a push a stiff body rocks heel to toe and edge to edge for seconds without it),
+  and with the torso's roll away from the commanded one (`walking.tilt_feedback`), which
+  ends the lateral rocking a side push leaves behind.
+
+A body that applies its commands late (`walking.actuation_delay` ticks: 1 on LoLA, whose
+actuator packet is in force from the next cycle on) executes this tick's command that much
+later, so the references are read that far along the plan: the CoM and its velocity at
+sample `lead` of the MPC's solution, the swing foot at the end of that later tick
+(`GaitGenerator.swing_ahead`: it lifts off and lands that much earlier in the command, and
+the foot counts as in the air, for the damping, the torso's yaw rate and the clearance,
+when it is in the air then), and the sag compensation's ZMP and acceleration at that sample.
+The MPC itself still plans from this tick's state.
 
 Every setting named here is in the controller's parameter set: `ControllerParams.walking`
 (`robot_agent.params.walking`, the ``[walking]`` tables of a parameter file).

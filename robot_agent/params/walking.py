@@ -149,7 +149,10 @@ class WalkingSettings:
     # dropped at touchdown: what the loaded support sole sinks into the floor plus what the
     # swing leg's servos trail, so that the foot does not graze the floor in the last ticks
     # (where the gait's profile is below a millimetre) and lands at the end of the swing.
-    swing_clearance: float = 0.0015  # m
+    # 1.5 mm was enough for the world's body; a body one tick late (LoLA's) grazed the floor
+    # in the second-to-last tick of 5 % of single support at 10 ms with it, and in none
+    # with 2.5 mm (the world's walks are unchanged by it).
+    swing_clearance: float = 0.0025  # m
     # Where the gait's footsteps are on the sole: this far ahead of the sole frame (the point
     # below the ankle). The MPC keeps its ZMP in a ±1 cm box about the footstep; the sole
     # reaches 10 cm ahead of the ankle and 5 cm behind it, so a footstep at the ankle leaves
@@ -160,8 +163,13 @@ class WalkingSettings:
     gyro_feedback: tuple[float, float] = (0.05, 0.03)  # s
     # Ankle roll and pitch targets of the feet on the floor += gain · (measured − commanded)
     # torso roll / pitch (the IMU's angles against the kinematic controller's torso): a
-    # proportional term beside the gyro's rate term. Off by default.
-    tilt_feedback: tuple[float, float] = (0.0, 0.0)  # 1 (rad per rad)
+    # proportional term beside the gyro's rate term. After a 10 N side push a stiff body
+    # settles into a lateral rocking (the CoP on the sole's outer edge every step, the torso
+    # rolling ±2°) that the DCM deadband does not see; the roll term breaks it (MuJoCo, 8 s
+    # walks pushed at 4 s, CoP inside the sole in single support: 10 N to the left 0.86 →
+    # 0.97 without delay, 0.40 → 0.93 one tick late, 0.97 with the swing clearance above).
+    # Roll only: no pitch term was found to help the fore-aft pushes.
+    tilt_feedback: tuple[float, float] = (-0.5, 0.0)  # 1 (rad per rad)
     # Control ticks between the tick a command answers and the one from which the body
     # applies it: 0 for the world's bodies (the command of tick k drives the step from k to
     # k+1), 1 on LoLA (an actuator packet is in force from the next cycle on). The

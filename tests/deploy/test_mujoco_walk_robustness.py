@@ -14,17 +14,19 @@ from __future__ import annotations
 
 import pytest
 
-from deploy.mujoco_walker import MujocoWalker, Perturbation, Push, Segment
+from deploy.mujoco_walker import MujocoWalker, Perturbation, Push, Segment, single_robot_scenario
 from robot_agent.params import ControllerParams, DcmCorrection, WalkingSettings
 
 WALK = (Segment(0.0, 0.0, 0.0), Segment(1.0, 0.1, 0.0))
 MPC_OPEN_LOOP = ControllerParams(walking=WalkingSettings(correction=DcmCorrection(gain=0.0)))
 NO_FEEDBACK = ControllerParams(walking=WalkingSettings(correction=DcmCorrection(gain=0.0), compliance=0.0,
-                                                       gyro_feedback=(0.0, 0.0)))
+                                                       gyro_feedback=(0.0, 0.0), tilt_feedback=(0.0, 0.0)))
 
 
-def walk(duration, params=None, pushes=(), perturbation=Perturbation()):
-    walker = MujocoWalker(params=params, pushes=pushes, perturbation=perturbation)
+def walk(duration, params=None, pushes=(), perturbation=Perturbation(), period=0.01, delay=0):
+    params = (params or ControllerParams()).with_actuation_delay(delay)
+    walker = MujocoWalker(single_robot_scenario(control_period_s=period), params=params, pushes=pushes,
+                          perturbation=perturbation, actuation_delay=delay)
     walker.run(WALK, duration)
     return walker.summary()
 
@@ -43,10 +45,26 @@ def test_a_push_while_walking_is_survived_closed_and_open_loop(forward, left):
     # How well it walked through it: the CoP off the sole's edges (tipping) in single support.
     assert closed["cop_inside_fraction"] >= mpc_open["cop_inside_fraction"] - 0.01
     assert closed["cop_inside_fraction"] >= no_feedback["cop_inside_fraction"]
-    # The CoP leaves the sole's edge for a few ticks after the push: measured 0.86-0.97
-    # across pushes and MPC variants (0.86-0.91 for the 10 N push to the left, which
-    # the unblocked MPC met at 0.900), against 0.99+ in undisturbed walks.
+    # The CoP leaves the sole's edge for a few ticks after the push, against 0.99+ in
+    # undisturbed walks.
     assert closed["cop_inside_fraction"] >= 0.85
+
+
+PUSHES = [(0.0, 10.0), (0.0, -10.0), (15.0, 0.0), (-15.0, 0.0)]
+PUSH_IDS = ["10N-left", "10N-right", "15N-forward", "15N-backward"]
+
+
+@pytest.mark.parametrize("period", [0.01, 0.012], ids=["10ms", "12ms"])
+@pytest.mark.parametrize("forward, left", PUSHES, ids=PUSH_IDS)
+def test_a_push_is_survived_by_a_body_one_tick_late(forward, left, period):
+    """The body applies each command a tick late, as LoLA does, and the controller knows it
+    (`walking.actuation_delay` = 1). The side pushes are recovered as without the delay;
+    the 15 N forward push at 10 ms is the weakest case (the CoP inside 0.82 of single
+    support)."""
+    summary = walk(8.0, pushes=(Push(4.0, forward, left, 0.1),), period=period, delay=1)
+    assert not summary["fell"], summary["fall_reason"]
+    assert not summary["feet_touched"] and summary["footsteps"] >= 20
+    assert summary["cop_inside_fraction"] >= (0.86 if left else 0.8)
 
 
 @pytest.mark.parametrize("perturbation", [

@@ -223,9 +223,9 @@ def test_a_bad_period_is_refused_naming_it(period):
 
 def test_the_actuation_delay_is_read_from_the_file_and_checked(tmp_path):
     path = tmp_path / "lola.toml"
-    path.write_text("[walking]\nactuation_delay = 1\ntilt_feedback = [-0.5, 0.0]\n")
+    path.write_text("[walking]\nactuation_delay = 1\ntilt_feedback = [-0.3, 0.1]\n")
     params = ControllerParams.from_toml(path)
-    assert params.walking.actuation_delay == 1 and params.walking.tilt_feedback == (-0.5, 0.0)
+    assert params.walking.actuation_delay == 1 and params.walking.tilt_feedback == (-0.3, 0.1)
     assert ControllerParams().walking.actuation_delay == 0  # the world's bodies apply at once
     assert params.with_actuation_delay(0).walking.actuation_delay == 0
     for text, message in [("actuation_delay = 1.0", "walking.actuation_delay: expected an integer"),
