@@ -40,6 +40,11 @@ queryables; nothing else. Every subscription goes through `Agent.subscribe`, whi
 it: `Agent.subscriptions` (also logged and printed in the agent's summary) is what a test
 checks against the world state's key. The world's ground truth never reaches an agent.
 
+Driven by a given velocity (`AgentOptions.velocity`, `robot_agent.teleop`): with no world
+to ask (a real NAO on its own), the agent uses that (v, ω) in place of laws (1)-(2), asks
+no questions (the gait sees no obstacle) and otherwise ticks as above; `set_velocity`
+changes the command from another thread (the standard input's reader).
+
 Order matters: the liveliness token `alive/agent/<robot>` is declared after every
 subscriber, because the world starts tick 0 when it sees it.
 
@@ -79,6 +84,7 @@ from robot_agent.gait import GaitGenerator
 from robot_agent.lip import LipState
 from robot_agent.params import ControllerParams
 from robot_agent.support_polygon import support_region
+from robot_agent.teleop import parse_velocity
 from robot_agent.timeline import Footstep
 from robot_agent.velocity import LineOfSight, VelocityCommand, VelocityLaw
 
@@ -110,6 +116,9 @@ class AgentOptions:
     status_every: int = STATUS_EVERY
     plan_every: int = 5
     exit_when_world_leaves: bool = True
+    # (v, ω) in place of laws (1)-(2) (`robot_agent.teleop`): the agent then asks the world
+    # nothing; `Agent.set_velocity` changes it while it runs.
+    velocity: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.role not in ("pursuer", "evader"):
@@ -120,6 +129,8 @@ class AgentOptions:
             raise ValueError("sensor_rate_hz must be positive")
         if self.status_every < 1 or self.plan_every < 1:
             raise ValueError("status_every and plan_every must be at least 1")
+        if self.velocity is not None:
+            parse_velocity(f"{self.velocity[0]!r} {self.velocity[1]!r}")
 
     @property
     def sensor_every(self) -> int:
@@ -173,6 +184,8 @@ class Agent:
         self.gait: GaitGenerator | None = None
         self.joint_controller: JointLevelController | None = None
         self.command = VelocityCommand(0.0, 0.0, 0.0, False)
+        if options.velocity is not None:
+            self.command = VelocityCommand(float(options.velocity[0]), float(options.velocity[1]), 0.0, False)
         self.obstacle: ObstacleSighting | None = None
         self._sighted = False  # a valid line-of-sight answer has come at least once
         self._pending: _Questions | None = None  # the last sensor tick's questions, in flight
@@ -181,6 +194,7 @@ class Agent:
         self.sensing_tick = -1  # the tick of the answers in use (the one-tick delay, see above)
         self.ticks = 0
         self.last_tick = -1
+        self._cpu_from: float | None = None  # the process's CPU time at the first tick
         self.queries = {"los": 0, "obstacle": 0, "failed": 0}
         self.tick_ms: list[float] = []
         self.mpc_ms: list[float] = []
@@ -243,6 +257,17 @@ class Agent:
         elif self.world_seen.is_set():
             self.world_gone.set()
 
+    @property
+    def driven(self) -> bool:
+        """Driven by a given velocity (`AgentOptions.velocity`), not by laws (1)-(2)."""
+        return self.options.velocity is not None
+
+    def set_velocity(self, v: float, omega: float) -> None:
+        """The given velocity from the next tick on (any thread: one assignment)."""
+        if not self.driven:
+            raise RuntimeError("set_velocity: this agent follows laws (1)-(2); start it with a velocity")
+        self.command = VelocityCommand(float(v), float(omega), 0.0, False)
+
     # --- the loop ----------------------------------------------------------------------------
 
     def run(self) -> dict[str, object]:
@@ -269,10 +294,12 @@ class Agent:
         started = time.perf_counter()
         tick = sensed.tick
         first = self.ticks == 0
+        if first:
+            self._cpu_from = time.process_time()
         if self._pending is not None:  # the last sensor tick's answers: from this tick on
             self._use(self._pending)
             self._pending = None
-        if first:  # nothing measured yet: this one tick waits for its own answers
+        if first and not self.driven:  # nothing measured yet: this one tick waits for its own answers
             self._use(self._ask(tick))
         fidelity = self.options.fidelity
         plan = None
@@ -287,7 +314,7 @@ class Agent:
         self.body.send(command)  # type: ignore[union-attr]
         # tick_ms: what the world waits for, from the sensors to the command sent.
         elapsed_ms = (time.perf_counter() - started) * 1e3
-        if not first and tick % self.options.sensor_every == 0:
+        if not first and not self.driven and tick % self.options.sensor_every == 0:
             self._pending = self._ask(tick)
         self.ticks += 1
         self.last_tick = tick
@@ -494,19 +521,27 @@ class Agent:
             "skipped_sensors": self.body.skipped if self.body is not None else 0,
             "tick_ms": percentiles(self.tick_ms), "mpc_solve_ms": percentiles(self.mpc_ms),
             "qp_fallbacks": self.qp_fallbacks, "evading": self.law.evading,
+            "driven_by": "velocity" if self.driven else "laws",
+            # All in: every thread of the process (Zenoh's too), from the first tick to now.
+            "cpu_per_tick_ms": (round(1e3 * (time.process_time() - self._cpu_from) / self.ticks, 4)
+                                if self._cpu_from is not None and self.ticks else None),
         }
 
 
 def run_agent(options: AgentOptions, open_session: Callable[[threading.Event], zenoh.Session],
-              stop: threading.Event | None = None) -> dict[str, object]:
+              stop: threading.Event | None = None,
+              on_agent: Callable[[Agent], None] | None = None) -> dict[str, object]:
     """Open a session (``open_session(stop)``, the caller's config), run until the world
-    leaves or a signal, close the session; the agent's summary."""
+    leaves or a signal, close the session; the agent's summary. ``on_agent`` is handed the
+    agent once it is declared (to start an input thread that steers it)."""
     stop = stop or threading.Event()
     with stop_on_signals(stop, log):
         session = open_session(stop)
         try:
             agent = Agent(options, session, stop)
             agent.declare()
+            if on_agent is not None:
+                on_agent(agent)
             return agent.run()
         finally:
             session.close()
