@@ -154,6 +154,7 @@ class WalkingController:
         self._ankles = {foot: (JOINT_NAMES.index(prefix + "AnkleRoll"), JOINT_NAMES.index(prefix + "AnklePitch"))
                         for foot, prefix in (("left", "L"), ("right", "R"))}
         self._foot_force: np.ndarray | None = None
+        self._tilt_bias: np.ndarray | None = None  # slow part of the torso's tilt error (roll, pitch)
         self.gait: GaitGenerator | None = None
         self._prediction: LipState | None = None
         self._bias = np.zeros(2)
@@ -193,6 +194,7 @@ class WalkingController:
         self._last_walk = None
         self.ticks = 0
         self._foot_force = reading.foot_force.copy()
+        self._tilt_bias = None
         return self.kinematics.reset(joints, support.side, pose)
 
     # -- one tick ------------------------------------------------------------------------
@@ -273,8 +275,8 @@ class WalkingController:
         """Gyro damping at the ankles of the feet on the floor (``in_air``: the swing foot is
         off it when the command acts): the targets move with the torso's roll and pitch
         rates so that the servos resist the whole body rotating about a sole edge, and with
-        `tilt_feedback`, with its tilt away from the commanded torso's. None when off or
-        without the sensors."""
+        `tilt_feedback`, with its tilt away from the commanded torso's (less its slow part,
+        `tilt_bias_time_constant`). None when off or without the sensors."""
         gains, tilt_gains = self.settings.gyro_feedback, self.settings.tilt_feedback
         rate = reading.gyroscope is not None and any(gains)
         tilt = reading.torso_angles is not None and any(tilt_gains)
@@ -285,9 +287,14 @@ class WalkingController:
             roll_term += gains[0] * float(reading.gyroscope[0])
             pitch_term += gains[1] * float(reading.gyroscope[1])
         if tilt:
-            commanded_roll, commanded_pitch = roll_pitch_of(self.kinematics.torso_pose().rotation)
-            roll_term += tilt_gains[0] * (float(reading.torso_angles[0]) - commanded_roll)
-            pitch_term += tilt_gains[1] * (float(reading.torso_angles[1]) - commanded_pitch)
+            commanded = np.array(roll_pitch_of(self.kinematics.torso_pose().rotation))
+            error = np.asarray(reading.torso_angles[:2], dtype=float) - commanded
+            if self._tilt_bias is None:
+                self._tilt_bias = error.copy()
+            self._tilt_bias += self.params.mpc.delta / self.settings.tilt_bias_time_constant * (error - self._tilt_bias)
+            error = error - self._tilt_bias
+            roll_term += tilt_gains[0] * float(error[0])
+            pitch_term += tilt_gains[1] * float(error[1])
         offsets = np.zeros(len(JOINT_NAMES))
         for foot in ([support] if in_air else ["left", "right"]):
             roll, pitch = self._ankles[foot]

@@ -129,11 +129,13 @@ class MpcParams:
         A ZMP block is the nearest whole number of ticks to ``zmp_block``; single support,
         double support and the first weight shift are each the nearest whole number of
         blocks (at least one), so that every support phase starts on a knot; the horizon is
-        the whole number of blocks that fits in ``horizon``. At the paper's 10 ms this
+        the fewest whole blocks that last at least ``horizon``. At the paper's 10 ms this
         changes nothing (blocks of 5 ticks; 20 + 10 ticks a step; 0.6 s). At a NAO's 12 ms
         (LoLA's cycle): blocks of 4 ticks (48 ms), 16 + 8 ticks a step (0.192 + 0.096 s
-        instead of 0.2 + 0.1), a first shift of 24 ticks (0.288 s) and a horizon of 12
-        blocks (0.576 s): two steps, as in the paper."""
+        instead of 0.2 + 0.1), a first shift of 24 ticks (0.288 s) and a horizon of 13
+        blocks (0.624 s). Not 12 blocks (0.576 s, two steps exactly): with it, every stop
+        made the MPC's QP infeasible for most of the last step (19 fallbacks per stop in
+        MuJoCo, none with 13 blocks)."""
         check(isinstance(period, (int, float)) and math.isfinite(period) and period > 0.0, "control period",
               f"must be a number > 0, got {period!r}")
         block = max(1, round(self.zmp_block / period))
@@ -141,7 +143,7 @@ class MpcParams:
         def whole_blocks(seconds: float) -> float:
             return max(1, round(seconds / (block * period))) * block * period
 
-        horizon_blocks = max(1, math.floor(self.horizon / (block * period) + 1e-9))
+        horizon_blocks = max(1, math.ceil(self.horizon / (block * period) - 1e-9))
         return dataclasses.replace(
             self, delta=float(period), zmp_block=block * period, single_support=whole_blocks(self.single_support),
             double_support=whole_blocks(self.double_support),

@@ -170,6 +170,14 @@ class WalkingSettings:
     # 0.97 without delay, 0.40 → 0.93 one tick late, 0.97 with the swing clearance above).
     # Roll only: no pitch term was found to help the fore-aft pushes.
     tilt_feedback: tuple[float, float] = (-0.5, 0.0)  # 1 (rad per rad)
+    # The tilt error's slow part (a low-pass over this time, from the error at the start,
+    # when the robot stands) is taken out first: a biased IMU (a real one's angles are off
+    # by a few mrad) must not become a steady ankle offset. In lola-sim with its IMU angle
+    # bias (5 mrad std) the unfiltered term put the CoP on the sole's edge at about 4 % of
+    # the lift-offs (one foot, CoP inside 0.952 → 0.988 with the filter, 0.991 with an
+    # unbiased IMU). Over 2 s the filter also took away the lean after a side push that the
+    # term is for (10 N to the left: 0.78); over 10 s it does not (0.96).
+    tilt_bias_time_constant: float = 10.0  # s
     # Control ticks between the tick a command answers and the one from which the body
     # applies it: 0 for the world's bodies (the command of tick k drives the step from k to
     # k+1), 1 on LoLA (an actuator packet is in force from the next cycle on). The
@@ -178,6 +186,8 @@ class WalkingSettings:
     actuation_delay: int = 0  # ticks
 
     def __post_init__(self) -> None:
+        check(_finite(self.tilt_bias_time_constant) and self.tilt_bias_time_constant > 0.0,
+              "walking.tilt_bias_time_constant", "must be > 0")
         for name in ("height_ramp", "compliance", "compliance_time_constant", "swing_clearance"):
             value = getattr(self, name)
             check(_finite(value) and value >= 0.0, f"walking.{name}", "must be finite and >= 0")

@@ -204,15 +204,15 @@ def test_at_a_naos_12_ms_the_gait_is_whole_blocks_of_whole_ticks():
     mp = params.mpc
     assert mp.delta == 0.012 and mp.block_samples == 4
     assert [mp.ticks(t) for t in (mp.single_support, mp.double_support, mp.start_double_support)] == [16, 8, 24]
-    assert mp.step_duration == pytest.approx(0.288) and mp.horizon == pytest.approx(0.576)
-    assert mp.n_samples == 48 and mp.n_footsteps == 2  # two steps in the horizon, as in the paper
+    assert mp.step_duration == pytest.approx(0.288) and mp.horizon == pytest.approx(0.624)
+    assert mp.n_samples == 52 and mp.n_footsteps == 3  # at least the 0.6 s asked for
     assert params.walking.actuation_delay == 1 and params.velocity == ControllerParams().velocity
     # Rounded to blocks: a longer block and support give whole blocks of the new period.
     slow = ControllerParams.from_mapping({"mpc": {"zmp_block": 0.1, "single_support": 0.4,
                                                   "double_support": 0.2, "start_double_support": 0.4,
                                                   "horizon": 1.2}}).at_period(0.012)
     assert slow.mpc.block_samples == 8 and slow.mpc.ticks(slow.mpc.single_support) == 32
-    assert slow.mpc.ticks(slow.mpc.double_support) == 16 and slow.mpc.n_samples == 96
+    assert slow.mpc.ticks(slow.mpc.double_support) == 16 and slow.mpc.n_samples == 104  # 13 blocks ≥ 1.2 s
 
 
 @pytest.mark.parametrize("period", [0.0, -0.01, math.nan, math.inf])
