@@ -21,8 +21,10 @@ The ground truth (the torso's pose, as a tracker would measure it) goes out as
 `TrackedPose` on `pose/<robot>` every `pose_every` cycles (by default every cycle:
 83⅓ Hz, a motion-capture system's rate). `trace` writes every cycle's truth at the end: the
 targets and stiffness in force, the joints' true angles, the torso's tilt and pose, the
-chest button, whether the client answered; that is what tests check the bridge's safety
-behaviour against.
+chest button, whether the client answered, and how far inside its sole the true CoP was
+when the robot stood on one foot (NaN else); that is what tests check the bridge's safety
+behaviour and the walk against. The summary says how often the CoP was inside the sole on
+one foot (`cop_inside_fraction`, at least `COP_MARGIN` from its edges).
 """
 
 from __future__ import annotations
@@ -47,8 +49,9 @@ from messages.keys import Keys
 from messages.lola import (
     ACTUATOR_PACKET, CYCLE_S, SOCKET_PATH, LolaConfig, PacketStream, actuators_from_map, pack_sensors,
 )
-from messages.robot import N_JOINTS
+from messages.robot import FOOT_NAMES, N_JOINTS
 from messages.tracking import TrackedPose
+from world_sim.contacts import COP_MARGIN, TOUCH_FORCE, foot_pressures, sole_margin
 from world_sim.lola_body import LolaBody, Press, Push, SensorNoise, lola_scenario
 from messages.runtime import MSGPACK, stop_on_signals
 from world_sim.scenario import Scenario
@@ -107,7 +110,8 @@ class _Trace:
 
     def __init__(self) -> None:
         self.rows: dict[str, list] = {name: [] for name in (
-            "tick", "time", "target", "stiffness", "joint_position", "tilt", "base_pose", "chest", "answered")}
+            "tick", "time", "target", "stiffness", "joint_position", "tilt", "base_pose", "chest", "answered",
+            "cop_margin")}
 
     def add(self, **values: object) -> None:
         for name, value in values.items():
@@ -145,6 +149,7 @@ class LolaSim:
                        "clients": 0, "poses": 0}
         self.max_tilt = 0.0
         self.fell: str | None = None
+        self.one_foot = {"cycles": 0, "cop_inside": 0}  # the truth's single support (`_judge_contacts`)
 
     # --- clients -------------------------------------------------------------------------
 
@@ -302,14 +307,34 @@ class LolaSim:
         body = self.body
         if self.fell is None and not body.hanging:
             self.fell = body.world.fall_reason(self.options.robot)
+        margin = self._judge_contacts() if self.fell is None and not body.hanging else None
+        if self.trace is not None:
+            self.trace.rows["cop_margin"].append(math.nan if margin is None else margin)
         if body.cycles % self.options.pose_every == 0:
             pose = TrackedPose(robot=self.options.robot, time=body.time, base_pose=self._base_pose(), source=SOURCE)
             self._pose.put(pose.encode())
             self.counts["poses"] += 1
 
+    def _judge_contacts(self) -> float | None:
+        """After a cycle's physics, as the robot stands on the floor: on one foot (the other
+        presses the floor with at most `TOUCH_FORCE`), is the true CoP inside that sole, at
+        least `COP_MARGIN` from its edges (a CoP on an edge: the foot is tipping)? Its margin
+        inside the sole (m), or None when not on one foot."""
+        pressures = foot_pressures(self.body.world.data, self.body.world.handles[self.options.robot])
+        loaded = [foot for foot in FOOT_NAMES if pressures[foot].normal_force > TOUCH_FORCE]
+        if len(loaded) != 1:
+            return None
+        margin = sole_margin(pressures[loaded[0]].cop_sole, loaded[0])
+        self.one_foot["cycles"] += 1
+        self.one_foot["cop_inside"] += margin >= COP_MARGIN
+        return margin
+
     def summary(self) -> dict[str, object]:
+        one_foot = self.one_foot["cycles"]
         return {"robot": self.options.robot, "clock": self.options.clock, **self.counts,
                 "sim_time_s": round(self.body.time, 6), "max_tilt_deg": round(math.degrees(self.max_tilt), 2),
+                "one_foot_cycles": one_foot,
+                "cop_inside_fraction": self.one_foot["cop_inside"] / one_foot if one_foot else None,
                 "fell": self.fell, "hanging": self.body.hanging, "fsr_scale": self.body.fsr_scale.round(4).tolist()}
 
 

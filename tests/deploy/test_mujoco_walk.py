@@ -5,7 +5,11 @@ walking at a wall. Real physics, no mocks; the controller reads only propriocept
 Acceptance, every walk: no fall, the measured CoP inside the support sole (2 mm from its
 edges) in at least 99 % of single support, the feet never touch each other, the swing
 foot does not touch the floor while it is in the air. Standing lasts 30 s and the straight
-walk 60 s; the circle is one full turn at ω = 0.2 rad/s."""
+walk 60 s; the circle is one full turn at ω = 0.2 rad/s.
+
+Each walk is walked by three bodies: the world's (10 ms, commands applied at once), and a
+body one tick late as a NAO's LoLA is, at 10 ms and at LoLA's 12 ms; the controller is told
+the delay (`walking.actuation_delay`) and its gait timing follows the period."""
 
 from __future__ import annotations
 
@@ -15,14 +19,26 @@ import math
 import pytest
 
 from deploy.commands.world import resolve_scenario
-from deploy.mujoco_walker import MujocoWalker, Segment
+from deploy.mujoco_walker import MujocoWalker, Segment, single_robot_scenario
+from robot_agent.params import ControllerParams
 
 COP_INSIDE = 0.99
 SCUFF = 0.02
+# (control period s, actuation delay ticks)
+BODIES = {"world": (0.01, 0), "late-10ms": (0.01, 1), "lola-12ms": (0.012, 1)}
 
 
-def walk(segments, duration, scenario=None):
-    walker = MujocoWalker(scenario)
+@pytest.fixture(params=sorted(BODIES))
+def body(request):
+    return BODIES[request.param]
+
+
+def walk(segments, duration, scenario=None, body=BODIES["world"]):
+    period, delay = body
+    if scenario is None:
+        scenario = single_robot_scenario(control_period_s=period)
+    walker = MujocoWalker(scenario, params=ControllerParams.from_mapping(dict(scenario.controller))
+                          .with_actuation_delay(delay), actuation_delay=delay)
     walker.start_soles = {foot: walker._true_sole(foot) for foot in ("left", "right")}
     walker.run(tuple(segments), duration)
     return walker, walker.summary()
@@ -36,8 +52,8 @@ def check_gait(summary):
     assert summary["qp_fallbacks"] <= 20  # the first steps from standing may need a few
 
 
-def test_stands_still_for_30_s():
-    walker, summary = walk([Segment(0.0, 0.0, 0.0)], 30.0)
+def test_stands_still_for_30_s(body):
+    walker, summary = walk([Segment(0.0, 0.0, 0.0)], 30.0, body=body)
     assert not summary["fell"] and not summary["feet_touched"]
     assert summary["footsteps"] == 0
     for foot, start in walker.start_soles.items():
@@ -49,15 +65,15 @@ def test_stands_still_for_30_s():
     assert summary["odometry_drift_m"] < 0.005  # nothing moves, so nothing drifts
 
 
-@pytest.fixture(scope="module")
-def straight():
-    return walk([Segment(0.0, 0.0, 0.0), Segment(1.0, 0.1, 0.0)], 61.0)
+@pytest.fixture(scope="module", params=sorted(BODIES))
+def straight(request):
+    return walk([Segment(0.0, 0.0, 0.0), Segment(1.0, 0.1, 0.0)], 61.0, body=BODIES[request.param])
 
 
 def test_walks_straight_at_0_1_m_s_for_60_s(straight):
     walker, summary = straight
     check_gait(summary)
-    assert summary["footsteps"] >= 190
+    assert summary["footsteps"] >= 190  # 0.3 s steps (0.288 s at 12 ms)
     # The IS-MPC tracks v only as a cost, under a kinematic box: about 0.09 m/s here.
     assert 0.08 * 60 <= summary["distance_m"] <= 0.11 * 60
     assert abs(summary["final_pose"]["turned_rad"]) < 0.15
@@ -78,16 +94,16 @@ def test_odometry_drift_is_reported_and_small(straight):
     assert summary["fsr_zmp_error_m"]["p50"] < 0.02
 
 
-def test_walks_backwards():
-    _, summary = walk([Segment(0.0, 0.0, 0.0), Segment(1.0, -0.1, 0.0)], 12.0)
+def test_walks_backwards(body):
+    _, summary = walk([Segment(0.0, 0.0, 0.0), Segment(1.0, -0.1, 0.0)], 12.0, body=body)
     check_gait(summary)
     assert summary["final_pose"]["x"] < -0.8
 
 
-def test_walks_a_circle_at_omega_0_2():
+def test_walks_a_circle_at_omega_0_2(body):
     # Two thirds of a turn (20 s) to keep the test short: the heading follows ω, and the CoM
     # stays on a circle of radius about v/ω = 0.5 m (the chord of 240° is √3 r).
-    walker, summary = walk([Segment(0.0, 0.0, 0.0), Segment(1.0, 0.1, 0.2)], 21.0)
+    walker, summary = walk([Segment(0.0, 0.0, 0.0), Segment(1.0, 0.1, 0.2)], 21.0, body=body)
     check_gait(summary)
     turned = summary["final_pose"]["turned_rad"] % (2 * math.pi)
     assert 3.2 < turned < 4.6
@@ -95,17 +111,17 @@ def test_walks_a_circle_at_omega_0_2():
     assert 0.6 < summary["distance_m"] < 1.0
 
 
-def test_turns_on_the_spot():
-    _, summary = walk([Segment(0.0, 0.0, 0.0), Segment(1.0, 0.0, 0.3)], 11.0)
+def test_turns_on_the_spot(body):
+    _, summary = walk([Segment(0.0, 0.0, 0.0), Segment(1.0, 0.0, 0.3)], 11.0, body=body)
     check_gait(summary)
     assert 1.5 < summary["final_pose"]["turned_rad"] % (2 * math.pi) < 3.5  # ω·t = 3 rad asked
     assert summary["distance_m"] < 0.15
 
 
-def test_starts_and_stops():
+def test_starts_and_stops(body):
     segments = [Segment(0.0, 0.0, 0.0), Segment(1.0, 0.1, 0.0), Segment(5.0, 0.0, 0.0),
                 Segment(8.0, 0.1, 0.1), Segment(12.0, 0.0, 0.0)]
-    walker, summary = walk(segments, 16.0)
+    walker, summary = walk(segments, 16.0, body=body)
     check_gait(summary)
     assert walker.controller.gait.timeline.state == "standing"
     assert summary["footsteps"] >= 20

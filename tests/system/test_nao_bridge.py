@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from messages import nao
+from messages.angles import yaw_of_quaternion
 from messages.keys import Keys
 from messages.robot import JOINT_NAMES
 from messages.safety import BodyStatus
@@ -59,10 +60,10 @@ class Rig:
                 TrackedPose.decode(s.payload.to_bytes()))),
         ]
 
-    def start(self, name: str, args: list[str], module: bool = True) -> subprocess.Popen:
+    def start(self, name: str, args: list[str], module: bool = True, stdin: int | None = None) -> subprocess.Popen:
         command = [sys.executable, "-m", "deploy.cli", *args] if module else [sys.executable, *args]
-        process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                   start_new_session=True)
+        process = subprocess.Popen(command, cwd=REPO, stdin=stdin, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                   text=True, start_new_session=True)
         self.processes[name] = process
         return process
 
@@ -282,6 +283,56 @@ def test_the_real_agent_stands_through_the_bridge(rig):
     assert summary["interventions"]["holds"] == 0 and summary["interventions"]["safe_stops"] == 0
     assert agent["ticks"] > 150 and agent["dropped"] == {}, agent_err[-3000:]
     assert sim["fell"] is None and sim["max_tilt_deg"] < 10.0
+
+
+def test_the_real_agent_driven_by_a_velocity_walks_a_minute_through_the_bridge_and_survives_pushes(rig):
+    """The unchanged agent, told its body is a NAO through LoLA (12 ms, one cycle late) and
+    driven by a velocity (no world to ask), walks 60 s of lola-sim's time with its sensor
+    noise: pushed 10 N to each side and 15 N forward and back, and turned by a line on its
+    standard input. Lockstep, so that what the test sees does not depend on the machine."""
+    rig.start("agent", ["agent", "--name", "red", "--role", "pursuer", "--session", rig.session, "--fidelity",
+                        "mujoco", "--body", "lola", "--velocity", "0.1,0", "--connect", rig.endpoint],
+              stdin=subprocess.PIPE)
+    rig.wait_token("agent", "red", timeout=60.0)
+    pushes = {"left": (15.0, 0.0, 10.0), "right": (22.0, 0.0, -10.0), "forward": (29.0, 15.0, 0.0),
+              "back": (36.0, -15.0, 0.0)}
+    rig.lola_sim("--duration", "60", *(f"--push={t},{fx},{fy},0.1" for t, fx, fy in pushes.values()))
+    rig.bridge()
+    rig.wait_status(lambda s: s.time > 45.0, timeout=300)
+    agent = rig.processes["agent"]
+    agent.stdin.write("0.05 0.3\n")  # a person at the keyboard: slower, and turning left
+    agent.stdin.flush()
+    turned_at = rig.statuses[-1].time
+    code, summary, err = rig.finish("bridge", timeout=300)
+    _, sim, _ = rig.finish("sim")
+    rig.signal("agent", signal.SIGTERM)
+    _, agent_summary, agent_err = rig.finish("agent")
+    assert summary["error"] == "LoLA closed the socket", err[-3000:]
+    counts = summary["interventions"]
+    assert (counts["holds"], counts["safe_stops"], counts["falls"], counts["bad_commands"]) == (0, 0, 0, 0)
+    assert agent_summary["driven_by"] == "velocity" and agent_summary["queries"]["los"] == 0
+    assert agent_summary["dropped"] == {}, agent_err[-3000:]
+    assert "velocity from standard input: v 0.050 m/s" in agent_err
+    assert sim["fell"] is None and sim["sim_time_s"] >= 60.0 - 0.012
+    trace = np.load(rig.trace_path)
+    time_s, margin, pose = trace["time"], trace["cop_margin"], trace["base_pose"]
+
+    def cop_inside(start: float, end: float) -> float:
+        judged = margin[(time_s >= start) & (time_s < end) & ~np.isnan(margin)]
+        assert len(judged) > 100
+        return float(np.mean(judged >= 0.002))
+
+    # Undisturbed walking before the first push: the CoP inside the sole on one foot.
+    assert cop_inside(2.0, pushes["left"][0]) >= 0.99
+    # Every push survived, and the walk went on: 4 s after each the CoP is inside again.
+    for start, _, _ in pushes.values():
+        assert cop_inside(start + 4.0, start + 7.0) >= 0.95
+    assert sim["cop_inside_fraction"] >= 0.9
+    # It walked forward (0.1 m/s asked, about 0.09 made) and then turned as asked.
+    at = {t: int(np.searchsorted(time_s, t)) for t in (1.0, turned_at)}
+    assert pose[at[turned_at], 0] - pose[at[1.0], 0] > 0.07 * (turned_at - 1.0)
+    heading = np.unwrap([yaw_of_quaternion(q) for q in pose[at[turned_at]:, 3:]])
+    assert heading[-1] - heading[0] > 0.4 * 0.3 * (60.0 - turned_at)
 
 
 def test_check_mode_never_stiffens_and_a_wrong_accelerometer_sign_is_noticed(rig):
