@@ -39,9 +39,21 @@ ATOM_SLOWDOWN = 3.0  # the robot's CPU per core against this machine's, as estim
 SESSION = "bench-bridge"
 
 
-def _start(*args: str) -> subprocess.Popen:
+def start_job(*args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "deploy.cli", *args], cwd=REPO, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def stop_jobs(processes: list[subprocess.Popen]) -> None:
+    """End the jobs still running (SIGTERM to each one's process group, SIGKILL after 10 s)."""
+    for process in processes:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGTERM)
+            try:
+                process.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.communicate()
 
 
 def _answer(session: zenoh.Session, robot: str, stop: threading.Event, answered: list[int]) -> None:
@@ -112,14 +124,14 @@ def bench_bridge(ticks: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         socket_path = str(Path(tmp) / "lola.sock")
         try:
-            processes.append(_start("router", "--listen", endpoint))
+            processes.append(start_job("router", "--listen", endpoint))
             session = open_session(load_config(CLIENT_CONFIG, connect=(endpoint,)), retry_s=20.0)
             agent = threading.Thread(target=_answer, args=(session, "red", stop, answered), daemon=True)
             agent.start()
-            sim = _start("lola-sim", "--robot", "red", "--session", SESSION, "--socket", socket_path, "--connect",
+            sim = start_job("lola-sim", "--robot", "red", "--session", SESSION, "--socket", socket_path, "--connect",
                          endpoint, "--duration", f"{ticks * CYCLE_S:.3f}", "--exit-when-client-leaves")
             processes.append(sim)
-            bridge = _start("nao-bridge", "--robot", "red", "--session", SESSION, "--socket", socket_path,
+            bridge = start_job("nao-bridge", "--robot", "red", "--session", SESSION, "--socket", socket_path,
                             "--connect", endpoint, "--connect-timeout", "30")
             processes.append(bridge)
             out, err = bridge.communicate(timeout=ticks * CYCLE_S * 3 + 120)
@@ -128,14 +140,7 @@ def bench_bridge(ticks: int) -> dict:
             agent.join(timeout=5)
             session.close()
         finally:
-            for process in processes:
-                if process.poll() is None:
-                    os.killpg(process.pid, signal.SIGTERM)
-                    try:
-                        process.communicate(timeout=10)
-                    except subprocess.TimeoutExpired:
-                        os.killpg(process.pid, signal.SIGKILL)
-                        process.communicate()
+            stop_jobs(processes)
     try:
         summary = json.loads(out.strip().splitlines()[-1])
         simulated = json.loads(sim_out.strip().splitlines()[-1])

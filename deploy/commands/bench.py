@@ -195,8 +195,17 @@ def bench_bridge(ticks: int) -> dict:
     return run_bridge(ticks)
 
 
+def bench_agent(ticks: int) -> dict:
+    """The real agent's CPU per tick, all in (Zenoh's threads included), at LoLA's 12 ms
+    through `pursuit nao-bridge` and `pursuit lola-sim` in real time, against the controller's
+    own tick in-process (`deploy.bench_agent`); ``ticks`` cycles."""
+    from deploy.bench_agent import bench_agent as run_agent
+
+    return run_agent(ticks)
+
+
 BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
-              "bridge": bench_bridge}
+              "bridge": bench_bridge, "agent": bench_agent}
 
 
 def run(args: argparse.Namespace) -> int:
