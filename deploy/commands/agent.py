@@ -21,12 +21,11 @@ SIGINT or SIGTERM); logs go to stderr.
 from __future__ import annotations
 
 import argparse
-import threading
-from pathlib import Path
-
 import math
 import sys
+import threading
 import tomllib
+from pathlib import Path
 
 from deploy.commands.common import add_zenoh_options, check_names, log_to_stderr, print_summary
 from deploy.errors import UsageError
