@@ -340,6 +340,37 @@ def test_the_real_agent_driven_by_a_velocity_walks_a_minute_through_the_bridge_a
     assert heading[-1] - heading[0] > 0.4 * 0.3 * (60.0 - turned_at)
 
 
+def test_the_real_agent_killed_mid_walk_leaves_the_robot_held_then_safely_stopped(rig):
+    """The walking agent (driven by a velocity) dies mid-step: the bridge holds the posture
+    measured at its first late cycle, then after the watchdog's 0.5 s takes the robot to the
+    safe pose, latched; what the robot does meanwhile is lola-sim's truth."""
+    rig.start("agent", ["agent", "--name", "red", "--role", "pursuer", "--session", rig.session, "--fidelity",
+                        "mujoco", "--body", "lola", "--velocity", "0.1,0", "--connect", rig.endpoint])
+    rig.wait_token("agent", "red", timeout=60.0)
+    rig.lola_sim("--duration", "12")
+    rig.bridge("--deadline-ms", "5000")
+    rig.wait_status(lambda s: s.state == "active" and s.time > 5.0, timeout=300)
+    rig.signal("agent", signal.SIGKILL)
+    code, summary, err = rig.finish("bridge", timeout=300)
+    _, sim, _ = rig.finish("sim")
+    trace = np.load(rig.trace_path)
+    assert summary["error"] == "LoLA closed the socket", err[-3000:]
+    assert rig.states()[:4] == ["ramping_up", "active", "holding", "safe_stop"]
+    counts = summary["interventions"]
+    assert (counts["holds"], counts["safe_stops"]) == (1, 1)
+    hold, stop = rig.first("holding", rig.first("active")), rig.first("safe_stop")
+    assert stop - hold == 41  # 0.5 s after the last command on time
+    target, measured, stiffness = trace["target"], trace["joint_position"], trace["stiffness"]
+    encoder_step = 2 * np.pi / 4096  # lola-sim's encoders: the bridge holds what they read
+    for row in range(hold + 1, stop + 1):  # held as measured at the first late cycle
+        np.testing.assert_allclose(target[row], target[hold + 1], atol=F32)
+        np.testing.assert_allclose(target[row], measured[hold], atol=encoder_step)
+    np.testing.assert_allclose(target[stop + 1 + RAMP], SAFE, atol=F32)  # then the safe pose
+    assert stiffness[-1].max() == pytest.approx(0.3, abs=F32)  # at the safe stiffness, latched
+    # Held mid-walk, a foot may be in the air: the truth says whether the robot stood.
+    assert sim["fell"] is None, f"held mid-step, the robot fell: {sim['fell']}"
+
+
 def test_check_mode_never_stiffens_and_a_wrong_accelerometer_sign_is_noticed(rig):
     # This robot's accelerometer reads z as the specific force, not negated as the bridge's
     # default assumes.
