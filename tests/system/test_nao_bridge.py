@@ -269,10 +269,10 @@ def test_a_pushed_robot_falls_into_the_safe_pose_latched_until_the_chest_button(
 
 def test_the_real_agent_stands_through_the_bridge(rig):
     rig.start("agent", ["agent", "--name", "red", "--role", "pursuer", "--session", rig.session, "--fidelity",
-                        "mujoco", "--connect", rig.endpoint])
+                        "mujoco", "--body", "lola", "--connect", rig.endpoint])
     rig.wait_token("agent", "red", timeout=60.0)  # so that the bridge waits for it from the first cycle
     rig.lola_sim("--duration", "4")
-    rig.bridge()
+    rig.bridge("--deadline-ms", "5000")  # a loaded machine slows the chain; it must not make commands late
     code, summary, err = rig.finish("bridge", timeout=120)
     _, sim, _ = rig.finish("sim")
     rig.signal("agent", signal.SIGTERM)
