@@ -204,8 +204,17 @@ def bench_mutation(modules: tuple[str, ...] | None, rerun: bool, jobs: int) -> d
     return run_mutation(modules, run=rerun, max_children=jobs)
 
 
+def bench_agent(ticks: int) -> dict:
+    """The real agent's CPU per tick, all in (Zenoh's threads included), at LoLA's 12 ms
+    through `pursuit nao-bridge` and `pursuit lola-sim` in real time, against the controller's
+    own tick in-process (`deploy.bench_agent`); ``ticks`` cycles."""
+    from deploy.bench_agent import bench_agent as run_agent
+
+    return run_agent(ticks)
+
+
 BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
-              "bridge": bench_bridge, "mutation": bench_mutation}
+              "bridge": bench_bridge, "agent": bench_agent, "mutation": bench_mutation}
 
 
 def run(args: argparse.Namespace) -> int:

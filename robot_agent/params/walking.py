@@ -25,6 +25,11 @@ from messages import nao
 from robot_agent.params.errors import check
 
 
+# Ticks: a body that applies commands later than this is not one the plan's references can
+# be read ahead for (the MPC's horizon is 50-60 ticks; a step's single support 16-20).
+MAX_ACTUATION_DELAY = 5
+
+
 def _finite(value: float) -> bool:
     return isinstance(value, (int, float)) and math.isfinite(value)
 
@@ -144,7 +149,10 @@ class WalkingSettings:
     # dropped at touchdown: what the loaded support sole sinks into the floor plus what the
     # swing leg's servos trail, so that the foot does not graze the floor in the last ticks
     # (where the gait's profile is below a millimetre) and lands at the end of the swing.
-    swing_clearance: float = 0.0015  # m
+    # 1.5 mm was enough for the world's body; a body one tick late (LoLA's) grazed the floor
+    # in the second-to-last tick of 5 % of single support at 10 ms with it, and in none
+    # with 2.5 mm (the world's walks are unchanged by it).
+    swing_clearance: float = 0.0025  # m
     # Where the gait's footsteps are on the sole: this far ahead of the sole frame (the point
     # below the ankle). The MPC keeps its ZMP in a ±1 cm box about the footstep; the sole
     # reaches 10 cm ahead of the ankle and 5 cm behind it, so a footstep at the ankle leaves
@@ -153,8 +161,33 @@ class WalkingSettings:
     sole_offset: float = 0.025  # m: the sole's centre
     # Ankle roll and pitch targets of the feet on the floor += gain · torso roll / pitch rate.
     gyro_feedback: tuple[float, float] = (0.05, 0.03)  # s
+    # Ankle roll and pitch targets of the feet on the floor += gain · (measured − commanded)
+    # torso roll / pitch (the IMU's angles against the kinematic controller's torso): a
+    # proportional term beside the gyro's rate term. After a 10 N side push a stiff body
+    # settles into a lateral rocking (the CoP on the sole's outer edge every step, the torso
+    # rolling ±2°) that the DCM deadband does not see; the roll term breaks it (MuJoCo, 8 s
+    # walks pushed at 4 s, CoP inside the sole in single support: 10 N to the left 0.86 →
+    # 0.97 without delay, 0.40 → 0.93 one tick late, 0.97 with the swing clearance above).
+    # Roll only: no pitch term was found to help the fore-aft pushes.
+    tilt_feedback: tuple[float, float] = (-0.5, 0.0)  # 1 (rad per rad)
+    # The tilt error's slow part (a low-pass over this time, from the error at the start,
+    # when the robot stands) is taken out first: a biased IMU (a real one's angles are off
+    # by a few mrad) must not become a steady ankle offset. In lola-sim with its IMU angle
+    # bias (5 mrad std) the unfiltered term put the CoP on the sole's edge at about 4 % of
+    # the lift-offs (one foot, CoP inside 0.952 → 0.988 with the filter, 0.991 with an
+    # unbiased IMU). Over 2 s the filter also took away the lean after a side push that the
+    # term is for (10 N to the left: 0.78); over 10 s it does not (0.96).
+    tilt_bias_time_constant: float = 10.0  # s
+    # Control ticks between the tick a command answers and the one from which the body
+    # applies it: 0 for the world's bodies (the command of tick k drives the step from k to
+    # k+1), 1 on LoLA (an actuator packet is in force from the next cycle on). The
+    # references (CoM, swing foot, ZMP of the compensation) are read that many ticks further
+    # along the plan, so that they are the plan's when the command acts.
+    actuation_delay: int = 0  # ticks
 
     def __post_init__(self) -> None:
+        check(_finite(self.tilt_bias_time_constant) and self.tilt_bias_time_constant > 0.0,
+              "walking.tilt_bias_time_constant", "must be > 0")
         for name in ("height_ramp", "compliance", "compliance_time_constant", "swing_clearance"):
             value = getattr(self, name)
             check(_finite(value) and value >= 0.0, f"walking.{name}", "must be finite and >= 0")
@@ -163,6 +196,11 @@ class WalkingSettings:
               f"must lie on the sole, in [-{nao.SOLE_BACK}, {nao.SOLE_FRONT}] m from the sole frame")
         check(len(self.gyro_feedback) == 2 and all(_finite(g) and g >= 0.0 for g in self.gyro_feedback),
               "walking.gyro_feedback", "must be two gains >= 0")
+        check(len(self.tilt_feedback) == 2 and all(_finite(g) for g in self.tilt_feedback),
+              "walking.tilt_feedback", "must be two finite gains")
+        check(isinstance(self.actuation_delay, int) and not isinstance(self.actuation_delay, bool)
+              and 0 <= self.actuation_delay <= MAX_ACTUATION_DELAY, "walking.actuation_delay",
+              f"must be a whole number of ticks in [0, {MAX_ACTUATION_DELAY}]")
 
 
-__all__ = ["DcmCorrection", "EstimatorSettings", "JointLimits", "KinematicSettings", "TaskWeights", "WalkingSettings"]
+__all__ = ["MAX_ACTUATION_DELAY", "DcmCorrection", "EstimatorSettings", "JointLimits", "KinematicSettings", "TaskWeights", "WalkingSettings"]

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from messages import nao
+from messages.angles import yaw_of_quaternion
 from messages.keys import Keys
 from messages.robot import JOINT_NAMES
 from messages.safety import BodyStatus
@@ -59,10 +60,10 @@ class Rig:
                 TrackedPose.decode(s.payload.to_bytes()))),
         ]
 
-    def start(self, name: str, args: list[str], module: bool = True) -> subprocess.Popen:
+    def start(self, name: str, args: list[str], module: bool = True, stdin: int | None = None) -> subprocess.Popen:
         command = [sys.executable, "-m", "deploy.cli", *args] if module else [sys.executable, *args]
-        process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                   start_new_session=True)
+        process = subprocess.Popen(command, cwd=REPO, stdin=stdin, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                   text=True, start_new_session=True)
         self.processes[name] = process
         return process
 
@@ -268,10 +269,10 @@ def test_a_pushed_robot_falls_into_the_safe_pose_latched_until_the_chest_button(
 
 def test_the_real_agent_stands_through_the_bridge(rig):
     rig.start("agent", ["agent", "--name", "red", "--role", "pursuer", "--session", rig.session, "--fidelity",
-                        "mujoco", "--connect", rig.endpoint])
+                        "mujoco", "--body", "lola", "--connect", rig.endpoint])
     rig.wait_token("agent", "red", timeout=60.0)  # so that the bridge waits for it from the first cycle
     rig.lola_sim("--duration", "4")
-    rig.bridge()
+    rig.bridge("--deadline-ms", "5000")  # a loaded machine slows the chain; it must not make commands late
     code, summary, err = rig.finish("bridge", timeout=120)
     _, sim, _ = rig.finish("sim")
     rig.signal("agent", signal.SIGTERM)
@@ -282,6 +283,92 @@ def test_the_real_agent_stands_through_the_bridge(rig):
     assert summary["interventions"]["holds"] == 0 and summary["interventions"]["safe_stops"] == 0
     assert agent["ticks"] > 150 and agent["dropped"] == {}, agent_err[-3000:]
     assert sim["fell"] is None and sim["max_tilt_deg"] < 10.0
+
+
+def test_the_real_agent_driven_by_a_velocity_walks_a_minute_through_the_bridge_and_survives_pushes(rig):
+    """The unchanged agent, told its body is a NAO through LoLA (12 ms, one cycle late) and
+    driven by a velocity (no world to ask), walks 60 s of lola-sim's time with its sensor
+    noise: pushed 10 N to each side and 15 N forward and back, and turned by a line on its
+    standard input. Lockstep, so that what the test sees does not depend on the machine."""
+    rig.start("agent", ["agent", "--name", "red", "--role", "pursuer", "--session", rig.session, "--fidelity",
+                        "mujoco", "--body", "lola", "--velocity", "0.1,0", "--connect", rig.endpoint],
+              stdin=subprocess.PIPE)
+    rig.wait_token("agent", "red", timeout=60.0)
+    # 0.1 s pushes, each 7 s after the last. Not every onset is survived: a 15 N forward
+    # push at 29.0 s, after the two side pushes at 15 and 22 s, tipped the robot over
+    # (lola-sim, with and without sensor noise), while at 10.0 s it is survived.
+    pushes = {"forward": (10.0, 15.0, 0.0), "left": (17.0, 0.0, 10.0), "right": (24.0, 0.0, -10.0),
+              "back": (31.0, -15.0, 0.0)}
+    rig.lola_sim("--duration", "60", *(f"--push={t},{fx},{fy},0.1" for t, fx, fy in pushes.values()))
+    rig.bridge("--deadline-ms", "5000")  # a loaded machine slows the chain; it must not make commands late
+    rig.wait_status(lambda s: s.time > 45.0, timeout=300)
+    agent = rig.processes["agent"]
+    agent.stdin.write("0.05 0.3\n")  # a person at the keyboard: slower, and turning left
+    agent.stdin.flush()
+    turned_at = rig.statuses[-1].time
+    code, summary, err = rig.finish("bridge", timeout=300)
+    _, sim, _ = rig.finish("sim")
+    rig.signal("agent", signal.SIGTERM)
+    _, agent_summary, agent_err = rig.finish("agent")
+    assert summary["error"] == "LoLA closed the socket", err[-3000:]
+    counts = summary["interventions"]
+    assert (counts["holds"], counts["safe_stops"], counts["falls"], counts["bad_commands"]) == (0, 0, 0, 0)
+    assert agent_summary["driven_by"] == "velocity" and agent_summary["queries"]["los"] == 0
+    assert agent_summary["dropped"] == {}, agent_err[-3000:]
+    assert "velocity from standard input: v 0.050 m/s" in agent_err
+    assert sim["fell"] is None and sim["sim_time_s"] >= 60.0 - 0.012
+    trace = np.load(rig.trace_path)
+    time_s, margin, pose = trace["time"], trace["cop_margin"], trace["base_pose"]
+
+    def cop_inside(start: float, end: float) -> float:
+        judged = margin[(time_s >= start) & (time_s < end) & ~np.isnan(margin)]
+        assert len(judged) > 100
+        return float(np.mean(judged >= 0.002))
+
+    # Undisturbed walking before the first push and after the last: the CoP inside the sole
+    # on one foot.
+    assert cop_inside(2.0, pushes["forward"][0]) >= 0.99
+    assert cop_inside(pushes["back"][0] + 4.0, turned_at) >= 0.99
+    # Every push survived, and the walk went on: 4 s after each the CoP is inside again.
+    for start, _, _ in pushes.values():
+        assert cop_inside(start + 4.0, start + 7.0) >= 0.95
+    assert sim["cop_inside_fraction"] >= 0.9
+    # It walked forward (0.1 m/s asked, about 0.09 made) and then turned as asked.
+    at = {t: int(np.searchsorted(time_s, t)) for t in (1.0, turned_at)}
+    assert pose[at[turned_at], 0] - pose[at[1.0], 0] > 0.07 * (turned_at - 1.0)
+    heading = np.unwrap([yaw_of_quaternion(q) for q in pose[at[turned_at]:, 3:]])
+    assert heading[-1] - heading[0] > 0.4 * 0.3 * (60.0 - turned_at)
+
+
+def test_the_real_agent_killed_mid_walk_leaves_the_robot_held_then_safely_stopped(rig):
+    """The walking agent (driven by a velocity) dies mid-step: the bridge holds the posture
+    measured at its first late cycle, then after the watchdog's 0.5 s takes the robot to the
+    safe pose, latched; what the robot does meanwhile is lola-sim's truth."""
+    rig.start("agent", ["agent", "--name", "red", "--role", "pursuer", "--session", rig.session, "--fidelity",
+                        "mujoco", "--body", "lola", "--velocity", "0.1,0", "--connect", rig.endpoint])
+    rig.wait_token("agent", "red", timeout=60.0)
+    rig.lola_sim("--duration", "12")
+    rig.bridge("--deadline-ms", "5000")
+    rig.wait_status(lambda s: s.state == "active" and s.time > 5.0, timeout=300)
+    rig.signal("agent", signal.SIGKILL)
+    code, summary, err = rig.finish("bridge", timeout=300)
+    _, sim, _ = rig.finish("sim")
+    trace = np.load(rig.trace_path)
+    assert summary["error"] == "LoLA closed the socket", err[-3000:]
+    assert rig.states()[:4] == ["ramping_up", "active", "holding", "safe_stop"]
+    counts = summary["interventions"]
+    assert (counts["holds"], counts["safe_stops"]) == (1, 1)
+    hold, stop = rig.first("holding", rig.first("active")), rig.first("safe_stop")
+    assert stop - hold == 41  # 0.5 s after the last command on time
+    target, measured, stiffness = trace["target"], trace["joint_position"], trace["stiffness"]
+    encoder_step = 2 * np.pi / 4096  # lola-sim's encoders: the bridge holds what they read
+    for row in range(hold + 1, stop + 1):  # held as measured at the first late cycle
+        np.testing.assert_allclose(target[row], target[hold + 1], atol=F32)
+        np.testing.assert_allclose(target[row], measured[hold], atol=encoder_step)
+    np.testing.assert_allclose(target[stop + 1 + RAMP], SAFE, atol=F32)  # then the safe pose
+    assert stiffness[-1].max() == pytest.approx(0.3, abs=F32)  # at the safe stiffness, latched
+    # Held mid-walk, a foot may be in the air: the truth says whether the robot stood.
+    assert sim["fell"] is None, f"held mid-step, the robot fell: {sim['fell']}"
 
 
 def test_check_mode_never_stiffens_and_a_wrong_accelerometer_sign_is_noticed(rig):
