@@ -43,6 +43,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="simulation only: each cycle waits for the agent's answer while it is alive")
     parser.add_argument("--deadline-ms", type=float, default=200.0, metavar="N",
                         help="--lockstep: how long a cycle waits for the agent (default 200)")
+    parser.add_argument("--answer-wait-ms", type=float, default=8.0, metavar="N",
+                        help="real time: how long after a sensor packet a cycle waits for the agent's answer to it, "
+                             "so that the motors get it one cycle later (default 8 of LoLA's 12; 0: never wait, "
+                             "commands then reach the motors two cycles on: run the agent with --actuation-delay 2)")
     parser.add_argument("--accelerometer-signs", default=None, metavar="SX,SY,SZ",
                         help="this robot's LoLA accelerometer signs, as --accelerometer-signs=-1,1,-1 (the default; check with --check)")
     parser.add_argument("--gyroscope-signs", default=None, metavar="SX,SY,SZ", help="likewise, as --gyroscope-signs=1,1,1 (the default)")
@@ -77,6 +81,7 @@ def options_from(args: argparse.Namespace) -> BridgeOptions:
                                 foot_check=not args.no_foot_check)
         return BridgeOptions(robot=args.robot, session=args.session, socket_path=args.socket, lola=lola,
                              safety=safety, lockstep=args.lockstep, deadline_s=args.deadline_ms / 1e3,
+                            answer_wait_s=args.answer_wait_ms / 1e3,
                              status_every=args.status_every, connect_timeout_s=args.connect_timeout, check=args.check)
     except ValueError as exc:
         raise UsageError(str(exc)) from None

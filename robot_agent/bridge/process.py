@@ -6,9 +6,15 @@ layer between them. One loop, one LoLA cycle per turn:
     command/<robot> ──► newest JointCommand ──► SafetyLayer ──► targets ──► LoLA actuator packet
     every `status_every` cycles, and at once when the state changes: BodyStatus ──► body/<robot>
 
-Real time (the robot's mode): the loop never waits for the agent. The command it uses at
-cycle k is the newest that has come, normally the one answering tick k−1 (sent while
-LoLA's cycle k−1 ran); one answering an older tick is late (see `safety`).
+Real time (the robot's mode): LoLA applies the actuator packet written in cycle k from
+cycle k+1 on. After publishing cycle k's sensors the bridge waits up to `answer_wait_s`
+after the packet came (while an agent of this robot is alive) for the command answering
+tick k, so that the motors get it one cycle after the sensors it answers, the delay the
+agent's controller is built for (`--body lola`). The rest of the cycle is the bridge's
+own work and LoLA's margin. A command that does not come in time is not waited for: the
+cycle uses the newest there is (answering k−1: counted in `answers_late`), and one
+answering an older tick is late for the safety layer (see `safety`). With
+`answer_wait_s = 0` the loop never waits and commands reach the motors two cycles on.
 
 Lockstep (`lockstep=True`, for simulation only): after publishing tick k's sensors the
 bridge waits, up to `deadline_s`, for the command answering tick k, but only while an agent
@@ -72,6 +78,7 @@ class BridgeOptions:
     safety: SafetySettings = field(default_factory=SafetySettings)
     lockstep: bool = False
     deadline_s: float = 0.2  # lockstep: how long a cycle waits for the agent's command
+    answer_wait_s: float = 0.008  # real time: how long after a sensor packet the cycle waits for its answer
     status_every: int = STATUS_EVERY
     connect_timeout_s: float = 10.0
     read_timeout_s: float = 1.0  # LoLA silent this long: the bridge gives up
@@ -82,6 +89,8 @@ class BridgeOptions:
             raise ValueError("status_every must be at least 1")
         if not self.deadline_s > 0 or not self.read_timeout_s > 0:
             raise ValueError("deadline_s and read_timeout_s must be positive")
+        if not 0.0 <= self.answer_wait_s < self.safety.cycle_s:
+            raise ValueError(f"answer_wait_s must be in [0, {self.safety.cycle_s}) s, the LoLA cycle")
 
 
 def gravity_from_angles(roll: float, pitch: float) -> np.ndarray:
@@ -118,7 +127,7 @@ class Bridge:
         self.converter = Converter(options.robot, options.lola, cycle_s=options.safety.cycle_s)
         self.notes = _NoteLog(options.robot)
         self.counts = dict.fromkeys(("bad_commands", "bad_packets", "skipped_packets", "slow_cycles",
-                                     "stale_commands", "failed_puts"), 0)
+                                     "stale_commands", "failed_puts", "answers_late"), 0)
         self.published: dict[str, int] = {}
         self.cycles = 0
         self.tick = -1
@@ -150,9 +159,8 @@ class Bridge:
                                            congestion_control=zenoh.CongestionControl.DROP)
         command_key = k.command(robot)
         self._commands = Inbox(s, command_key, command_key)
-        if self.options.lockstep:
-            self._declared.append(s.liveliness().declare_subscriber(
-                k.liveliness("agent", robot), self._on_agent_token, history=True))
+        self._declared.append(s.liveliness().declare_subscriber(
+            k.liveliness("agent", robot), self._on_agent_token, history=True))
         self._token = s.liveliness().declare_token(k.liveliness("body", robot))
 
     def _on_agent_token(self, sample: zenoh.Sample) -> None:
@@ -191,8 +199,14 @@ class Bridge:
             self._put(self._sensors, lambda: self.converter.proprioception(packet, tick).encode())
             if len(self._imu_samples) < IMU_CHECK_CYCLES:
                 self._check_imu(packet)
-        waited = self._wait_for_command(tick) if self.options.lockstep and packet is not None else 0.0
+        waited = 0.0
+        if packet is not None and self.options.lockstep:
+            waited = self._wait_for_command(tick, self.options.deadline_s)
+        elif packet is not None and self.options.answer_wait_s > 0:
+            waited = self._wait_for_command(tick, self.options.answer_wait_s - (time.perf_counter() - arrived))
         self._take_commands(tick)
+        if not self.options.lockstep and self._agent_alive.is_set() and (self._newest is None or self._newest.tick < tick):
+            self.counts["answers_late"] += 1
         command = None if self._newest is None else Converter.command(self._newest)
         if self.options.check:
             targets = self._limp(packet)
@@ -207,8 +221,7 @@ class Bridge:
             self.counts["slow_cycles"] += 1
         if len(self.cycle_ms) < TIMING_SAMPLES:
             self.cycle_ms.append(cycle_ms)
-            if self.options.lockstep:
-                self.wait_ms.append(waited)
+            self.wait_ms.append(waited)
         for note in self.safety.take_notes():
             self.notes(*note)
         self.states[state] = self.states.get(state, 0) + 1
@@ -236,11 +249,11 @@ class Bridge:
         measured = self.converter.reading(packet).position if packet is not None else np.zeros(len(self.safety.limits.lower))
         return Targets(np.asarray(measured, dtype=float), np.zeros(len(measured)))
 
-    def _wait_for_command(self, tick: int) -> float:
-        """Lockstep: wait for the command answering ``tick`` while the agent is alive; the
-        milliseconds waited."""
+    def _wait_for_command(self, tick: int, budget_s: float) -> float:
+        """Wait up to ``budget_s`` for the command answering ``tick`` while the agent is
+        alive; the milliseconds waited."""
         started = time.perf_counter()
-        give_up = time.monotonic() + self.options.deadline_s
+        give_up = time.monotonic() + budget_s
         while self._agent_alive.is_set() and (self._newest is None or self._newest.tick < tick):
             remaining = give_up - time.monotonic()
             if remaining <= 0:
@@ -346,7 +359,7 @@ class Bridge:
             "states": dict(self.states), "interventions": self.counters(), "stale_commands": self.counts["stale_commands"],
             "failed_puts": self.counts["failed_puts"],
             "clipped_readings": self.converter.clipped, "published": dict(self.published),
-            "cycle_ms": percentiles(self.cycle_ms), "lockstep_wait_ms": percentiles(self.wait_ms),
+            "cycle_ms": percentiles(self.cycle_ms), "answer_wait_ms": percentiles(self.wait_ms),
             "cpu_per_cycle_ms": round(1e3 * cpu / self.cycles, 4) if self.cycles else None,
             "wall_s": round(time.perf_counter() - wall_start, 3), "error": error,
         }

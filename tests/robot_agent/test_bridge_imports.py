@@ -34,3 +34,15 @@ def test_pursuit_nao_bridge_help_runs():
     assert "--lockstep" in done.stdout and "--check" in done.stdout
     imported = {line.split("|")[-1].strip().split(".")[0] for line in done.stderr.splitlines() if "|" in line}
     assert not imported & set(HEAVY), sorted(imported & set(HEAVY))
+
+
+def test_the_real_time_answer_wait_must_leave_room_in_the_lola_cycle():
+    import pytest
+
+    from robot_agent.bridge.process import BridgeOptions
+
+    assert BridgeOptions(robot="red", session="s").answer_wait_s == 0.008
+    BridgeOptions(robot="red", session="s", answer_wait_s=0.0)  # never wait: two cycles of delay
+    for bad in (-0.001, 0.012, 0.02):
+        with pytest.raises(ValueError, match="answer_wait_s"):
+            BridgeOptions(robot="red", session="s", answer_wait_s=bad)
