@@ -1,6 +1,6 @@
 """What every process of a session does the same way at run time: the payloads' encoding,
-publishing with a count per key, counting what it refused from the wire, stopping on
-SIGINT/SIGTERM, and summarising timings. Shared by `world_sim`, `robot_agent` and
+publishing with a count per key, counting what it refused from the wire, checking a
+stream's ticks against its clock, stopping on SIGINT/SIGTERM, and summarising timings. Shared by `world_sim`, `robot_agent` and
 `deploy`, which must not import each other's, so it lives with the wire schema.
 """
 
@@ -10,7 +10,8 @@ import contextlib
 import logging
 import signal
 import threading
-from typing import Iterable, Iterator
+import time
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 import zenoh
@@ -95,6 +96,96 @@ class CountedPublishers:
         self.published[key] = self.published.get(key, 0) + 1
 
 
+# No session lasts this many ticks (497 days at 10 ms): a first tick beyond it is absurd.
+MAX_SESSION_TICKS = 2**32
+# How far past its newest tick a stream may jump at once, in ticks, and how much more per
+# second of wall time since then, in control periods (twice the real-time rate: a real-time
+# world catching up after a stall runs ahead of the wall clock for a while).
+TICKS_AHEAD = 100
+CATCH_UP_RATE = 2.0
+# A run of this many refused ticks, each newer than the one before and within its window,
+# with none accepted for RESYNC_QUIET_S, is the stream itself having moved (its source
+# restarted, or the floor came from a forgery): the window follows it. A run with no new
+# member for RUN_FORGOTTEN_S is forgotten.
+RESYNC_RUN = 5
+RESYNC_QUIET_S = 0.25
+RUN_FORGOTTEN_S = 1.0
+
+
+class TickWindow:
+    """The ticks of one stream (one source's key: a body's sensors, the world state) that
+    can be believed, and the newest one accepted: the floor.
+
+    A tick is accepted if it is newer than the floor and no
+    further ahead than `TICKS_AHEAD` plus `CATCH_UP_RATE` ticks per control period of wall
+    time since the floor was accepted; the first one if it is below `MAX_SESSION_TICKS`.
+    Anything else is refused, with the reason, and never becomes the floor: one message
+    from the future cannot lock out the real ones that follow, nor one from the past drag
+    the stream back. A source that really moved (a world restarted from its scenario, from
+    tick 0; a first tick that was forged and the real stream below it) shows as a run of
+    `RESYNC_RUN` refused ticks that follow one another while nothing was accepted for
+    `RESYNC_QUIET_S`, and the window moves to it (counted in `resyncs`); forgeries mixed
+    into a live stream never do, since its real ticks keep being accepted. Integer comparisons and one
+    multiplication per tick: cheap enough for every message.
+    """
+
+    def __init__(self, period_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+        if not period_s > 0:
+            raise ValueError(f"period_s must be positive, got {period_s!r}")
+        self.rate = CATCH_UP_RATE / period_s  # ticks per second of wall time
+        self._clock = clock
+        self.floor = -1  # the newest tick accepted; -1 before any
+        self._floor_at = 0.0
+        self._run_tick = -1  # the last tick of the run of refused ones, and its length
+        self._run_at = 0.0
+        self._run = 0
+        self.resyncs = 0
+
+    def limit(self, now: float | None = None) -> int:
+        """The newest tick believable now (`MAX_SESSION_TICKS` before any was accepted)."""
+        if self.floor < 0:
+            return MAX_SESSION_TICKS
+        now = self._clock() if now is None else now
+        return self.floor + TICKS_AHEAD + int((now - self._floor_at) * self.rate)
+
+    def check(self, tick: int) -> str | None:
+        """None if ``tick`` is accepted (it is then the floor); else why not."""
+        now = self._clock()
+        floor = self.floor
+        if floor < 0:
+            reason = None if 0 <= tick < MAX_SESSION_TICKS else f"tick {tick} is beyond any session"
+        elif tick > floor + TICKS_AHEAD and tick > self.limit(now):
+            reason = f"tick {tick} is from the future: newest {floor}, at most {self.limit(now)} now"
+        elif tick <= floor:
+            reason = f"tick {tick} after tick {floor}"
+        else:
+            reason = None
+        if reason is None:
+            self._run = 0
+            self.floor, self._floor_at = tick, now
+            return None
+        if self._follows_run(tick, now):
+            self._run += 1
+            self._run_tick, self._run_at = tick, now
+            if self._run >= RESYNC_RUN and now - self._floor_at >= RESYNC_QUIET_S and 0 <= tick < MAX_SESSION_TICKS:
+                self.resyncs += 1
+                self._run = 0
+                self.floor, self._floor_at = tick, now
+                return None
+        elif self._run == 0 or now - self._run_at > RUN_FORGOTTEN_S:
+            self._run, self._run_tick, self._run_at = 1, tick, now  # a new run starts here
+        return reason
+
+    def _follows_run(self, tick: int, now: float) -> bool:
+        last = self._run_tick
+        return (self._run > 0 and tick > last
+                and tick <= last + TICKS_AHEAD + int((now - self._run_at) * self.rate))
+
+    def reset(self) -> None:
+        """Forget the stream (its source is known to have restarted)."""
+        self.floor, self._run, self._run_tick = -1, 0, -1
+
+
 @contextlib.contextmanager
 def stop_on_signals(stop: threading.Event, log: logging.Logger | None = None) -> Iterator[None]:
     """While the block runs, SIGINT and SIGTERM set ``stop`` (said in ``log``) instead of
@@ -117,4 +208,5 @@ def stop_on_signals(stop: threading.Event, log: logging.Logger | None = None) ->
             signal.signal(sig, old)
 
 
-__all__ = ["CountedPublishers", "DropCounter", "MSGPACK", "percentiles", "stop_on_signals"]
+__all__ = ["CountedPublishers", "DropCounter", "MAX_SESSION_TICKS", "MSGPACK", "TickWindow", "percentiles",
+           "stop_on_signals"]

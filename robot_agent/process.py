@@ -217,7 +217,7 @@ class Agent:
     def declare(self, body: Body | None = None) -> None:
         s, k, name = self.session, self.keys, self.name
         self.body = body or SimulatedBody(s, k, name, Kind.SENSORS.type_at(self.options.fidelity), self.subscribe,
-                                         self.drops)
+                                         self.drops, self.options.control_period_s)
         telemetry = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP)
         self.publishers.declare("status", k.status(name), **telemetry)
         self.publishers.declare("plan", k.plan(name), **telemetry)

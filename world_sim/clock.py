@@ -19,10 +19,14 @@ late: it arrived after its tick was stepped, so it is counted and, being the age
 newest wish, held for the next tick in case that one gets no answer either. A robot
 without an answer when the tick closes has missed it, and the world steps it with the
 command it holds (its last one; the scene's initial servo targets before any). A command
-for a tick not yet published is refused.
+for a tick not yet published is refused (early), and so is one for a tick that robot has
+answered already (a duplicate: the first answer stands, so a second sender on the key
+cannot replace it) or for a tick older than the one it holds (stale).
 
 Real time: the world keeps to the wall clock (tick k is stepped at start + (k+1)·period)
-and uses each robot's newest command, whatever tick it answers; a robot that sent nothing
+and uses each robot's newest command, whatever tick it answers (a second command for the
+tick it holds is refused as a duplicate, one for a later tick than the open one as early);
+a robot that sent nothing
 new during a tick has missed it. When the world falls more than ``max_lag_ticks`` behind
 (a stalled machine), it re-anchors its schedule instead of rushing to catch up.
 """
@@ -45,7 +49,7 @@ LATENCY_SAMPLES = 10_000  # per robot, for percentiles; the counts are exact
 class Arrival(StrEnum):
     ON_TIME = "on_time"  # answers the open tick (real time: any newer command)
     LATE = "late"  # lockstep: answers a tick already stepped
-    DUPLICATE = "duplicate"  # a second answer to the same tick; the newest is kept
+    DUPLICATE = "duplicate"  # a second answer to a tick already answered: refused, the first stands
     STALE = "stale"  # older than the command already held: ignored
     EARLY = "early"  # answers a tick not published yet: refused
     UNKNOWN = "unknown"  # from a robot not in the episode: refused
@@ -167,7 +171,6 @@ class _Clock:
                 self._held[robot] = command
             elif arrival is Arrival.DUPLICATE:
                 stats.duplicate += 1
-                self._held[robot] = command
             elif arrival is Arrival.LATE:
                 stats.late += 1
                 held = self._held[robot]
@@ -207,6 +210,8 @@ class LockstepClock(_Clock):
             held = self._held[command.robot]
             if held is not None and command.tick < held.tick:
                 return Arrival.STALE
+            if held is not None and command.tick == held.tick:
+                return Arrival.DUPLICATE  # the tick it answered (on time or late) already
             return Arrival.LATE
         return Arrival.DUPLICATE if command.robot in self._fresh else Arrival.ON_TIME
 

@@ -36,7 +36,10 @@ computed already, right after the tick's sensors went out (`_prepare_answers`).
 
 Nothing from the wire is trusted: commands and requests are decoded with the schema's
 validation; a malformed one is dropped (a request gets `reply_err` with the reason) and
-counted, with a log line for the first few of each kind, and the world keeps running.
+counted, with a log line for the first few of each kind, and the world keeps running. A
+well-formed command is checked against the world's clock: one for a tick not published
+yet, for a tick its robot has answered already, or older than the one held is refused and
+counted with its reason (`dropped`), never applied.
 """
 
 from __future__ import annotations
@@ -60,7 +63,7 @@ from messages.keys import Keys, Kind
 from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, stop_on_signals
 from messages.sensing import LineOfSightRequest, ObstacleRequest
 from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry
-from world_sim.clock import LockstepClock, RealtimeClock
+from world_sim.clock import Arrival, LockstepClock, RealtimeClock
 from world_sim.oracle import Pose
 from world_sim.templates import make_physics
 from world_sim.scenario import Scenario
@@ -80,6 +83,11 @@ QUESTION_POLL_S = 0.0001
 QUESTION_POLL_FAST_S = 0.003
 QUESTION_POLL_MAX_S = 0.002
 QUESTIONS_HELD = 256  # per kind; the loop answers them at least every STOP_POLL_S
+
+
+# The commands the clock refuses (world_sim.clock), and why, for the drop counts.
+_REFUSED_ARRIVALS = {Arrival.EARLY: "a tick not published yet", Arrival.DUPLICATE: "a tick this robot answered already",
+                     Arrival.STALE: "older than the command held", Arrival.UNKNOWN: "not a robot of this episode"}
 
 
 @dataclass(frozen=True)
@@ -243,7 +251,10 @@ class World:
         if command.robot != robot:
             self.drops.drop("command", key, f"names robot {command.robot!r}")
             return
-        self.clock.offer(command)
+        arrival = self.clock.offer(command)
+        if arrival in _REFUSED_ARRIVALS:
+            self.drops.drop("command", key, f"{arrival}: tick {command.tick}, {_REFUSED_ARRIVALS[arrival]} "
+                                            f"(open tick {self.clock.tick})")
 
     def _collect_commands(self) -> None:
         """Take the commands as they come until the tick may close (lockstep: every robot

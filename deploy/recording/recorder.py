@@ -19,6 +19,16 @@ to the viewer as it is logged; the file does not depend on it.
 Timelines: ``sim_time`` (a duration, the message's own simulation time) and ``tick`` (a
 sequence). Messages without a time of their own (commands, liveliness) take the last
 simulation time seen (a command: its tick's time, when the episode's period is known).
+
+Nothing on the wire moves the timelines far: every tick is checked against its source's
+clock (`messages.runtime.TickWindow`). A body's sensors and the world state are clocks of
+their own: each must be newer than its last and no further ahead than its source can have
+gone since. What answers or reports on a robot's tick (its command, plan, status, body
+status) must not be ahead of that robot's sensors' window, an event not ahead of the
+world state's; and no message's time may exceed `MAX_TICK_S` per tick. What fails is
+refused (counted with its reason, like a malformed payload), and only the clocks' own
+messages advance the time that messages without one are drawn at: one forged tick or time
+cannot push the recording's timelines beyond what Rerun can hold.
 """
 
 from __future__ import annotations
@@ -46,7 +56,7 @@ from deploy.recording.style import robot_colors
 from messages.body import Proprioception
 from messages.errors import WireError
 from messages.keys import Keys, Kind
-from messages.runtime import DropCounter, percentiles, stop_on_signals
+from messages.runtime import MAX_SESSION_TICKS, DropCounter, TickWindow, percentiles, stop_on_signals
 from messages.schema import decode
 from messages.world import EpisodeInfo, WorldState
 from world_sim.zenoh_session import load_config, open_session
@@ -68,6 +78,12 @@ DRAIN_S = 3.0
 # as 50 ms. Nobody waits on the recorder, so drawing a sample 20 ms later costs nothing.
 BATCH_WAIT_S = 0.02
 PARSED_KEPT = 1024  # keys whose parse is remembered (a flood of made-up keys is parsed each time)
+# No control period or body cycle is longer: a message's time beyond (tick + 1) of these is
+# absurd (and, with ticks below MAX_SESSION_TICKS, every time fits Rerun's timeline).
+MAX_TICK_S = 1.0
+DEFAULT_PERIOD_S = 0.01  # for a clock's window before the episode (its control period) is known
+# The kinds whose ticks are clocks of their own; what the other kinds' ticks are checked against.
+_CLOCKS = (Kind.SENSORS, Kind.WORLD_STATE)
 _STOP = object()
 
 
@@ -104,6 +120,7 @@ class SessionLog:
         self.liveliness = {"joined": 0, "left": 0}
         self.handle_s: list[float] = []
         self._parsed: dict[str, tuple[Kind, str | None]] = {}  # a session has a few keys, each parsed once
+        self._clocks: dict[str | None, TickWindow] = {}  # per robot its sensors' window; None: the world state's
 
     # --- input -------------------------------------------------------------------------
 
@@ -136,8 +153,35 @@ class SessionLog:
         if robot is not None and getattr(message, "robot", robot) != robot:
             self._refuse(key, f"names robot {message.robot!r}")
             return
+        tick = getattr(message, "tick", None)
+        if tick is not None:
+            refused = self._off_the_clock(kind, robot, tick, getattr(message, "time", None))
+            if refused is not None:
+                self._refuse(key, refused)
+                return
         self._draw(kind, message)
         self.handle_s.append(time.perf_counter() - started)
+
+    def _off_the_clock(self, kind: Kind, robot: str | None, tick: int, t: float | None) -> str | None:
+        """Why a message's ``tick`` (and time ``t``) cannot be believed, or None (see the module's
+        docstring); a clock's own message that is believed advances it."""
+        clock = self._clocks.get(robot)
+        if kind in _CLOCKS:
+            if clock is None:
+                period = self.info.control_period if self.info is not None else DEFAULT_PERIOD_S
+                clock = self._clocks[robot] = TickWindow(period)
+            refused = clock.check(tick)
+            if refused is not None:
+                return refused
+        elif clock is not None:
+            limit = clock.limit()
+            if tick > limit:
+                return f"tick {tick} is from the future: its clock is at tick {clock.floor}, at most {limit} now"
+        elif tick >= MAX_SESSION_TICKS:
+            return f"tick {tick} is beyond any session"
+        if t is not None and t > (tick + 1) * MAX_TICK_S:
+            return f"time {t!r} s at tick {tick}: more than {MAX_TICK_S:g} s per tick"
+        return None
 
     def _carried(self, kind: Kind) -> tuple[type, ...]:
         """What the key layout lets ``kind`` carry: at the episode's fidelity once it is
@@ -190,7 +234,7 @@ class SessionLog:
         else:
             t = m.time
         self._at(t, m.tick)
-        if m.tick >= self.tick:
+        if kind in _CLOCKS and m.tick >= self.tick:
             self.sim_time, self.tick = max(self.sim_time, t), m.tick
         if kind is Kind.WORLD_STATE:
             if not self.framed:

@@ -3,7 +3,10 @@
 It subscribes to its own robot's `sensors/<robot>` and nothing else, and publishes on its
 own `command/<robot>`. The sensors' type depends on the fidelity (`Proprioception` for
 MuJoCo, `TemplateSensors` for the unicycle and LIP templates); anything else on the key,
-a payload for another robot, or one that does not decode, is dropped and counted.
+a payload for another robot, or one that does not decode, is dropped and counted. So is a
+measurement whose tick the body's clock cannot believe (`messages.runtime.TickWindow`: not
+newer than the last one, or further ahead than the world can have gone since): one forged
+message from the future never becomes the floor that would lock the real ones out.
 
 The sensors are taken by the agent's own loop from an `Inbox` (Zenoh's channel, read on
 the loop's thread): no Python callback thread stands between the network and the loop.
@@ -20,7 +23,7 @@ from messages.codec import Message
 from messages.errors import WireError
 from messages.inbox import Inbox
 from messages.keys import Keys
-from messages.runtime import MSGPACK, CountedPublishers, DropCounter
+from messages.runtime import MSGPACK, CountedPublishers, DropCounter, TickWindow
 
 # subscribe(key, handler): the agent's one way to declare a subscriber (a callback or a
 # Zenoh channel), so that what it listens to is recorded and can be checked.
@@ -29,13 +32,13 @@ Subscribe = Callable[[str, object], object]
 
 class SimulatedBody:
     def __init__(self, session: zenoh.Session, keys: Keys, robot: str, sensors_type: type[Message],
-                 subscribe: Subscribe, drops: DropCounter) -> None:
+                 subscribe: Subscribe, drops: DropCounter, control_period_s: float = 0.01) -> None:
         self.robot = robot
         self.sensors_type = sensors_type
         self.drops = drops
         self._key = keys.sensors(robot)
         self._skipped = 0
-        self._newest_tick = -1
+        self.ticks = TickWindow(control_period_s)  # the sensors' clock
         self._out = CountedPublishers(session)
         # A command is small and the world may be waiting for it (lockstep): never drop it.
         self._out.declare("command", keys.command(robot), encoding=MSGPACK,
@@ -65,10 +68,10 @@ class SimulatedBody:
         if sensed.robot != self.robot:
             self.drops.drop("sensors", self._key, f"names robot {sensed.robot!r}")
             return None
-        if sensed.tick <= self._newest_tick:
-            self.drops.drop("sensors", self._key, f"tick {sensed.tick} after tick {self._newest_tick}")
+        refused = self.ticks.check(sensed.tick)
+        if refused is not None:
+            self.drops.drop("sensors", self._key, refused)
             return None
-        self._newest_tick = sensed.tick
         return sensed
 
     def read(self, timeout: float) -> Message | None:

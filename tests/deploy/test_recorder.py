@@ -3,6 +3,7 @@ test publishing a realistic session (every message type, two robots, at the real
 through a Zenoh client; then SIGTERM, `rerun rrd verify`, and the file read back."""
 
 import collections
+from dataclasses import replace
 import json
 import math
 import os
@@ -24,6 +25,7 @@ from deploy.recording import synthetic
 from deploy.recording.geometry import Planar
 from deploy.recording.recorder import SessionLog, counts_path
 from messages.keys import Keys
+from messages.schema import decode
 from messages.sensing import LineOfSightRequest
 from messages.telemetry import Plan
 from messages.template import BodyVelocityCommand, TemplateSensors
@@ -399,7 +401,9 @@ def test_what_a_key_may_carry_is_the_key_layouts_at_the_episodes_fidelity(tmp_pa
     sensed = next(p for k, p in messages if k == keys.sensors("red"))
     template = TemplateSensors(robot="red", tick=1, time=0.01, fidelity="unicycle", pose=np.zeros(3), v=0.0,
                                omega=0.0).encode()
-    book.sample(keys.sensors("red"), template)  # before the episode, any fidelity's type is taken
+    blue = TemplateSensors(robot="blue", tick=1, time=0.01, fidelity="unicycle", pose=np.zeros(3), v=0.0, omega=0.0)
+    book.sample(keys.sensors("blue"), blue.encode())  # before the episode, any fidelity's type is taken
+    assert book.malformed == {}
     book.sample(keys.episode(), messages[0][1])
     book.sample(keys.sensors("red"), sensed)
     book.sample(keys.sensors("red"), template)  # a unicycle's sensors in a mujoco episode
@@ -461,3 +465,40 @@ def test_without_link_poses_the_torso_is_drawn_and_early_plans_wait_for_the_worl
     rows = temporal_rows(tmp_path / "unit.rrd")
     assert rows["/world/robots/red/base"] == 1 and "/world/robots/red/links/boxes" not in rows
     assert rows["/world/robots/red/plan/footsteps"] == 1
+
+
+def test_ticks_and_times_off_the_clock_are_refused_and_the_timelines_stay_sane(tmp_path):
+    """The issue's two single messages that broke a recorder: a command at tick 2^63 - 1
+    (its timeline at ~9e16 s, every later text log an OverflowError) and sensors at tick
+    2^62; and a status with an absurd time. Each is refused with its reason, nothing after
+    them is, and the file verifies."""
+    book, rec = _book(tmp_path)
+    keys = Keys("unit")
+    messages = list(synthetic.messages("unit", 30))
+    half = len(messages) // 2
+    for key, payload in messages[:half]:
+        book.sample(key, payload)
+    assert book.malformed == {}
+    red_tick = book._clocks["red"].floor
+    assert red_tick > 5
+    later = dict(messages[half:])  # a payload of each key
+    forged = {
+        keys.command("red"): replace(decode(later[keys.command("red")]), tick=2**63 - 1),
+        keys.sensors("red"): replace(decode(later[keys.sensors("red")]), tick=2**62),
+        keys.world_events(): EpisodeEvent(kind="end", tick=2**40, time=1.0, detail="forged"),
+        keys.status("red"): replace(decode(later[keys.status("red")]), time=1e300),
+    }
+    for key, message in forged.items():
+        book.sample(key, message.encode())
+    reasons = book.refused.counts()
+    assert set(reasons) == {keys.command("red"), keys.sensors("red"), keys.world_events(), keys.status("red")}
+    assert book.tick <= red_tick + 1 and book.sim_time < 1.0  # the timelines where the clocks are
+    for key, payload in messages[half:]:  # the real stream goes on, all of it taken
+        book.sample(key, payload)
+    assert sum(book.malformed.values()) == 4
+    assert book._clocks["red"].floor == 29
+    book.logs.note("a text log after the forgeries")  # raised OverflowError before
+    book.flush()
+    rec.flush()
+    rec.disconnect()
+    verify(tmp_path / "unit.rrd")

@@ -16,7 +16,8 @@ import zenoh
 
 from loopback import client, router  # noqa: F401 (a fixture)
 from messages.angles import wrap_angle
-from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, stop_on_signals
+from messages.runtime import (MSGPACK, RESYNC_QUIET_S, RESYNC_RUN, TICKS_AHEAD, CountedPublishers, DropCounter, TickWindow,
+                              percentiles, stop_on_signals)
 
 
 def test_percentiles_of_samples_and_of_none():
@@ -131,3 +132,55 @@ def test_the_angle_wrap_is_half_open_and_keeps_the_direction():
         assert -math.pi <= wrapped < math.pi
         assert math.cos(wrapped) == pytest.approx(math.cos(angle), abs=1e-9)
         assert math.sin(wrapped) == pytest.approx(math.sin(angle), abs=1e-9)
+
+
+class _Wall:
+    def __init__(self) -> None:
+        self.now = 50.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_tick_window_refuses_the_future_and_the_past_and_never_adopts_them():
+    wall = _Wall()
+    window = TickWindow(0.01, clock=wall)
+    assert window.check(2**62) == "tick 4611686018427387904 is beyond any session"
+    assert window.floor == -1
+    assert window.check(0) is None and window.floor == 0
+    for tick in range(1, 10):
+        wall.now += 0.001  # faster than real time (lockstep): consecutive ticks always pass
+        assert window.check(tick) is None
+    assert "from the future" in window.check(2**62)
+    assert "from the future" in window.check(9 + TICKS_AHEAD + 1)
+    assert window.check(9) == "tick 9 after tick 9" and window.check(3) == "tick 3 after tick 9"
+    assert window.floor == 9
+    assert window.check(10) is None  # the real stream goes on
+    wall.now += 1.0  # a second of wall time: a real-time world may be 200 ticks further
+    assert window.check(10 + TICKS_AHEAD + 150) is None
+    assert window.resyncs == 0
+
+
+def test_tick_window_follows_a_stream_that_really_moved_but_not_a_forgery_in_a_live_one():
+    wall = _Wall()
+    window = TickWindow(0.01, clock=wall)
+    assert window.check(1_000_000) is None  # a forged first tick becomes the floor...
+    refused = []
+    for tick in range(RESYNC_RUN + 30):  # ...until the real stream, from tick 0, is a run
+        wall.now += 0.01
+        refused.append(window.check(tick))
+        if refused[-1] is None:
+            break
+    assert window.floor == tick and window.resyncs == 1
+    assert tick >= RESYNC_RUN - 1 and wall.now - 50.0 >= RESYNC_QUIET_S
+    assert all("after tick 1000000" in reason for reason in refused[:-1])
+    # Forgeries interleaved with a live stream, even a run of them, are never adopted.
+    floor = window.floor
+    for step in range(100):
+        wall.now += 0.01
+        for forged in range(RESYNC_RUN + 1):
+            assert window.check(10**7 + step * 10 + forged) is not None
+        assert window.check(floor + step + 1) is None
+    assert window.floor == floor + 100 and window.resyncs == 1
+    window.reset()
+    assert window.check(0) is None

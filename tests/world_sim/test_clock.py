@@ -77,12 +77,14 @@ def test_lockstep_late_early_duplicate_and_stale_commands():
     clock.open(2)
     assert clock.offer(command("red", 2)) is Arrival.ON_TIME
     assert clock.offer(command("red", 2, 0.2)) is Arrival.DUPLICATE
-    assert clock.held("red").joint_position[0] == pytest.approx(STAND[0] + 0.2)  # newest kept
+    assert clock.held("red").joint_position[0] == pytest.approx(STAND[0])  # refused: the first answer stands
     assert clock.offer(command("red", 1)) is Arrival.STALE  # older than what is held
     assert clock.offer(command("green", 2)) is Arrival.UNKNOWN
     clock.close()
+    assert clock.offer(command("red", 2, 0.3)) is Arrival.DUPLICATE  # late, but tick 2 was answered
+    assert clock.held("red").joint_position[0] == pytest.approx(STAND[0])
     counts = clock.counts("red")
-    assert (counts.on_time, counts.late, counts.missed, counts.duplicate, counts.stale, counts.early) == (1, 1, 2, 1, 1, 1)
+    assert (counts.on_time, counts.late, counts.missed, counts.duplicate, counts.stale, counts.early) == (1, 1, 2, 2, 1, 1)
     with pytest.raises(ValueError, match="after tick 2"):
         clock.open(2)
 
