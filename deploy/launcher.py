@@ -51,7 +51,7 @@ from deploy.paths import CLIENT_CONFIG, PEER_CONFIG, PEER_ROUTER_CONFIG, REPO, R
 from deploy.toml_writer import toml_text
 from messages.errors import WireError
 from messages.keys import Keys, Kind
-from messages.runtime import stop_on_signals
+from messages.runtime import TickWindow, stop_on_signals
 from messages.telemetry import Status
 from messages.world import EpisodeEvent, WorldState
 from world_sim.scenario import Scenario
@@ -168,6 +168,9 @@ class Launcher:
         self.started_at: float | None = None  # wall clock of the start event (or the first world state)
         self.ended_at: float | None = None
         self.bad_payloads = 0
+        # The world state's ticks are the session's clock here; an event ahead of it is refused.
+        self.clock = TickWindow(scenario.control_period_s)
+        self.refused: dict[str, int] = {}  # well-formed telemetry refused, by reason's kind
         self.children: dict[str, Child] = {}
         self._lock = threading.Lock()
         self._next_plain_line = 0.0
@@ -261,6 +264,9 @@ class Launcher:
         except WireError:
             self.bad_payloads += 1
             return
+        if self.clock.check(state.tick) is not None:
+            self._refuse("world state off the clock")
+            return
         if self.started_at is None:
             self.started_at = time.monotonic()
         self.metrics.on_state(state)
@@ -277,6 +283,9 @@ class Launcher:
         except WireError:
             self.bad_payloads += 1
             return
+        if event.tick > self.clock.limit():
+            self._refuse("event from the future")
+            return
         with self._lock:
             self.events.append(event)
         if event.kind == "start" and self.started_at is None:
@@ -285,11 +294,20 @@ class Launcher:
             self.ended_at = time.monotonic()
             self.ended.set()
 
+    def _refuse(self, why: str) -> None:
+        with self._lock:
+            count = self.refused[why] = self.refused.get(why, 0) + 1
+        if count == 1:
+            log.warning("launcher: refused a %s (counted in the summary's refused)", why)
+
     def _on_status(self, sample: zenoh.Sample) -> None:
         try:
             status = Status.decode(sample.payload.to_bytes())
         except WireError:
             self.bad_payloads += 1
+            return
+        if status.tick > self.clock.limit():  # the launcher runs simulated robots: on the world's clock
+            self._refuse("status from the future")
             return
         self.metrics.on_status(status)
 
@@ -423,26 +441,31 @@ class Launcher:
                        for e in events if e.kind != "deadline_miss"][:50],
             "failure": self.failure, "exit_codes": codes, "pids": {name: child.pid for name, child in self.children.items()},
             "launcher_wall_time_s": round(total_wall_s, 3),
-            "bad_payloads": self.bad_payloads,
+            "bad_payloads": self.bad_payloads, "refused": dict(self.refused),
             "recording": self.recording_counts(world, agents),
         }
 
     def recording_counts(self, world: dict[str, Any], agents: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
         """Per key: what the world and the agents published, what the recorder wrote to the
-        file (received and logged: a recorder that fell behind and could not drain counts
-        the rest as unlogged)."""
+        file (logged, less what it refused: a recorder that fell behind and could not drain
+        counts the rest as unlogged). Lossless only when every one of them counted: a
+        process that died left no counts (``missing`` names it), and nothing is claimed."""
         if "recorder" not in self.children:
             return None
         published: dict[str, int] = dict(world.get("published") or {})
-        for agent in agents.values():
+        missing = [] if world.get("published") is not None else ["world"]
+        for name, agent in agents.items():
             published.update(agent.get("published") or {})
+            if agent.get("published") is None:
+                missing.append(f"agent-{name}")
         try:
             counts = json.loads((self.options.out / "session.counts.json").read_text())
         except (OSError, ValueError):
-            return {"published": published, "recorded": None, "lossless": False}
-        recorded = {key: counts["logged"].get(key, 0) for key in published}
-        return {"published": published, "recorded": recorded, "lossless": recorded == published,
-                "malformed": counts.get("malformed")}
+            return {"published": published, "recorded": None, "lossless": False, "missing": [*missing, "recorder"]}
+        refused = counts.get("malformed") or {}
+        recorded = {key: counts["logged"].get(key, 0) - refused.get(key, 0) for key in published}
+        return {"published": published, "recorded": recorded, "lossless": not missing and recorded == published,
+                "malformed": counts.get("malformed"), "missing": missing}
 
 
 def run_session(options: RunOptions) -> dict[str, Any]:

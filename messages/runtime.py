@@ -107,9 +107,9 @@ CATCH_UP_RATE = 2.0
 # with none accepted for RESYNC_QUIET_S, is the stream itself having moved (its source
 # restarted, or the floor came from a forgery): the window follows it. A run with no new
 # member for RUN_FORGOTTEN_S is forgotten.
-RESYNC_RUN = 5
-RESYNC_QUIET_S = 0.25
-RUN_FORGOTTEN_S = 1.0
+RESYNC_RUN = 10
+RESYNC_QUIET_S = 1.0
+RUN_FORGOTTEN_S = 2.0
 
 
 class TickWindow:

@@ -1,8 +1,11 @@
-"""Real Zenoh on loopback for tests: free ports, an in-process router, client sessions."""
+"""Real Zenoh on loopback for tests: free ports, an in-process router, client sessions; and
+`rerun rrd verify` on the recordings they make."""
 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -12,6 +15,13 @@ import zenoh
 from deploy.launcher import free_port
 
 REPO = Path(__file__).resolve().parents[1]
+RERUN = Path(sys.executable).with_name("rerun")
+
+
+def verify(path: Path) -> None:
+    """`rerun rrd verify` passes on the recording at ``path``."""
+    result = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
 
 
 @pytest.fixture

@@ -24,8 +24,9 @@ Nothing on the wire moves the timelines far: every tick is checked against its s
 clock (`messages.runtime.TickWindow`). A body's sensors and the world state are clocks of
 their own: each must be newer than its last and no further ahead than its source can have
 gone since. What answers or reports on a robot's tick (its command, plan, status, body
-status) must not be ahead of that robot's sensors' window, an event not ahead of the
-world state's; and no message's time may exceed `MAX_TICK_S` per tick. What fails is
+status: at most one per tick each, so each newer than its key's last) must not be ahead
+of that robot's sensors' window, an event not ahead of the world state's; and no
+message's time may exceed `MAX_TICK_S` per tick. What fails is
 refused (counted with its reason, like a malformed payload), and only the clocks' own
 messages advance the time that messages without one are drawn at: one forged tick or time
 cannot push the recording's timelines beyond what Rerun can hold.
@@ -84,6 +85,8 @@ MAX_TICK_S = 1.0
 DEFAULT_PERIOD_S = 0.01  # for a clock's window before the episode (its control period) is known
 # The kinds whose ticks are clocks of their own; what the other kinds' ticks are checked against.
 _CLOCKS = (Kind.SENSORS, Kind.WORLD_STATE)
+# The per-robot kinds a source sends at most once per tick (besides the sensors).
+_ONCE_PER_TICK = (Kind.COMMAND, Kind.PLAN, Kind.STATUS, Kind.BODY)
 _STOP = object()
 
 
@@ -121,6 +124,7 @@ class SessionLog:
         self.handle_s: list[float] = []
         self._parsed: dict[str, tuple[Kind, str | None]] = {}  # a session has a few keys, each parsed once
         self._clocks: dict[str | None, TickWindow] = {}  # per robot its sensors' window; None: the world state's
+        self._last_tick: dict[Kind, dict[str, int]] = {kind: {} for kind in _ONCE_PER_TICK}  # per kind, per robot
 
     # --- input -------------------------------------------------------------------------
 
@@ -164,23 +168,29 @@ class SessionLog:
 
     def _off_the_clock(self, kind: Kind, robot: str | None, tick: int, t: float | None) -> str | None:
         """Why a message's ``tick`` (and time ``t``) cannot be believed, or None (see the module's
-        docstring); a clock's own message that is believed advances it."""
+        docstring); a message that is believed advances its key's clock."""
+        if t is not None and t > (tick + 1) * MAX_TICK_S:
+            return f"time {t!r} s at tick {tick}: more than {MAX_TICK_S:g} s per tick"
         clock = self._clocks.get(robot)
         if kind in _CLOCKS:
             if clock is None:
                 period = self.info.control_period if self.info is not None else DEFAULT_PERIOD_S
                 clock = self._clocks[robot] = TickWindow(period)
+            floor = clock.floor
             refused = clock.check(tick)
-            if refused is not None:
-                return refused
-        elif clock is not None:
-            limit = clock.limit()
-            if tick > limit:
-                return f"tick {tick} is from the future: its clock is at tick {clock.floor}, at most {limit} now"
-        elif tick >= MAX_SESSION_TICKS:
-            return f"tick {tick} is beyond any session"
-        if t is not None and t > (tick + 1) * MAX_TICK_S:
-            return f"time {t!r} s at tick {tick}: more than {MAX_TICK_S:g} s per tick"
+            if refused is None and tick < floor and robot is not None:  # the robot's body started again
+                for last in self._last_tick.values():
+                    last.pop(robot, None)
+            return refused
+        limit = clock.limit() if clock is not None else MAX_SESSION_TICKS
+        if tick > limit:
+            return (f"tick {tick} is beyond any session" if clock is None else
+                    f"tick {tick} is from the future: its clock is at tick {clock.floor}, at most {limit} now")
+        last = self._last_tick.get(kind)
+        if last is not None and robot is not None:
+            if tick <= last.get(robot, -1):
+                return f"tick {tick} after tick {last[robot]}"
+            last[robot] = tick
         return None
 
     def _carried(self, kind: Kind) -> tuple[type, ...]:

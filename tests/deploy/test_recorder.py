@@ -32,10 +32,9 @@ from messages.template import BodyVelocityCommand, TemplateSensors
 from messages.world import EpisodeEvent, EpisodeInfo, RobotState, WorldState
 
 import rerun as rr
-from loopback import client, free_port
+from loopback import RERUN, client, free_port, verify  # noqa: F401 (verify: also test_view's)
 
 REPO = Path(__file__).resolve().parents[2]
-RERUN = Path(sys.executable).with_name("rerun")
 MSGPACK = zenoh.Encoding("application/msgpack")
 
 
@@ -114,11 +113,6 @@ def text_logs(path: Path, entity: str) -> list[str]:
             column = next(n for n in batch.schema.names if n.endswith(":text"))
             texts += [v[0] if isinstance(v, list) else v for v in batch.column(column).to_pylist()]
     return texts
-
-
-def verify(path: Path) -> None:
-    result = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 0, result.stdout + result.stderr
 
 
 TICKS = 40
@@ -457,7 +451,7 @@ def test_without_link_poses_the_torso_is_drawn_and_early_plans_wait_for_the_worl
         RobotState(name=r.name, base_pose=r.base_pose, com=r.com, left_sole=r.left_sole, right_sole=r.right_sole,
                    link_poses=None) for r in state.robots))
     book.sample(keys.world_state(), bare.encode())
-    book.sample(keys.plan("red"), plan)
+    book.sample(keys.plan("red"), [p for k, p in messages if k == keys.plan("red")][1])  # the next tick's
     book.flush()  # the drawings are buffered rows until then
     rec.flush()
     rec.disconnect()

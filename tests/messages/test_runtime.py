@@ -166,7 +166,7 @@ def test_tick_window_follows_a_stream_that_really_moved_but_not_a_forgery_in_a_l
     window = TickWindow(0.01, clock=wall)
     assert window.check(1_000_000) is None  # a forged first tick becomes the floor...
     refused = []
-    for tick in range(RESYNC_RUN + 30):  # ...until the real stream, from tick 0, is a run
+    for tick in range(RESYNC_RUN + 200):  # ...until the real stream, from tick 0, is a run
         wall.now += 0.01
         refused.append(window.check(tick))
         if refused[-1] is None:
