@@ -9,7 +9,18 @@ Each child runs in its own process group (its own session), so Ctrl-C in the ter
 reaches only the launcher, which then stops the children in order: the world first (it
 announces the end and closes its session), then the agents and the recorder, the router
 last; whatever does not exit after a grace period is killed by its process group's id.
-Children's stdout and stderr go to `DIR/logs/<name>.out|.log`.
+Children's stdout and stderr go to `DIR/logs/<name>.out|.log`, and their process ids to
+`DIR/pids.json` as soon as they are started.
+
+Every fault is reported: a world, router or agent that exits before the episode's end is
+named in the summary's `failure` with its exit status ("world killed by SIGKILL"), and so
+is one that had to be killed at the stop; the run then ends (the world's end is
+`failure` if it left no summary: `end` is always set). A recorder that dies does not end
+the run: it is named in `failure` too, and the launcher starts another (up to
+`RECORDER_RESTARTS` times) into the next file, `session.1.rrd`, `session.2.rrd`, ...; the
+new one asks the world for the episode and goes on from the current tick. The summary's
+`recording.files` lists them, and its counts add up their counts; `lossless` is claimed
+only when every process left its counts and they match.
 
 Secure by default (``topology="star"``): the launcher makes fresh credentials for the run in
 `DIR/credentials/` (deploy.access: a password per process, the router's access rules, see
@@ -47,7 +58,7 @@ import zenoh
 
 from deploy.access.credentials import Credentials, make_credentials
 from deploy.metrics import RunMetrics
-from deploy.paths import CLIENT_CONFIG, PEER_CONFIG, PEER_ROUTER_CONFIG, REPO, ROUTER_CONFIG
+from deploy.paths import CLIENT_CONFIG, PEER_CONFIG, PEER_ROUTER_CONFIG, REPO, ROUTER_CONFIG, counts_path
 from deploy.toml_writer import toml_text
 from messages.errors import WireError
 from messages.keys import Keys, Kind
@@ -67,6 +78,7 @@ OPEN_TOPOLOGY_CONFIGS = {"open-star": (ROUTER_CONFIG, CLIENT_CONFIG), "peer": (P
 TOPOLOGIES = (SECURE_TOPOLOGY, *OPEN_TOPOLOGY_CONFIGS)
 CREDENTIALS_DIR = "credentials"
 STOP_GRACE_S = 5.0
+RECORDER_RESTARTS = 5
 PROGRESS_EVERY_S = 0.5
 DRAIN_EVERY_S = 0.05
 # Per channel: room for many seconds of a fast lockstep run between two drains. A full
@@ -106,6 +118,7 @@ class RunOptions:
 class Child:
     def __init__(self, name: str, argv: list[str], logs: Path) -> None:
         self.name = name
+        self.killed_at_stop = False  # it ignored SIGTERM at the stop
         self.stdout_path = logs / f"{name}.out"
         self.stderr_path = logs / f"{name}.log"
         with open(self.stdout_path, "w") as out, open(self.stderr_path, "w") as err:
@@ -134,6 +147,7 @@ class Child:
                 self.process.wait(grace)
             except subprocess.TimeoutExpired:
                 log.warning("launcher: %s (pid %d) ignored SIGTERM; killing it", self.name, self.pid)
+                self.killed_at_stop = True
         with _suppress_lookup():
             os.killpg(self.pid, signal.SIGKILL)  # anything of it that is left
         return self.process.wait()
@@ -144,6 +158,16 @@ class Child:
             return json.loads(lines[-1]) if lines else None
         except (OSError, ValueError):
             return None
+
+
+def exit_status(code: int) -> str:
+    """A child's exit as words: "exited with 1", "killed by SIGKILL"."""
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exited with {code}"
 
 
 class _suppress_lookup:
@@ -174,7 +198,11 @@ class Launcher:
         self.children: dict[str, Child] = {}
         self._lock = threading.Lock()
         self._next_plain_line = 0.0
-        self.failure: str | None = None  # why the run was cut short, if a child failed
+        self.failures: list[str] = []  # every child that died or had to be killed, with its exit status
+        self.reported: set[str] = set()  # the children named in failures
+        self.recordings: list[Path] = []  # the recorders' files, in order
+        self.retired: list[Child] = []  # recorders that died and were replaced
+        self._recorder_argv: list[str] = []
         self.credentials: Credentials | None = None  # the secure star's, while the run goes on
 
     # --- processes -------------------------------------------------------------------------------
@@ -196,17 +224,32 @@ class Launcher:
                  "--wait-agents", repr(o.wait_agents_s)]
         if o.record:
             world.append("--wait-recorder")  # lossless: the first tick waits for the recorder too
-            recorder = ["record", "--config", str(configs["recorder"]), "--session", self.session_name, "--connect", endpoint,
-                        "--out", str(o.out / "session.rrd"), "--scenario", str(o.scenario_path)]
+            self._recorder_argv = ["record", "--config", str(configs["recorder"]), "--session", self.session_name,
+                                   "--connect", endpoint, "--scenario", str(o.scenario_path)]
             if o.view is not None:
-                recorder += ["--view", o.view]
-            self.children["recorder"] = Child("recorder", self._cli(*recorder), logs)
+                self._recorder_argv += ["--view", o.view]
+            self._start_recorder()
         self.children["world"] = Child("world", self._cli(*world), logs)
         for robot in o.scenario.robots:
             agent = ["agent", "--config", str(configs[f"agent-{robot.name}"]), "--name", robot.name, "--role", robot.role, "--session", self.session_name,
                      "--connect", endpoint, "--fidelity", o.fidelity, "--params", str(params),
                      "--sensor-rate", repr(o.sensor_rate_hz), "--control-period", repr(o.scenario.control_period_s)]
             self.children[f"agent-{robot.name}"] = Child(f"agent-{robot.name}", self._cli(*agent), logs)
+        self._write_pids()
+
+    def _start_recorder(self) -> None:
+        """A recorder into the next file: session.rrd, then session.1.rrd, session.2.rrd, ..."""
+        n = len(self.recordings)
+        out = self.options.out / ("session.rrd" if n == 0 else f"session.{n}.rrd")
+        self.recordings.append(out)
+        name = "recorder" if n == 0 else f"recorder.{n}"
+        argv = [*self._recorder_argv, "--out", str(out)] + (["--name", f"recorder-{n}"] if n else [])
+        self.children["recorder"] = Child(name, self._cli(*argv), self.options.out / "logs")
+
+    def _write_pids(self) -> None:
+        pids = {name: child.pid for name, child in self.children.items()}
+        pids.update({f"{child.name} (retired)": child.pid for child in self.retired})
+        (self.options.out / "pids.json").write_text(json.dumps(pids, indent=2) + "\n")
 
     def zenoh_configs(self, endpoint: str) -> tuple[Path, dict[str, Path]]:
         """The router's config and each participant's (world, agent-<robot>, recorder,
@@ -230,16 +273,38 @@ class Launcher:
             shutil.rmtree(self.credentials.directory, ignore_errors=True)
             self.credentials = None
 
+    def _fault(self, name: str, child: Child, what: str = "") -> None:
+        """Name a dead child in the failures, once, with its exit status and its last words."""
+        if name in self.reported:
+            return
+        self.reported.add(name)
+        try:
+            tail = child.stderr_path.read_text().strip().splitlines()[-3:]
+        except OSError:
+            tail = []
+        text = f"{child.name} {exit_status(child.process.returncode)}{what}"
+        log.error("launcher: %s: %s", text, " | ".join(tail))
+        self.failures.append(text)
+
     def _failed_child(self) -> str | None:
-        """A child other than the world that exited with an error while the run goes on."""
-        for name, child in self.children.items():
-            if name != "world" and not child.running() and child.process.returncode != 0:
-                try:
-                    tail = child.stderr_path.read_text().strip().splitlines()[-3:]
-                except OSError:
-                    tail = []
-                log.error("launcher: %s exited with %s: %s", name, child.process.returncode, " | ".join(tail))
-                return f"{name} exited with {child.process.returncode}"
+        """A child other than the world that has died while the run goes on: a recorder is
+        named and replaced (the run goes on: None), any other ends the run (its name)."""
+        for name, child in list(self.children.items()):
+            if name == "world" or child.running():
+                continue
+            if name == "recorder":
+                restart = len(self.recordings) <= RECORDER_RESTARTS
+                self._fault(child.name, child, f"; recording goes on in session.{len(self.recordings)}.rrd"
+                            if restart else "; no more restarts: the rest of the run is not recorded")
+                if restart:
+                    self.retired.append(child)
+                    self._start_recorder()
+                    self._write_pids()
+                else:
+                    self.retired.append(self.children.pop("recorder"))
+                continue
+            self._fault(name, child)
+            return name
         return None
 
     def stop_all(self) -> dict[str, int]:
@@ -250,10 +315,12 @@ class Launcher:
         for name, child in self.children.items():
             if name not in ("world", "router"):
                 # Agents leave by themselves once the world has gone: give them a moment.
-                codes[name] = child.stop(own_accord_s=2.0 if name.startswith("agent-") else 0.0)
+                codes[child.name] = child.stop(own_accord_s=2.0 if name.startswith("agent-") else 0.0)
         router = self.children.get("router")
         if router is not None:
             codes["router"] = router.stop()
+        for child in self.retired:
+            codes[child.name] = child.stop()
         return codes
 
     # --- listening ---------------------------------------------------------------------------------
@@ -354,9 +421,7 @@ class Launcher:
                 self._drain(telemetry)
                 if ended:
                     break
-                failed = self._failed_child()
-                if failed is not None:
-                    self.failure = failed
+                if self._failed_child() is not None:
                     self.stop.set()
                     break
                 now = time.monotonic()
@@ -371,6 +436,8 @@ class Launcher:
                 world.process.wait(20.0)
             except subprocess.TimeoutExpired:
                 log.warning("launcher: the world did not exit in time")
+            if not world.running() and world.process.returncode != 0:
+                self._fault("world", world, " before the end of the episode" if not self.ended.is_set() else "")
             self.ended.wait(1.0)
             self._drain(telemetry)
             self._progress(final=True)
@@ -379,6 +446,11 @@ class Launcher:
                 session.close()
             codes = self.stop_all()
             self._forget_credentials()
+        every = {child.name: child for child in (*self.children.values(), *self.retired)}
+        for name, code in codes.items():  # one that failed at the stop, or was killed: it did not stop when told
+            child = every.get(name)
+            if code != 0 and child is not None:
+                self._fault(child.name, child, " at the stop (it ignored SIGTERM)" if child.killed_at_stop else "")
         summary = self.summary(codes, time.monotonic() - wall_start)
         (o.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         self.save_figure_inputs()
@@ -426,7 +498,7 @@ class Launcher:
         min_distance = self.metrics.min_distance()
         return {
             "scenario": o.scenario.name, "fidelity": o.fidelity, "seed": o.scenario.seed, "clock": o.clock, "topology": o.topology,
-            "session": self.session_name, "end": world.get("end"),
+            "session": self.session_name, "end": world.get("end") or ("failure" if self.failures else "interrupted"),
             "sim_time_s": sim_time, "wall_time_s": None if wall is None else round(wall, 3),
             "real_time_factor": None if not wall else round(sim_time / wall, 3),
             "captured": capture is not None, "capture_time_s": None if capture is None else capture.time,
@@ -439,7 +511,9 @@ class Launcher:
                       "queries": world.get("queries")},
             "events": [{"kind": e.kind, "time": e.time, "robot": e.robot, "detail": e.detail}
                        for e in events if e.kind != "deadline_miss"][:50],
-            "failure": self.failure, "exit_codes": codes, "pids": {name: child.pid for name, child in self.children.items()},
+            "failure": "; ".join(self.failures) or None, "exit_codes": codes,
+            "pids": {**{name: child.pid for name, child in self.children.items()},
+                     **{child.name: child.pid for child in self.retired}},
             "launcher_wall_time_s": round(total_wall_s, 3),
             "bad_payloads": self.bad_payloads, "refused": dict(self.refused),
             "recording": self.recording_counts(world, agents),
@@ -450,7 +524,7 @@ class Launcher:
         file (logged, less what it refused: a recorder that fell behind and could not drain
         counts the rest as unlogged). Lossless only when every one of them counted: a
         process that died left no counts (``missing`` names it), and nothing is claimed."""
-        if "recorder" not in self.children:
+        if not self.recordings:
             return None
         published: dict[str, int] = dict(world.get("published") or {})
         missing = [] if world.get("published") is not None else ["world"]
@@ -458,14 +532,22 @@ class Launcher:
             published.update(agent.get("published") or {})
             if agent.get("published") is None:
                 missing.append(f"agent-{name}")
-        try:
-            counts = json.loads((self.options.out / "session.counts.json").read_text())
-        except (OSError, ValueError):
-            return {"published": published, "recorded": None, "lossless": False, "missing": [*missing, "recorder"]}
-        refused = counts.get("malformed") or {}
-        recorded = {key: counts["logged"].get(key, 0) - refused.get(key, 0) for key in published}
+        files = [str(path.relative_to(self.options.out)) for path in self.recordings]
+        logged: dict[str, int] = {}
+        refused: dict[str, int] = {}
+        for path in self.recordings:  # every recorder's counts, added up
+            try:
+                counts = json.loads(counts_path(path).read_text())
+            except (OSError, ValueError):
+                missing.append(f"{path.name}'s counts")
+                continue
+            for key, n in counts["logged"].items():
+                logged[key] = logged.get(key, 0) + n
+            for key, n in (counts.get("malformed") or {}).items():
+                refused[key] = refused.get(key, 0) + n
+        recorded = {key: logged.get(key, 0) - refused.get(key, 0) for key in published}
         return {"published": published, "recorded": recorded, "lossless": not missing and recorded == published,
-                "malformed": counts.get("malformed"), "missing": missing}
+                "malformed": refused, "missing": missing, "files": files}
 
 
 def run_session(options: RunOptions) -> dict[str, Any]:

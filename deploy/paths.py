@@ -1,5 +1,5 @@
 """Where the shipped files are: scenarios, Zenoh configs, and the checkout the launcher
-starts its children in."""
+starts its children in; and where a recording's counts go."""
 
 from __future__ import annotations
 
@@ -23,3 +23,8 @@ def shown(path: Path) -> str:
         return str(path.relative_to(REPO))
     except ValueError:
         return str(path)
+
+
+def counts_path(out: Path) -> Path:
+    """A recording's counts, next to it: ``run.rrd`` → ``run.counts.json``."""
+    return out.with_name(out.stem + ".counts.json") if out.suffix == ".rrd" else out.with_name(out.name + ".counts.json")

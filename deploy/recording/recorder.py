@@ -46,6 +46,7 @@ from typing import Any, Mapping
 import rerun as rr
 import zenoh
 
+from deploy.paths import counts_path
 from deploy.recording import live
 from deploy.recording.columns import Sink
 from deploy.recording.logs import LogsView
@@ -88,11 +89,6 @@ _CLOCKS = (Kind.SENSORS, Kind.WORLD_STATE)
 # The per-robot kinds a source sends at most once per tick (besides the sensors).
 _ONCE_PER_TICK = (Kind.COMMAND, Kind.PLAN, Kind.STATUS, Kind.BODY)
 _STOP = object()
-
-
-def counts_path(out: Path) -> Path:
-    """``run.rrd`` → ``run.counts.json``."""
-    return out.with_name(out.stem + ".counts.json") if out.suffix == ".rrd" else out.with_name(out.name + ".counts.json")
 
 
 class SessionLog:
@@ -342,10 +338,13 @@ class Recorder:
         self.token = None
 
     def run(self) -> dict[str, Any]:
+        """Record until ``stop``; then close the recording whatever ended the loop (a stop,
+        or an exception, which is raised again once the file is closed and verifies)."""
         o = self.options
         o.out.parent.mkdir(parents=True, exist_ok=True)
         config = load_config(o.config, connect=o.connect)
         session = open_session(config, o.connect_retry_s, self.stop)  # before the file: no empty one on failure
+        book = None
         try:
             rec = rr.RecordingStream(APP_ID, recording_id=f"{o.session}-{int(time.time())}")
             live.open_sinks(rec, o.out, o.view, blueprint())
@@ -365,8 +364,19 @@ class Recorder:
                 self._handle_queued(book)
                 # Let the next samples gather: woken once per batch, not once per sample.
                 self.stop.wait(BATCH_WAIT_S)
+        except BaseException:
+            log.exception("recorder: stopped by an error; closing %s", o.out)
+            raise
         finally:
             session.close()  # no callback runs after this
+            if book is not None:
+                summary = self._close(book, rec)
+        return summary
+
+    def _close(self, book: SessionLog, rec: rr.RecordingStream) -> dict[str, Any]:
+        """Log what came before the session closed (for at most `DRAIN_S`), write the counts,
+        close the recording; the counts."""
+        o = self.options
         self.inbox.put(_STOP)
         give_up = time.monotonic() + DRAIN_S
         unlogged = 0
@@ -375,7 +385,10 @@ class Recorder:
                 self._handle(book, item)
             else:
                 unlogged += 1
-        book.flush()  # every row drawn, before the counts say so
+        try:
+            book.flush()  # every row drawn, before the counts say so
+        except Exception:  # noqa: BLE001 - the file must still be closed
+            log.exception("recorder: could not send the last rows")
         with self._arrived_lock:
             arrived = dict(sorted(self._arrived.items()))
         summary = book.summary()
@@ -384,8 +397,10 @@ class Recorder:
         if unlogged:
             log.warning("recorder: %d queued message(s) not logged: no time left after the stop", unlogged)
         counts_path(o.out).write_text(json.dumps(summary, indent=2) + "\n")
-        book.logs.note("counts: " + json.dumps(summary))  # a direct log: nothing left buffered
-        live.close(rec, o.view)
+        try:
+            book.logs.note("counts: " + json.dumps(summary))  # a direct log: nothing left buffered
+        finally:
+            live.close(rec, o.view)
         return summary
 
     def _declare(self, session: zenoh.Session) -> None:

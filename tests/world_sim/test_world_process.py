@@ -272,7 +272,9 @@ def test_lockstep_episode_with_two_agents(tmp_path, router):
     assert "no payload" in empty[0]
     assert "tick 1000000 is not reached yet: the world holds ticks" in future[0]
     assert "no robot of this episode is asked about" in nobody[0]
-    assert summary["dropped"]["command"] == 2 and not refused
+    # Two garbage commands, and every command the clock refused (stale, duplicate, early), each with its reason.
+    refused_by_clock = sum(commands[r][k] for r in commands for k in ("stale", "duplicate", "early"))
+    assert summary["dropped"]["command"] == 2 + refused_by_clock and not refused
     assert summary["queries"]["refused"] == 6 and summary["queries"]["not_held"] == 1
 
     # Every reply is what the oracle says in the asker's frame at the reply's tick: the

@@ -1,0 +1,86 @@
+"""Faults injected for real into `pursuit run`: a process SIGKILLed mid-run (its pid from
+the launcher's own DIR/pids.json) is named in the summary with its exit status; a dead
+world ends the run with `end` still set and no claim of a lossless recording; a dead
+recorder is replaced by one writing the next file, and the run goes on."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from loopback import verify
+from messages.keys import Keys
+from test_run import start_pursuit_run
+
+RUN = ("--scenario", "open", "--fidelity", "unicycle", "--seed", "3")
+
+
+def wait_for_start(out: Path, process: subprocess.Popen, timeout: float = 60.0) -> dict[str, int]:
+    """The children's pids once the world has started its episode."""
+    give_up = time.monotonic() + timeout
+    world_log = out / "logs" / "world.log"
+    while not (world_log.exists() and "start at tick 0" in world_log.read_text()):
+        assert process.poll() is None, "the run ended before its episode started"
+        assert time.monotonic() < give_up, f"no episode after {timeout} s"
+        time.sleep(0.05)
+    return json.loads((out / "pids.json").read_text())
+
+
+def finish(process: subprocess.Popen, out: Path, timeout: float = 120.0) -> tuple[int, dict]:
+    """The run's exit code and summary, with no process of it left."""
+    try:
+        process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
+        pytest.fail(f"pursuit run did not finish in {timeout} s")
+    summary = json.loads((out / "summary.json").read_text())
+    for name, pid in summary["pids"].items():
+        with pytest.raises(ProcessLookupError):
+            os.killpg(pid, 0)
+    return process.returncode, summary
+
+
+def test_a_world_killed_mid_run_is_named_and_nothing_is_claimed(tmp_path):
+    run = start_pursuit_run(tmp_path, *RUN, "--duration", "60")
+    pids = wait_for_start(tmp_path, run)
+    time.sleep(1.0)
+    os.kill(pids["world"], signal.SIGKILL)
+    code, summary = finish(run, tmp_path)
+    assert code == 1
+    assert summary["failure"] == "world killed by SIGKILL before the end of the episode", summary["failure"]
+    assert summary["end"] == "failure" and summary["exit_codes"]["world"] == -signal.SIGKILL
+    recording = summary["recording"]
+    assert recording["lossless"] is False and recording["missing"] == ["world"], recording
+    assert all(code == 0 for name, code in summary["exit_codes"].items() if name != "world"), summary["exit_codes"]
+    verify(tmp_path / "session.rrd")  # the recorder, told to stop, closed its file
+
+
+def test_a_recorder_killed_mid_run_is_replaced_and_the_run_goes_on(tmp_path):
+    run = start_pursuit_run(tmp_path, *RUN, "--duration", "40")  # time for a second recorder to start
+    pids = wait_for_start(tmp_path, run)
+    time.sleep(1.0)
+    os.kill(pids["recorder"], signal.SIGKILL)
+    code, summary = finish(run, tmp_path)
+    assert code == 1  # a fault was reported
+    assert summary["end"] == "duration", summary
+    assert summary["failure"] == "recorder killed by SIGKILL; recording goes on in session.1.rrd", summary["failure"]
+    for robot in summary["robots"].values():
+        assert robot["agent"]["ticks"] >= 3990 and not robot["fell"]
+    recording = summary["recording"]
+    assert recording["files"] == ["session.rrd", "session.1.rrd"] and recording["lossless"] is False, recording
+    assert recording["missing"] == ["session.rrd's counts"], recording
+    verify(tmp_path / "session.1.rrd")
+    counts = json.loads((tmp_path / "session.1.counts.json").read_text())
+    keys = Keys(summary["session"])
+    # The second recorder took the rest of the run, the episode included (asked of the world).
+    assert counts["episode"] == "open" and counts["malformed"] == {}, counts
+    assert 0 < counts["logged"][keys.world_state()] < 4001
+    assert counts["logged"][keys.world_state()] == recording["recorded"][keys.world_state()]
+    assert json.loads((tmp_path / "pids.json").read_text())["recorder"] != pids["recorder"]
