@@ -1,12 +1,30 @@
-"""Comparing two runs' `tracks.npz` tick for tick (lockstep determinism tests)."""
+"""Comparing two runs' `tracks.npz` tick for tick, and their summaries but for timings
+(lockstep determinism tests)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 FIELDS = ("torso_xy", "yaw", "com_xy")
+# What differs between two runs of one scenario and seed however exact they are: timings,
+# process ids, the session's name (also inside every key).
+TIMINGS = frozenset({"wall_time_s", "real_time_factor", "launcher_wall_time_s", "pids", "tick_ms", "mpc_solve_ms",
+                     "round_trip_ms", "tick_cost_ms", "session"})
+
+
+def without_timings(summary: dict[str, Any]) -> Any:
+    """A run's summary without `TIMINGS`, its session's name spelled ``<session>``."""
+    def strip(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {key: strip(item) for key, item in value.items() if key not in TIMINGS}
+        if isinstance(value, list):
+            return [strip(item) for item in value]
+        return value
+    return strip(json.loads(json.dumps(summary).replace(summary["session"], "<session>")))
 
 
 def load_tracks(out: Path) -> dict[str, np.ndarray]:

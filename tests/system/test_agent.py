@@ -27,7 +27,7 @@ from messages.schema import (
 from messages.robot import N_JOINTS
 from robot_agent.process import Agent, AgentOptions
 from loopback import client, router  # noqa: F401 - router is a fixture
-from track_compare import assert_same_tracks, load_tracks
+from track_compare import assert_same_tracks, load_tracks, without_timings
 
 REPO = Path(__file__).resolve().parents[2]
 MSGPACK = zenoh.Encoding("application/msgpack")
@@ -328,10 +328,10 @@ def test_sensing_answers_are_used_from_the_next_tick_and_never_hold_up_a_command
 def test_two_identical_lockstep_runs_give_identical_trajectories(tmp_path):
     """With the sensing answers of tick k used at tick k+1 whatever their timing, and the
     world answering from tick k's snapshot however far it has stepped meanwhile, lockstep
-    is exactly repeatable: the lip gait core steers by both the line of sight and the
+    is exactly repeatable (tracks, and summaries but for their timings): the lip gait core steers by both the line of sight and the
     closest obstacle (the cylinder scenario), so a single answer taken from another tick
     would show."""
-    tracks = []
+    tracks, summaries = [], []
     for run in ("a", "b"):
         out = tmp_path / run
         process = subprocess.run(
@@ -345,7 +345,9 @@ def test_two_identical_lockstep_runs_give_identical_trajectories(tmp_path):
             assert robot["late_commands"] == robot["missed_commands"] == 0, (run, name)
             assert robot["agent"]["queries"]["failed"] == 0 and robot["agent"]["dropped"] == {}, (run, name)
         tracks.append(load_tracks(out))
+        summaries.append(without_timings(summary))
     a, b = tracks
     assert_same_tracks(a, b, ("red", "blue"), 301)
+    assert summaries[0] == summaries[1]  # every count, distance, event and recording figure
     moved = max(np.abs(a[f"{robot}/torso_xy"][-1] - a[f"{robot}/torso_xy"][0]).sum() for robot in ("red", "blue"))
     assert moved > 0.05  # not two standing starts
