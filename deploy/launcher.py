@@ -195,6 +195,7 @@ class Launcher:
         # The world state's ticks are the session's clock here; an event ahead of it is refused.
         self.clock = TickWindow(scenario.control_period_s)
         self.refused: dict[str, int] = {}  # well-formed telemetry refused, by reason's kind
+        self._status_ticks: dict[str, int] = {}  # per robot, the tick of its last status
         self.children: dict[str, Child] = {}
         self._lock = threading.Lock()
         self._next_plain_line = 0.0
@@ -373,9 +374,16 @@ class Launcher:
         except WireError:
             self.bad_payloads += 1
             return
+        if str(sample.key_expr) != self.keys.status(status.robot):
+            self._refuse("status on another robot's key")
+            return
         if status.tick > self.clock.limit():  # the launcher runs simulated robots: on the world's clock
             self._refuse("status from the future")
             return
+        if status.tick <= self._status_ticks.get(status.robot, -1):  # one status per tick at most
+            self._refuse("status for a tick reported already")
+            return
+        self._status_ticks[status.robot] = status.tick
         self.metrics.on_status(status)
 
     def _progress(self, final: bool = False) -> None:

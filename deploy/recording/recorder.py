@@ -7,8 +7,9 @@ The callbacks only copy the payload into the FIFO, so Zenoh never waits on us an
 sample is dropped here (in lockstep the world waits for the agents anyway); the loop takes
 what is queued in batches, `BATCH_WAIT_S` apart. Rerun's time is per thread, so one
 thread sets the time and logs. Every payload is counted under its
-key as it arrives (``received``) and again once logged (``logged``); one that does not decode, is of the wrong type for its key, or names
-another robot than its key is counted as malformed, logged, and skipped. On SIGINT or
+key as it arrives (``received``) and again once logged (``logged``); one that does not decode, is of the wrong type for its key,
+names another robot than its key, or comes on the key of a robot not in the episode is
+counted as malformed, logged, and skipped. On SIGINT or
 SIGTERM the loop stops, the session is closed, what is queued is still logged, the
 buffered rows are sent (drawings are rows buffered per entity and sent as columns, see
 columns.py; also whenever the queue is idle), the counts are written (``FILE.counts.json``
@@ -113,6 +114,7 @@ class SessionLog:
         self.received: dict[str, int] = {}
         self.refused = DropCounter(log, "recorder", by_key=True)
         self.info: EpisodeInfo | None = None
+        self._robots: frozenset[str] = frozenset()  # the episode's, once it is known
         self.info_from_query = False
         self.sim_time = 0.0
         self.tick = 0
@@ -138,6 +140,9 @@ class SessionLog:
             if len(self._parsed) < PARSED_KEPT:
                 self._parsed[key] = parsed
         kind, robot = parsed
+        if robot is not None and self.info is not None and robot not in self._robots:
+            self._refuse(key, f"no robot of this episode is named {robot!r}")
+            return
         if payload is None:
             self._refuse(key, "a DELETE, not a message")
             return
@@ -265,6 +270,7 @@ class SessionLog:
         if self.info is not None and self.info == info:
             return
         self.info = info
+        self._robots = frozenset(r.name for r in info.robots)
         self.framed = False
         colors = robot_colors((r.name, r.role) for r in info.robots)
         self.robots.set_episode(info, colors)
