@@ -18,7 +18,11 @@ is one that had to be killed at the stop; the run then ends (the world's end is
 `failure` if it left no summary: `end` is always set). A recorder that dies does not end
 the run: it is named in `failure` too, and the launcher starts another (up to
 `RECORDER_RESTARTS` times) into the next file, `session.1.rrd`, `session.2.rrd`, ...; the
-new one asks the world for the episode and goes on from the current tick. The summary's
+new one asks the world for the episode and goes on from the current tick. Nor does an
+agent that crashes or is killed: named in `failure`, it is started again (up to
+`AGENT_RESTARTS` times per robot, as `agent-<robot>.1`, ...) and rejoins at the world's
+current tick, the world holding its last command meanwhile; the summary's agent figures
+are then the last one's. The summary's
 `recording.files` lists them, and its counts add up their counts; `lossless` is claimed
 only when every process left its counts and they match.
 
@@ -79,6 +83,7 @@ TOPOLOGIES = (SECURE_TOPOLOGY, *OPEN_TOPOLOGY_CONFIGS)
 CREDENTIALS_DIR = "credentials"
 STOP_GRACE_S = 5.0
 RECORDER_RESTARTS = 5
+AGENT_RESTARTS = 3  # per robot
 PROGRESS_EVERY_S = 0.5
 DRAIN_EVERY_S = 0.05
 # Per channel: room for many seconds of a fast lockstep run between two drains. A full
@@ -204,6 +209,8 @@ class Launcher:
         self.recordings: list[Path] = []  # the recorders' files, in order
         self.retired: list[Child] = []  # recorders that died and were replaced
         self._recorder_argv: list[str] = []
+        self._agent_argv: dict[str, list[str]] = {}  # per agent-<robot>, to start it again
+        self._agent_starts: dict[str, int] = {}  # per agent-<robot>, how often it was started again
         self.credentials: Credentials | None = None  # the secure star's, while the run goes on
 
     # --- processes -------------------------------------------------------------------------------
@@ -235,6 +242,7 @@ class Launcher:
             agent = ["agent", "--config", str(configs[f"agent-{robot.name}"]), "--name", robot.name, "--role", robot.role, "--session", self.session_name,
                      "--connect", endpoint, "--fidelity", o.fidelity, "--params", str(params),
                      "--sensor-rate", repr(o.sensor_rate_hz), "--control-period", repr(o.scenario.control_period_s)]
+            self._agent_argv[f"agent-{robot.name}"] = self._cli(*agent)
             self.children[f"agent-{robot.name}"] = Child(f"agent-{robot.name}", self._cli(*agent), logs)
         self._write_pids()
 
@@ -288,8 +296,9 @@ class Launcher:
         self.failures.append(text)
 
     def _failed_child(self) -> str | None:
-        """A child other than the world that has died while the run goes on: a recorder is
-        named and replaced (the run goes on: None), any other ends the run (its name)."""
+        """A child other than the world that has died while the run goes on: a recorder, or
+        an agent that failed, is named and replaced (the run goes on: None); any other
+        failure ends the run (its name)."""
         for name, child in list(self.children.items()):
             if name == "world" or child.running():
                 continue
@@ -304,7 +313,18 @@ class Launcher:
                 else:
                     self.retired.append(self.children.pop("recorder"))
                 continue
-            self._fault(name, child)
+            if name in self._agent_argv and child.process.returncode != 0:
+                again = self._agent_starts.get(name, 0) + 1
+                if again <= AGENT_RESTARTS:  # it rejoins: the world holds its last command meanwhile
+                    self._agent_starts[name] = again
+                    self._fault(child.name, child, f"; started again as {name}.{again}")
+                    self.retired.append(child)
+                    self.children[name] = Child(f"{name}.{again}", self._agent_argv[name], self.options.out / "logs")
+                    self._write_pids()
+                    continue
+            if child.process.returncode == 0:
+                continue  # it left by itself (an agent whose world went away): not a fault
+            self._fault(child.name, child)
             return name
         return None
 

@@ -84,3 +84,25 @@ def test_a_recorder_killed_mid_run_is_replaced_and_the_run_goes_on(tmp_path):
     assert 0 < counts["logged"][keys.world_state()] < 4001
     assert counts["logged"][keys.world_state()] == recording["recorded"][keys.world_state()]
     assert json.loads((tmp_path / "pids.json").read_text())["recorder"] != pids["recorder"]
+
+
+def test_an_agent_killed_mid_run_is_started_again_and_rejoins_within_two_seconds(tmp_path):
+    run = start_pursuit_run(tmp_path, *RUN, "--duration", "30")
+    pids = wait_for_start(tmp_path, run)
+    time.sleep(1.0)
+    os.kill(pids["agent-red"], signal.SIGKILL)
+    code, summary = finish(run, tmp_path)
+    assert code == 1  # a fault was reported
+    assert summary["failure"] == "agent-red killed by SIGKILL; started again as agent-red.1", summary["failure"]
+    assert summary["end"] == "duration" and summary["exit_codes"]["agent-red"] == -signal.SIGKILL
+    assert summary["exit_codes"]["agent-red.1"] == 0
+    lost = [e for e in summary["events"] if e["kind"] == "robot_lost"]
+    assert [e["robot"] for e in lost] == ["red"], summary["events"]
+    red = summary["robots"]["red"]
+    # Every tick red's agent did not answer is a missed command: from its death to the
+    # first command of the new one. That is its rejoining time in lockstep progress.
+    missed_s = red["missed_commands"] * 0.01
+    assert 0 < missed_s <= 2.0, red
+    assert red["agent"]["ticks"] + red["missed_commands"] + lost[0]["time"] / 0.01 >= 2990, red
+    assert not red["fell"] and summary["robots"]["blue"]["missed_commands"] == 0
+    print(f"\nagent-red rejoined after {red['missed_commands']} ticks ({missed_s:.2f} s of lockstep progress)")
