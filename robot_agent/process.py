@@ -47,6 +47,12 @@ Threads: the loop takes its sensors (the body's `Inbox`) and its replies from Ze
 channels itself, so no Python callback runs between the network and the loop; only the
 world's liveliness comes on a callback.
 
+When the world goes away the agent exits, or (``exit_when_world_leaves`` false) waits for
+the next one: its body sends nothing meanwhile (a simulated robot's body is the world; a
+NAO's bridge holds its own safety layer, which takes over when the commands stop). When a
+world's token comes back the agent starts over, as at its first tick: its body forgets the
+old world's ticks, the controller its state (the new world starts from its scenario).
+
 Nothing from the wire is trusted: bad payloads and bad replies are counted and logged
 (`messages.runtime.DropCounter`), never raised. SIGINT/SIGTERM end the loop; the session is closed by whoever
 opened it (`run_agent` does, in every case).
@@ -187,6 +193,9 @@ class Agent:
         self.qp_fallbacks = 0
         self.world_seen = threading.Event()
         self.world_gone = threading.Event()
+        self.world_back = threading.Event()  # a world came after one had gone: start over
+        self.episodes = 1  # the worlds this agent has served
+        self._fresh = True  # no tick of this world yet: the first one asks and waits
         self.body: Body | None = None
         self.publishers = CountedPublishers(session)
         self._status_evading = False  # as the last status said
@@ -239,9 +248,31 @@ class Agent:
 
     def _on_world_token(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.PUT:
+            if self.world_gone.is_set() and not self.options.exit_when_world_leaves:
+                self.world_gone.clear()
+                if self.body is not None:
+                    self.body.reset()  # now, before the new world's first sensors come
+                self.world_back.set()
             self.world_seen.set()
         elif self.world_seen.is_set():
             self.world_gone.set()
+            if not self.options.exit_when_world_leaves:
+                log.info("agent %s: the world went away after tick %d; waiting for the next", self.name, self.last_tick)
+
+    def _start_over(self) -> None:
+        """A new world: the controller as at the agent's start, its questions forgotten."""
+        self.world_back.clear()
+        log.info("agent %s: a world is back after tick %d; starting over", self.name, self.last_tick)
+        self.episodes += 1
+        self.law = VelocityLaw(self.options.role, self.options.params.velocity)  # type: ignore[arg-type]
+        self.gait = None
+        self.joint_controller = None
+        self.command = VelocityCommand(0.0, 0.0, 0.0, False)
+        self.obstacle = None
+        self._sighted = False
+        self._pending = None
+        self.sensing_tick = -1
+        self._fresh = True
 
     # --- the loop ----------------------------------------------------------------------------
 
@@ -253,6 +284,8 @@ class Agent:
             if self.options.exit_when_world_leaves and self.world_gone.is_set():
                 log.info("agent %s: the world went away after tick %d", self.name, self.last_tick)
                 break
+            if self.world_back.is_set():
+                self._start_over()
             sensed = self.body.read(READ_TIMEOUT_S)
             if sensed is None:
                 self.drain_replies()
@@ -268,7 +301,10 @@ class Agent:
     def tick(self, sensed: Message) -> None:
         started = time.perf_counter()
         tick = sensed.tick
-        first = self.ticks == 0
+        if self.world_back.is_set():  # a new world's sensors: they come after its token
+            self._start_over()
+        first = self._fresh
+        self._fresh = False
         if self._pending is not None:  # the last sensor tick's answers: from this tick on
             self._use(self._pending)
             self._pending = None
@@ -493,7 +529,7 @@ class Agent:
             "queries": dict(self.queries), "sensing_tick": self.sensing_tick, "dropped": self.drops.counts(),
             "skipped_sensors": self.body.skipped if self.body is not None else 0,
             "tick_ms": percentiles(self.tick_ms), "mpc_solve_ms": percentiles(self.mpc_ms),
-            "qp_fallbacks": self.qp_fallbacks, "evading": self.law.evading,
+            "qp_fallbacks": self.qp_fallbacks, "evading": self.law.evading, "episodes": self.episodes,
         }
 
 

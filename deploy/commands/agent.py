@@ -41,6 +41,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--status-every", type=int, default=10, metavar="N",
                         help="publish the status every N ticks (default 10: 10 Hz at the 100 Hz control rate)")
     parser.add_argument("--plan-every", type=int, default=5, metavar="N", help="lip: publish the plan every N ticks")
+    parser.add_argument("--stay", action="store_true",
+                        help="stay when the world goes away, and start over when a world comes back (default: exit)")
     parser.set_defaults(run=run)
 
 
@@ -55,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         options = AgentOptions(
             name=args.name, role=args.role, session=args.session, fidelity=args.fidelity, params=params,
             sensor_rate_hz=args.sensor_rate or None, control_period_s=args.control_period,
-            status_every=args.status_every, plan_every=args.plan_every)
+            status_every=args.status_every, plan_every=args.plan_every, exit_when_world_leaves=not args.stay)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.fidelity in ("lip", "mujoco") and abs(params.mpc.delta - args.control_period) > 1e-9:

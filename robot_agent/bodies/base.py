@@ -16,6 +16,9 @@ class Body(Protocol):
     def send(self, command: Message) -> None:
         """Send one command (the fidelity's type) to the body."""
 
+    def reset(self) -> None:
+        """Forget the sensors' clock: a new world plays the body, its ticks start again."""
+
     @property
     def skipped(self) -> int: ...
 

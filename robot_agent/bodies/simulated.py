@@ -94,3 +94,6 @@ class SimulatedBody:
 
     def send(self, command: Message) -> None:
         self._out.put("command", command.encode())
+
+    def reset(self) -> None:
+        self.ticks.reset()

@@ -1,7 +1,9 @@
-"""Faults injected for real into `pursuit run`: a process SIGKILLed mid-run (its pid from
+"""Faults injected for real: a process of `pursuit run` SIGKILLed mid-run (its pid from
 the launcher's own DIR/pids.json) is named in the summary with its exit status; a dead
 world ends the run with `end` still set and no claim of a lossless recording; a dead
-recorder is replaced by one writing the next file, and the run goes on."""
+recorder is replaced by one writing the next file, a dead agent is started again and
+rejoins, and the run goes on. And a session's own processes: agents that stay through a
+world's death start over with the next world."""
 
 from __future__ import annotations
 
@@ -9,14 +11,18 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from loopback import verify
+from deploy.paths import CLIENT_CONFIG, REPO, ROUTER_CONFIG
+from loopback import free_port, verify
 from messages.keys import Keys
+from messages.world import WorldState
 from test_run import start_pursuit_run
+from world_sim.zenoh_session import load_config, open_session
 
 RUN = ("--scenario", "open", "--fidelity", "unicycle", "--seed", "3")
 
@@ -106,3 +112,68 @@ def test_an_agent_killed_mid_run_is_started_again_and_rejoins_within_two_seconds
     assert red["agent"]["ticks"] + red["missed_commands"] + lost[0]["time"] / 0.01 >= 2990, red
     assert not red["fell"] and summary["robots"]["blue"]["missed_commands"] == 0
     print(f"\nagent-red rejoined after {red['missed_commands']} ticks ({missed_s:.2f} s of lockstep progress)")
+
+
+def _spawn(out: Path, name: str, *args: str) -> subprocess.Popen:
+    with open(out / f"{name}.out", "w") as stdout, open(out / f"{name}.log", "w") as stderr:
+        return subprocess.Popen([sys.executable, "-m", "deploy.cli", *args], cwd=REPO, stdout=stdout, stderr=stderr,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
+
+
+def _wait_for(condition, what: str, timeout: float = 60.0) -> None:
+    give_up = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < give_up, f"no {what} after {timeout} s"
+        time.sleep(0.05)
+
+
+def test_agents_that_stay_start_over_when_a_killed_world_is_replaced(tmp_path):
+    """The world SIGKILLed mid-episode: the agents (``--stay``) send nothing while no world
+    is there, and when a new world starts (from its scenario: the world keeps no state to
+    resume from) they start over with it and answer its every tick on time."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    session = f"again{os.getpid() % 100000}"
+    client = ["--config", str(CLIENT_CONFIG), "--connect", endpoint, "--session", session]
+    world_args = ["world", *client, "--scenario", "open", "--fidelity", "unicycle", "--lockstep",
+                  "--deadline-ms", "5000", "--wait-agents", "60"]
+    processes: dict[str, subprocess.Popen] = {}
+    states: list[int] = []
+    observer = None
+    try:
+        processes["router"] = _spawn(tmp_path, "router", "router", "--config", str(ROUTER_CONFIG), "--listen", endpoint)
+        observer = open_session(load_config(CLIENT_CONFIG, connect=[endpoint]), retry_s=20.0)
+        keys = Keys(session)
+        observer.declare_subscriber(keys.world_state(), lambda s: states.append(WorldState.decode(s.payload.to_bytes()).tick))
+        for robot, role in (("red", "pursuer"), ("blue", "evader")):
+            processes[robot] = _spawn(tmp_path, f"agent-{robot}", "agent", *client, "--name", robot, "--role", role,
+                                      "--fidelity", "unicycle", "--stay")
+        processes["world"] = _spawn(tmp_path, "world", *world_args, "--duration", "60")
+        _wait_for(lambda: len(states) > 300, "300 ticks of the first world")
+        processes["world"].kill()
+        processes["world"].wait()
+        for robot in ("red", "blue"):
+            _wait_for(lambda: "the world went away" in (tmp_path / f"agent-{robot}.log").read_text(),
+                      f"{robot}'s agent noticing the world's death")
+            assert processes[robot].poll() is None, f"{robot}'s agent did not stay"
+        ticks_before = len(states)
+        second = _spawn(tmp_path, "world-2", *world_args, "--duration", "5")
+        assert second.wait(120) == 0, (tmp_path / "world-2.log").read_text()[-3000:]
+        for robot in ("red", "blue"):
+            processes[robot].send_signal(signal.SIGTERM)
+            assert processes[robot].wait(20) == 0
+    finally:
+        if observer is not None:
+            observer.close()
+        for process in processes.values():
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+    world = json.loads((tmp_path / "world-2.out").read_text().strip().splitlines()[-1])
+    assert world["end"] == "duration", world
+    for robot in ("red", "blue"):
+        commands = world["commands"][robot]
+        assert commands["on_time"] == 500 and commands["missed"] == commands["late"] == 0, (robot, commands)
+        agent = json.loads((tmp_path / f"agent-{robot}.out").read_text().strip().splitlines()[-1])
+        assert agent["episodes"] == 2 and agent["dropped"] == {}, agent
+        assert agent["ticks"] >= ticks_before - 5 + 500, agent
+    assert states[ticks_before:ticks_before + 3] == [0, 1, 2]  # the second world started from its scenario
