@@ -4,7 +4,7 @@ inside those namespaces), every process a client of the router in the secure mul
 layout: mutual TLS, user/password and access control, with the configs `pursuit
 credentials --tls --hosts 10.200.0.1,127.0.0.1` writes (deploy/zenoh/README.md). A
 lockstep run there must give the same trajectories as the same processes on loopback (over
-TLS too).
+TLS too), and a run must survive one host cut off for 2 s (its veth down, then up).
 
     ns <p>r   router (tls/0.0.0.0:7447), bridge br0 10.200.0.1/24,
               and the observer (this file run as a script: it records the world state)
@@ -182,9 +182,11 @@ def scenario_file(tmp: Path) -> Path:
 
 def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, router_ns: str | None, world_ns: str | None,
                 agent_ns: dict[str, str | None], router_listen: str | None, connect: str,
-                processes: list[subprocess.Popen], timeout_s: float = 60.0) -> dict:
+                processes: list[subprocess.Popen], timeout_s: float = 60.0, deadline_ms: float = DEADLINE_MS,
+                while_running=None) -> dict:
     """Router, observer, world and agents as separate processes (each in its namespace when
-    given), lockstep; the world's summary, the agents' summaries and the observed poses."""
+    given), lockstep; the world's summary, the agents' summaries and the observed poses.
+    ``while_running(out)``, if given, is called once they are all started."""
     from deploy.access.credentials import make_credentials
     from deploy.toml_writer import toml_text
     from world_sim.scenario import load_scenario
@@ -204,7 +206,7 @@ def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, 
                                            "--config", str(credentials.client("world")),
                                            "--fidelity", fidelity, "--lockstep", "--seed", str(SEED),
                                            "--duration", repr(duration_s), "--wait-agents", "30",
-                                           "--deadline-ms", repr(DEADLINE_MS)), out / "world")
+                                           "--deadline-ms", repr(deadline_ms)), out / "world")
     agents = {}
     for robot in spec.robots:
         agents[robot.name] = spawn(processes, agent_ns[robot.name], cli(
@@ -212,6 +214,8 @@ def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, 
             "--config", str(credentials.client(f"agent-{robot.name}")),
             "--fidelity", fidelity, "--params", str(params), "--control-period", repr(spec.control_period_s)),
             out / f"agent-{robot.name}")
+    if while_running is not None:
+        while_running(out)
     deadline = time.monotonic() + timeout_s
     for name, process in [("world", world), *agents.items(), ("observer", observer)]:
         try:
@@ -296,6 +300,68 @@ def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path, fid
     print(f"\nmulti-host {fidelity}: {len(common)} ticks compared, largest pose difference {worst:g}; final {final}; "
           f"round trip netns {remote['world']['commands']['red'].get('round_trip_ms')} "
           f"loopback {local['world']['commands']['red'].get('round_trip_ms')}")
+
+
+PARTITION_S = 2.0
+
+
+def test_a_two_second_partition_between_hosts_is_survived(tmp_path):
+    """Red's host cut off from the router (its veth taken down) for 2 s mid-run, the default
+    100 ms deadline: no process crashes or leaves, the world steps on without red (its
+    missed ticks are deadline misses, which the world reports as events), and once the
+    link is up again red's agent answers on time to the end of the episode."""
+    if os.geteuid() != 0:
+        pytest.skip("network namespaces need root (ip netns add)")
+    if subprocess.run(["which", "ip"], capture_output=True).returncode != 0:
+        pytest.skip("no `ip` command (iproute2)")
+    hosts = Hosts(f"pp{os.getpid() % 100000}")
+    processes: list[subprocess.Popen] = []
+    cut: dict[str, float] = {}
+
+    def partition(out: Path) -> None:
+        world_log = out / "world.log"
+        give_up = time.monotonic() + 60.0
+        while not (world_log.exists() and "start at tick 0" in world_log.read_text()):
+            assert time.monotonic() < give_up, "the episode did not start"
+            time.sleep(0.05)
+        time.sleep(1.0)
+        hosts.check(_ip("link", "set", "v3", "down", ns=hosts.router), "veth v3 down")
+        cut["down"] = time.monotonic()
+        time.sleep(PARTITION_S)
+        hosts.check(_ip("link", "set", "v3", "up", ns=hosts.router), "veth v3 up")
+        cut["up"] = time.monotonic()
+
+    duration_s = 15.0
+    try:
+        try:
+            world_ns, red_ns, blue_ns = hosts.build(3)
+        except RuntimeError as exc:
+            pytest.skip(f"the kernel or permissions refuse the namespaces: {exc}")
+        run = session_run(tmp_path / "netns", scenario_file(tmp_path), "unicycle", duration_s, router_ns=hosts.router,
+                          world_ns=world_ns, agent_ns={"red": red_ns, "blue": blue_ns}, router_listen=None,
+                          connect=f"tls/{SUBNET}.1:{ROUTER_PORT}", processes=processes, timeout_s=120.0,
+                          deadline_ms=100.0, while_running=partition)
+    finally:
+        hosts.close()
+        for process in processes:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait(5)
+    assert cut["up"] - cut["down"] >= PARTITION_S
+    n_ticks = round(duration_s / 0.01)
+    world = run["world"]
+    assert world["end"] == "duration" and world["last_tick"] == n_ticks, world
+    red, blue = world["commands"]["red"], world["commands"]["blue"]
+    # About one missed tick per deadline while cut off (2 s / 100 ms), a few more on a loaded machine.
+    assert 5 <= red["missed"] <= 60 and red["on_time"] + red["late"] + red["missed"] >= n_ticks, red
+    assert blue["missed"] <= 5, blue
+    log = (tmp_path / "netns" / "world.log").read_text()
+    assert "deadline_miss" in log and "red sent no command in time" in log, log[-2000:]
+    agent = run["agents"]["red"]
+    assert agent["ticks"] >= n_ticks - red["missed"] - 5, agent  # it answered again after the partition
+    assert run["poses"]["end"]["tick"] == n_ticks
+    print(f"\npartition {cut['up'] - cut['down']:.2f} s: red missed {red['missed']} ticks, late {red['late']}; "
+          f"agent red skipped {agent['skipped_sensors']} sensors")
 
 
 if __name__ == "__main__":
