@@ -195,12 +195,27 @@ def bench_bridge(ticks: int) -> dict:
     return run_bridge(ticks)
 
 
+def bench_soak(minutes: float, fidelity: str) -> dict:
+    """A real-time run of two robots ``minutes`` long with the recorder (`deploy.bench_soak`):
+    every process's memory over the run (its slope), the missed commands, whether the
+    recording is complete and verifies."""
+    from deploy.bench_soak import bench_soak as run_soak
+
+    return run_soak(minutes, fidelity)
+
+
 BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
-              "bridge": bench_bridge}
+              "bridge": bench_bridge, "soak": bench_soak}
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.view is None:
+    if args.target == "soak":
+        if args.view is not None:
+            raise UsageError("--view: only the record benchmark streams into a viewer")
+        if not args.minutes > 0:
+            raise UsageError(f"--minutes: must be positive, got {args.minutes!r}")
+        result = bench_soak(args.minutes, args.fidelity)
+    elif args.view is None:
         result = BENCHMARKS[args.target](args.ticks)
     elif args.target == "record":
         result = bench_record(args.ticks, live.resolve_view(args.view, Path(tempfile.gettempdir()) / "bench.viewer.log"))
@@ -213,6 +228,9 @@ def run(args: argparse.Namespace) -> int:
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", choices=sorted(BENCHMARKS), help="what to measure")
     parser.add_argument("--ticks", type=int, default=2000, help="control ticks to time (≥ 2000 for the README)")
+    parser.add_argument("--minutes", type=float, default=10.0, help="soak: the run's length (default 10)")
+    parser.add_argument("--fidelity", choices=("unicycle", "lip", "mujoco"), default="mujoco",
+                        help="soak: the robots' fidelity (default mujoco: two NAOs)")
     parser.add_argument("--json", action="store_true", help="one JSON object on one line")
     live.add_view_option(parser)
     parser.set_defaults(run=run)

@@ -40,6 +40,7 @@ import logging
 import queue
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -80,6 +81,7 @@ DRAIN_S = 3.0
 # costs the recorder less CPU, and in two-NAO runs 20 ms saved more than 5 ms and as much
 # as 50 ms. Nobody waits on the recorder, so drawing a sample 20 ms later costs nothing.
 BATCH_WAIT_S = 0.02
+TIMING_SAMPLES = 100_000  # handling times kept for the summary's percentiles
 PARSED_KEPT = 1024  # keys whose parse is remembered (a flood of made-up keys is parsed each time)
 # No control period or body cycle is longer: a message's time beyond (tick + 1) of these is
 # absurd (and, with ticks below MAX_SESSION_TICKS, every time fits Rerun's timeline).
@@ -119,7 +121,7 @@ class SessionLog:
         self.sim_time = 0.0
         self.tick = 0
         self.liveliness = {"joined": 0, "left": 0}
-        self.handle_s: list[float] = []
+        self.handle_s: deque[float] = deque(maxlen=TIMING_SAMPLES)  # the newest: memory stays flat
         self._parsed: dict[str, tuple[Kind, str | None]] = {}  # a session has a few keys, each parsed once
         self._clocks: dict[str | None, TickWindow] = {}  # per robot its sensors' window; None: the world state's
         self._last_tick: dict[Kind, dict[str, int]] = {kind: {} for kind in _ONCE_PER_TICK}  # per kind, per robot
