@@ -17,14 +17,13 @@ import os
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from deploy.bench_system import _process_cpu_s
+from deploy.bench_system import LauncherSampler, _process_cpu_s
 from deploy.paths import SCENARIO_DIR
 
 SAMPLE_S = 1.0
@@ -43,40 +42,27 @@ def _rss_mb(pid: int) -> float | None:
     return None
 
 
-class _MemoryMeter:
+class _MemoryMeter(LauncherSampler):
     """Every child's (and the launcher's own) RSS and CPU, every `SAMPLE_S`, while a run goes on."""
 
     def __init__(self, launcher: Any) -> None:
-        self.launcher = launcher
+        super().__init__(launcher, SAMPLE_S)
         self.samples: dict[str, list[tuple[float, float]]] = {}  # name -> (seconds since the start, MB)
         self.cpu_s: dict[str, float] = {}  # the last CPU seconds seen per process
-        self._done = threading.Event()
-        self._thread = threading.Thread(target=self._sample, daemon=True, name="memory-meter")
 
-    def __enter__(self) -> _MemoryMeter:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._done.set()
-        self._thread.join(5.0)
-
-    def _sample(self) -> None:
+    def sample(self) -> None:
         launcher = self.launcher
-        while not self._done.wait(SAMPLE_S):
-            if launcher.started_at is None or launcher.ended.is_set():
-                if launcher.ended.is_set():
-                    return
-                continue
-            now = time.monotonic() - launcher.started_at
-            pids = {child.name: child.pid for child in list(launcher.children.values())}
-            pids["launcher"] = os.getpid()
-            for name, pid in pids.items():
-                rss, cpu = _rss_mb(pid), _process_cpu_s(pid)
-                if rss is not None:
-                    self.samples.setdefault(name, []).append((now, rss))
-                if cpu is not None:
-                    self.cpu_s[name] = cpu
+        if launcher.started_at is None:
+            return
+        now = time.monotonic() - launcher.started_at
+        pids = {child.name: child.pid for child in list(launcher.children.values())}
+        pids["launcher"] = os.getpid()
+        for name, pid in pids.items():
+            rss, cpu = _rss_mb(pid), _process_cpu_s(pid)
+            if rss is not None:
+                self.samples.setdefault(name, []).append((now, rss))
+            if cpu is not None:
+                self.cpu_s[name] = cpu
 
     def figures(self) -> dict[str, dict[str, float | int | None]]:
         out = {}

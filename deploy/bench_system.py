@@ -100,19 +100,17 @@ def _process_cpu_s(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-class _CpuMeter:
-    """Samples every child's CPU (and the launcher's own) while a run goes on: the figures
-    at the start event and the last ones before the end event (a process's CPU cannot be
-    read once it has exited)."""
+class LauncherSampler:
+    """A thread that calls `sample` every ``period_s`` while a launcher's run goes on (from
+    ``with`` to its end); what to read of the children is the subclass's."""
 
-    def __init__(self, launcher: Any) -> None:
+    def __init__(self, launcher: Any, period_s: float) -> None:
         self.launcher = launcher
-        self.first: dict[str, float] = {}
-        self.last: dict[str, float] = {}
+        self.period_s = period_s
         self._done = threading.Event()
-        self._thread = threading.Thread(target=self._sample, daemon=True)
+        self._thread = threading.Thread(target=self._run, daemon=True, name=type(self).__name__)
 
-    def __enter__(self) -> _CpuMeter:
+    def __enter__(self) -> Any:
         self._thread.start()
         return self
 
@@ -120,17 +118,34 @@ class _CpuMeter:
         self._done.set()
         self._thread.join(5.0)
 
-    def _sample(self) -> None:
+    def _run(self) -> None:
+        while not self._done.is_set() and not self.launcher.ended.is_set():
+            self.sample()
+            self._done.wait(self.period_s)
+
+    def sample(self) -> None:
+        raise NotImplementedError
+
+
+class _CpuMeter(LauncherSampler):
+    """Samples every child's CPU (and the launcher's own) while a run goes on: the figures
+    at the start event and the last ones before the end event (a process's CPU cannot be
+    read once it has exited)."""
+
+    def __init__(self, launcher: Any) -> None:
+        super().__init__(launcher, CPU_SAMPLE_S)
+        self.first: dict[str, float] = {}
+        self.last: dict[str, float] = {}
+
+    def sample(self) -> None:
         launcher = self.launcher
-        while not self._done.is_set() and not launcher.ended.is_set():
-            snapshot = {name: _process_cpu_s(child.pid) for name, child in list(launcher.children.items())}
-            snapshot["launcher"] = time.process_time()
-            snapshot = {name: value for name, value in snapshot.items() if value is not None}
-            if launcher.started_at is not None:
-                if not self.first:
-                    self.first = snapshot
-                self.last = snapshot
-            time.sleep(CPU_SAMPLE_S)
+        snapshot = {name: _process_cpu_s(child.pid) for name, child in list(launcher.children.items())}
+        snapshot["launcher"] = time.process_time()
+        snapshot = {name: value for name, value in snapshot.items() if value is not None}
+        if launcher.started_at is not None:
+            if not self.first:
+                self.first = snapshot
+            self.last = snapshot
 
     def per_tick_ms(self, ticks: float) -> dict[str, float] | None:
         if not ticks or not self.first or not os.path.exists("/proc/self/stat"):

@@ -6,7 +6,6 @@ recording complete and verifying."""
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -15,7 +14,7 @@ from pathlib import Path
 
 from loopback import verify
 from messages.keys import Keys
-from test_access_control import RUN, TICKS, config_text, start_run, wait_for_file
+from test_access_control import RUN, TICKS, config_text, start_run, stop_rogues, wait_for_file
 from test_run import finish_pursuit_run
 from track_compare import assert_same_tracks, load_tracks
 
@@ -45,14 +44,8 @@ def test_ticks_from_the_future_and_the_past_and_answered_ones_change_nothing(tmp
         if run.poll() is None:
             os.killpg(run.pid, signal.SIGKILL)
             run.wait()
-        if forger is not None:
-            forger.send_signal(signal.SIGTERM)
-            try:
-                forger.wait(15)
-            except subprocess.TimeoutExpired:
-                os.killpg(forger.pid, signal.SIGKILL)
-                forger.wait()
-    sent = json.loads(report.read_text())["sent"]
+        reports = stop_rogues({"forger": (forger, report)} if forger is not None else {})
+    sent = reports["forger"]["sent"]
     assert sent["sensors 2^62"] == sent["command 2^63-1"] == sent["event 2^40"] == 1, sent
     assert sent["command answered"] > 10 and sent["sensors future"] > 10, sent
 

@@ -155,6 +155,15 @@ class Hosts:
         self.namespaces.clear()
 
 
+def end_all(hosts: Hosts, processes: list[subprocess.Popen]) -> None:
+    """The namespaces deleted, and every process started here killed by its group."""
+    hosts.close()
+    for process in processes:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(5)
+
+
 def spawn(processes: list[subprocess.Popen], ns: str | None, argv: list[str], log: Path) -> subprocess.Popen:
     wrapper = ["ip", "netns", "exec", ns] if ns else []  # `ip netns exec` execs: the pid is python's
     with open(log.with_suffix(".out"), "w") as out, open(log.with_suffix(".log"), "w") as err:
@@ -267,11 +276,7 @@ def test_a_lockstep_run_across_namespaces_matches_the_loopback_run(tmp_path, fid
                             agent_ns={"red": None, "blue": None}, router_listen=f"tls/127.0.0.1:{port}",
                             connect=f"tls/127.0.0.1:{port}", processes=processes)
     finally:
-        hosts.close()
-        for process in processes:
-            if process.poll() is None:
-                os.killpg(process.pid, signal.SIGKILL)
-                process.wait(5)
+        end_all(hosts, processes)
     listed = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert hosts.prefix not in listed, listed
 
@@ -342,11 +347,7 @@ def test_a_two_second_partition_between_hosts_is_survived(tmp_path):
                           connect=f"tls/{SUBNET}.1:{ROUTER_PORT}", processes=processes, timeout_s=120.0,
                           deadline_ms=100.0, while_running=partition)
     finally:
-        hosts.close()
-        for process in processes:
-            if process.poll() is None:
-                os.killpg(process.pid, signal.SIGKILL)
-                process.wait(5)
+        end_all(hosts, processes)
     assert cut["up"] - cut["down"] >= PARTITION_S
     n_ticks = round(duration_s / 0.01)
     world = run["world"]
