@@ -496,3 +496,62 @@ def test_ticks_and_times_off_the_clock_are_refused_and_the_timelines_stay_sane(t
     rec.flush()
     rec.disconnect()
     verify(tmp_path / "unit.rrd")
+
+
+def test_sigint_and_an_error_in_the_loop_both_leave_a_verifying_file(tmp_path, router):
+    """Ctrl-C (SIGINT) on a recorder process mid-stream, and an exception out of its loop
+    (raised here into an in-process recorder's batch handling): either way the file is
+    closed with its footer, the counts are written, and the exception is raised after."""
+    from deploy.recording.recorder import Recorder, RecorderOptions
+
+    keys = Keys("inttest")
+    messages = list(synthetic.messages("inttest", 100))
+    session = client(router)
+    process = None
+    try:
+        process = start("record", "--out", str(tmp_path / "int.rrd"), "--session", "inttest", "--connect", router)
+        wait_for_recorder(session, keys)
+        pub = Publisher(session)
+        for key, payload in messages[:200]:
+            pub.put(key, payload)
+        process.send_signal(signal.SIGINT)
+        code, _, err = stop(process)
+        process = None
+        assert code == 0, err[-3000:]
+        verify(tmp_path / "int.rrd")
+        assert json.loads(counts_path(tmp_path / "int.rrd").read_text())["messages"] > 0
+
+        class Failing(Recorder):  # a bug in drawing, once the first samples are in
+            def _handle_queued(self, book: SessionLog) -> None:
+                super()._handle_queued(book)
+                if book.received:
+                    raise RuntimeError("a drawing bug")
+
+        out = tmp_path / "error.rrd"
+        stop_event = threading.Event()
+        recorder = Failing(RecorderOptions(out=out, session="inttest", connect=(router,)), stop_event)
+        failed: list[BaseException] = []
+
+        def run() -> None:
+            try:
+                recorder.run()
+            except BaseException as exc:  # noqa: BLE001 - what the test looks at
+                failed.append(exc)
+
+        thread = threading.Thread(target=run)
+        thread.start()
+        give_up = time.monotonic() + 20.0
+        while recorder.token is None and time.monotonic() < give_up:
+            time.sleep(0.05)
+        time.sleep(0.3)
+        for key, payload in messages[:50]:
+            pub.put(key, payload)
+        thread.join(30.0)
+        assert not thread.is_alive()
+        stop_event.set()
+    finally:
+        session.close()
+        stop(process)
+    assert len(failed) == 1 and str(failed[0]) == "a drawing bug"
+    verify(out)
+    assert json.loads(counts_path(out).read_text())["messages"] > 0
