@@ -30,7 +30,8 @@ of that robot's sensors' window, an event not ahead of the world state's; and no
 message's time may exceed `MAX_TICK_S` per tick. What fails is
 refused (counted with its reason, like a malformed payload), and only the clocks' own
 messages advance the time that messages without one are drawn at: one forged tick or time
-cannot push the recording's timelines beyond what Rerun can hold.
+cannot push the recording's timelines beyond what Rerun can hold. When a world's token
+comes after the last one went away, every clock starts afresh: a new world begins at tick 0.
 """
 
 from __future__ import annotations
@@ -125,6 +126,7 @@ class SessionLog:
         self._parsed: dict[str, tuple[Kind, str | None]] = {}  # a session has a few keys, each parsed once
         self._clocks: dict[str | None, TickWindow] = {}  # per robot its sensors' window; None: the world state's
         self._last_tick: dict[Kind, dict[str, int]] = {kind: {} for kind in _ONCE_PER_TICK}  # per kind, per robot
+        self._world_gone = False  # a world's token went away: the next world's clocks start afresh
 
     # --- input -------------------------------------------------------------------------
 
@@ -213,6 +215,15 @@ class SessionLog:
         self._at(self.sim_time, self.tick)
         self.logs.presence(participant, name, alive)
         log.info("recorder: %s %s %s", participant, name, "joined" if alive else "left")
+        if participant == "world":
+            if not alive:
+                self._world_gone = True
+            elif self._world_gone:  # a new world: its ticks (and its robots') start again
+                self._world_gone = False
+                self._clocks.clear()
+                for last in self._last_tick.values():
+                    last.clear()
+                self.tick = 0
 
     def queried_episode(self, payload: bytes) -> None:
         """The episode, fetched by the recorder's query (not counted as received)."""

@@ -555,3 +555,23 @@ def test_sigint_and_an_error_in_the_loop_both_leave_a_verifying_file(tmp_path, r
     assert len(failed) == 1 and str(failed[0]) == "a drawing bug"
     verify(out)
     assert json.loads(counts_path(out).read_text())["messages"] > 0
+
+
+def test_a_new_world_after_the_last_one_went_away_starts_every_clock_afresh(tmp_path):
+    book, rec = _book(tmp_path)
+    keys = Keys("unit")
+    messages = list(synthetic.messages("unit", 20))
+    for key, payload in messages:
+        book.sample(key, payload)
+    world = keys.liveliness("world", "world")
+    book.token(world, False)
+    book.sample(*messages[3])  # the old world's clocks still hold while none is there
+    assert sum(book.malformed.values()) == 1
+    book.token(world, True)
+    for key, payload in messages[1:]:  # the new world from tick 0: nothing refused
+        book.sample(key, payload)
+    assert sum(book.malformed.values()) == 1 and book._clocks["red"].floor == 19
+    book.flush()
+    rec.flush()
+    rec.disconnect()
+    verify(tmp_path / "unit.rrd")
