@@ -15,16 +15,16 @@ Children's stdout and stderr go to `DIR/logs/<name>.out|.log`, and their process
 Every fault is reported: a world, router or agent that exits before the episode's end is
 named in the summary's `failure` with its exit status ("world killed by SIGKILL"), and so
 is one that had to be killed at the stop; the run then ends (the world's end is
-`failure` if it left no summary: `end` is always set). A recorder that dies does not end
-the run: it is named in `failure` too, and the launcher starts another (up to
-`RECORDER_RESTARTS` times) into the next file, `session.1.rrd`, `session.2.rrd`, ...; the
-new one asks the world for the episode and goes on from the current tick. Nor does an
-agent that crashes or is killed: named in `failure`, it is started again (up to
-`AGENT_RESTARTS` times per robot, as `agent-<robot>.1`, ...) and rejoins at the world's
-current tick, the world holding its last command meanwhile; the summary's agent figures
-are then the last one's. The summary's
-`recording.files` lists them, and its counts add up their counts; `lossless` is claimed
-only when every process left its counts and they match.
+`failure` if it left no summary: `end` is always set). Once the episode has started, a
+recorder that dies does not end the run: it is named in `failure` too, and the launcher
+starts another (up to `RECORDER_RESTARTS` times) into the next file, `session.1.rrd`,
+`session.2.rrd`, ..., which asks the world for the episode and goes on from the current
+tick. Nor does an agent that crashes or is killed then: named in `failure`, it is started
+again (up to `AGENT_RESTARTS` times per robot, as `agent-<robot>.1`, ...) and rejoins at
+the world's current tick, the world holding its last command meanwhile; the summary's
+agent figures are then the last one's. The summary's `recording.files` lists the files,
+and its counts add up theirs; `lossless` is claimed only when every process left its
+counts and they match.
 
 Secure by default (``topology="star"``): the launcher makes fresh credentials for the run in
 `DIR/credentials/` (deploy.access: a password per process, the router's access rules, see
@@ -296,13 +296,13 @@ class Launcher:
         self.failures.append(text)
 
     def _failed_child(self) -> str | None:
-        """A child other than the world that has died while the run goes on: a recorder, or
-        an agent that failed, is named and replaced (the run goes on: None); any other
-        failure ends the run (its name)."""
+        """A child other than the world that has died while the run goes on: once the
+        episode has started, a recorder, or an agent that failed, is named and replaced (the
+        run goes on: None); any other failure ends the run (its name)."""
         for name, child in list(self.children.items()):
             if name == "world" or child.running():
                 continue
-            if name == "recorder":
+            if name == "recorder" and self.started_at is not None:  # before the start: a failure, as any other
                 restart = len(self.recordings) <= RECORDER_RESTARTS
                 self._fault(child.name, child, f"; recording goes on in session.{len(self.recordings)}.rrd"
                             if restart else "; no more restarts: the rest of the run is not recorded")
@@ -313,7 +313,8 @@ class Launcher:
                 else:
                     self.retired.append(self.children.pop("recorder"))
                 continue
-            if name in self._agent_argv and child.process.returncode != 0:
+            # Mid-episode only: an agent that fails before the start (a bad option) would again.
+            if name in self._agent_argv and child.process.returncode != 0 and self.started_at is not None:
                 again = self._agent_starts.get(name, 0) + 1
                 if again <= AGENT_RESTARTS:  # it rejoins: the world holds its last command meanwhile
                     self._agent_starts[name] = again

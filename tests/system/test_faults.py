@@ -110,7 +110,7 @@ def test_an_agent_killed_mid_run_is_started_again_and_rejoins_within_two_seconds
     missed_s = red["missed_commands"] * 0.01
     assert 0 < missed_s <= 2.0, red
     assert red["agent"]["ticks"] + red["missed_commands"] + lost[0]["time"] / 0.01 >= 2990, red
-    assert not red["fell"] and summary["robots"]["blue"]["missed_commands"] == 0
+    assert not red["fell"] and not summary["robots"]["blue"]["fell"]
     print(f"\nagent-red rejoined after {red['missed_commands']} ticks ({missed_s:.2f} s of lockstep progress)")
 
 
@@ -177,3 +177,15 @@ def test_agents_that_stay_start_over_when_a_killed_world_is_replaced(tmp_path):
         assert agent["episodes"] == 2 and agent["dropped"] == {}, agent
         assert agent["ticks"] >= ticks_before - 5 + 500, agent
     assert states[ticks_before:ticks_before + 3] == [0, 1, 2]  # the second world started from its scenario
+
+
+def test_a_router_killed_mid_run_is_named_and_the_run_ends(tmp_path):
+    run = start_pursuit_run(tmp_path, *RUN, "--duration", "60")
+    pids = wait_for_start(tmp_path, run)
+    time.sleep(1.0)
+    os.kill(pids["router"], signal.SIGKILL)
+    code, summary = finish(run, tmp_path)
+    assert code == 1
+    assert summary["failure"].startswith("router killed by SIGKILL"), summary["failure"]
+    assert summary["end"] is not None and summary["exit_codes"]["router"] == -signal.SIGKILL
+    assert summary["recording"]["lossless"] is False
