@@ -213,8 +213,17 @@ def bench_agent(ticks: int) -> dict:
     return run_agent(ticks)
 
 
+def bench_soak(minutes: float, fidelity: str) -> dict:
+    """A real-time run of two robots ``minutes`` long with the recorder (`deploy.bench_soak`):
+    every process's memory over the run (its slope), the missed commands, whether the
+    recording is complete and verifies."""
+    from deploy.bench_soak import bench_soak as run_soak
+
+    return run_soak(minutes, fidelity)
+
+
 BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
-              "bridge": bench_bridge, "agent": bench_agent, "mutation": bench_mutation}
+              "bridge": bench_bridge, "agent": bench_agent, "mutation": bench_mutation, "soak": bench_soak}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -224,6 +233,12 @@ def run(args: argparse.Namespace) -> int:
         if args.view is not None:
             raise UsageError("--view: only the record benchmark streams into a viewer")
         result = bench_mutation(tuple(args.module) or None, not args.results_only, args.jobs)
+    elif args.target == "soak":
+        if args.view is not None:
+            raise UsageError("--view: only the record benchmark streams into a viewer")
+        if not args.minutes > 0:
+            raise UsageError(f"--minutes: must be positive, got {args.minutes!r}")
+        result = bench_soak(args.minutes, args.fidelity)
     elif args.view is None:
         result = BENCHMARKS[args.target](args.ticks)
     elif args.target == "record":
@@ -237,6 +252,9 @@ def run(args: argparse.Namespace) -> int:
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", choices=sorted(BENCHMARKS), help="what to measure")
     parser.add_argument("--ticks", type=int, default=2000, help="control ticks to time (≥ 2000 for the README)")
+    parser.add_argument("--minutes", type=float, default=10.0, help="soak: the run's length (default 10)")
+    parser.add_argument("--fidelity", choices=("unicycle", "lip", "mujoco"), default="mujoco",
+                        help="soak: the robots' fidelity (default mujoco: two NAOs)")
     parser.add_argument("--json", action="store_true", help="one JSON object on one line")
     parser.add_argument("--module", action="append", default=[], metavar="PATH",
                         help="mutation: only this module (e.g. robot_agent/swing.py; repeatable)")

@@ -7,8 +7,9 @@ The callbacks only copy the payload into the FIFO, so Zenoh never waits on us an
 sample is dropped here (in lockstep the world waits for the agents anyway); the loop takes
 what is queued in batches, `BATCH_WAIT_S` apart. Rerun's time is per thread, so one
 thread sets the time and logs. Every payload is counted under its
-key as it arrives (``received``) and again once logged (``logged``); one that does not decode, is of the wrong type for its key, or names
-another robot than its key is counted as malformed, logged, and skipped. On SIGINT or
+key as it arrives (``received``) and again once logged (``logged``); one that does not decode, is of the wrong type for its key,
+names another robot than its key, or comes on the key of a robot not in the episode is
+counted as malformed, logged, and skipped. On SIGINT or
 SIGTERM the loop stops, the session is closed, what is queued is still logged, the
 buffered rows are sent (drawings are rows buffered per entity and sent as columns, see
 columns.py; also whenever the queue is idle), the counts are written (``FILE.counts.json``
@@ -19,6 +20,18 @@ to the viewer as it is logged; the file does not depend on it.
 Timelines: ``sim_time`` (a duration, the message's own simulation time) and ``tick`` (a
 sequence). Messages without a time of their own (commands, liveliness) take the last
 simulation time seen (a command: its tick's time, when the episode's period is known).
+
+Nothing on the wire moves the timelines far: every tick is checked against its source's
+clock (`messages.runtime.TickWindow`). A body's sensors and the world state are clocks of
+their own: each must be newer than its last and no further ahead than its source can have
+gone since. What answers or reports on a robot's tick (its command, plan, status, body
+status: at most one per tick each, so each newer than its key's last) must not be ahead
+of that robot's sensors' window, an event not ahead of the world state's; and no
+message's time may exceed `MAX_TICK_S` per tick. What fails is
+refused (counted with its reason, like a malformed payload), and only the clocks' own
+messages advance the time that messages without one are drawn at: one forged tick or time
+cannot push the recording's timelines beyond what Rerun can hold. When a world's token
+comes after the last one went away, every clock starts afresh: a new world begins at tick 0.
 """
 
 from __future__ import annotations
@@ -28,6 +41,7 @@ import logging
 import queue
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -35,6 +49,7 @@ from typing import Any, Mapping
 import rerun as rr
 import zenoh
 
+from deploy.paths import counts_path
 from deploy.recording import live
 from deploy.recording.columns import Sink
 from deploy.recording.logs import LogsView
@@ -46,7 +61,7 @@ from deploy.recording.style import robot_colors
 from messages.body import Proprioception
 from messages.errors import WireError
 from messages.keys import Keys, Kind
-from messages.runtime import DropCounter, percentiles, stop_on_signals
+from messages.runtime import MAX_SESSION_TICKS, DropCounter, TickWindow, percentiles, stop_on_signals
 from messages.schema import decode
 from messages.world import EpisodeInfo, WorldState
 from world_sim.zenoh_session import load_config, open_session
@@ -67,13 +82,17 @@ DRAIN_S = 3.0
 # costs the recorder less CPU, and in two-NAO runs 20 ms saved more than 5 ms and as much
 # as 50 ms. Nobody waits on the recorder, so drawing a sample 20 ms later costs nothing.
 BATCH_WAIT_S = 0.02
+TIMING_SAMPLES = 100_000  # handling times kept for the summary's percentiles
 PARSED_KEPT = 1024  # keys whose parse is remembered (a flood of made-up keys is parsed each time)
+# No control period or body cycle is longer: a message's time beyond (tick + 1) of these is
+# absurd (and, with ticks below MAX_SESSION_TICKS, every time fits Rerun's timeline).
+MAX_TICK_S = 1.0
+DEFAULT_PERIOD_S = 0.01  # for a clock's window before the episode (its control period) is known
+# The kinds whose ticks are clocks of their own; what the other kinds' ticks are checked against.
+_CLOCKS = (Kind.SENSORS, Kind.WORLD_STATE)
+# The per-robot kinds a source sends at most once per tick (besides the sensors).
+_ONCE_PER_TICK = (Kind.COMMAND, Kind.PLAN, Kind.STATUS, Kind.BODY)
 _STOP = object()
-
-
-def counts_path(out: Path) -> Path:
-    """``run.rrd`` → ``run.counts.json``."""
-    return out.with_name(out.stem + ".counts.json") if out.suffix == ".rrd" else out.with_name(out.name + ".counts.json")
 
 
 class SessionLog:
@@ -98,12 +117,16 @@ class SessionLog:
         self.received: dict[str, int] = {}
         self.refused = DropCounter(log, "recorder", by_key=True)
         self.info: EpisodeInfo | None = None
+        self._robots: frozenset[str] = frozenset()  # the episode's, once it is known
         self.info_from_query = False
         self.sim_time = 0.0
         self.tick = 0
         self.liveliness = {"joined": 0, "left": 0}
-        self.handle_s: list[float] = []
+        self.handle_s: deque[float] = deque(maxlen=TIMING_SAMPLES)  # the newest: memory stays flat
         self._parsed: dict[str, tuple[Kind, str | None]] = {}  # a session has a few keys, each parsed once
+        self._clocks: dict[str | None, TickWindow] = {}  # per robot its sensors' window; None: the world state's
+        self._last_tick: dict[Kind, dict[str, int]] = {kind: {} for kind in _ONCE_PER_TICK}  # per kind, per robot
+        self._world_gone = False  # a world's token went away: the next world's clocks start afresh
 
     # --- input -------------------------------------------------------------------------
 
@@ -121,6 +144,9 @@ class SessionLog:
             if len(self._parsed) < PARSED_KEPT:
                 self._parsed[key] = parsed
         kind, robot = parsed
+        if robot is not None and self.info is not None and robot not in self._robots:
+            self._refuse(key, f"no robot of this episode is named {robot!r}")
+            return
         if payload is None:
             self._refuse(key, "a DELETE, not a message")
             return
@@ -136,8 +162,41 @@ class SessionLog:
         if robot is not None and getattr(message, "robot", robot) != robot:
             self._refuse(key, f"names robot {message.robot!r}")
             return
+        tick = getattr(message, "tick", None)
+        if tick is not None:
+            refused = self._off_the_clock(kind, robot, tick, getattr(message, "time", None))
+            if refused is not None:
+                self._refuse(key, refused)
+                return
         self._draw(kind, message)
         self.handle_s.append(time.perf_counter() - started)
+
+    def _off_the_clock(self, kind: Kind, robot: str | None, tick: int, t: float | None) -> str | None:
+        """Why a message's ``tick`` (and time ``t``) cannot be believed, or None (see the module's
+        docstring); a message that is believed advances its key's clock."""
+        if t is not None and t > (tick + 1) * MAX_TICK_S:
+            return f"time {t!r} s at tick {tick}: more than {MAX_TICK_S:g} s per tick"
+        clock = self._clocks.get(robot)
+        if kind in _CLOCKS:
+            if clock is None:
+                period = self.info.control_period if self.info is not None else DEFAULT_PERIOD_S
+                clock = self._clocks[robot] = TickWindow(period)
+            floor = clock.floor
+            refused = clock.check(tick)
+            if refused is None and tick < floor and robot is not None:  # the robot's body started again
+                for last in self._last_tick.values():
+                    last.pop(robot, None)
+            return refused
+        limit = clock.limit() if clock is not None else MAX_SESSION_TICKS
+        if tick > limit:
+            return (f"tick {tick} is beyond any session" if clock is None else
+                    f"tick {tick} is from the future: its clock is at tick {clock.floor}, at most {limit} now")
+        last = self._last_tick.get(kind)
+        if last is not None and robot is not None:
+            if tick <= last.get(robot, -1):
+                return f"tick {tick} after tick {last[robot]}"
+            last[robot] = tick
+        return None
 
     def _carried(self, kind: Kind) -> tuple[type, ...]:
         """What the key layout lets ``kind`` carry: at the episode's fidelity once it is
@@ -156,6 +215,15 @@ class SessionLog:
         self._at(self.sim_time, self.tick)
         self.logs.presence(participant, name, alive)
         log.info("recorder: %s %s %s", participant, name, "joined" if alive else "left")
+        if participant == "world":
+            if not alive:
+                self._world_gone = True
+            elif self._world_gone:  # a new world: its ticks (and its robots') start again
+                self._world_gone = False
+                self._clocks.clear()
+                for last in self._last_tick.values():
+                    last.clear()
+                self.tick = 0
 
     def queried_episode(self, payload: bytes) -> None:
         """The episode, fetched by the recorder's query (not counted as received)."""
@@ -190,7 +258,7 @@ class SessionLog:
         else:
             t = m.time
         self._at(t, m.tick)
-        if m.tick >= self.tick:
+        if kind in _CLOCKS and m.tick >= self.tick:
             self.sim_time, self.tick = max(self.sim_time, t), m.tick
         if kind is Kind.WORLD_STATE:
             if not self.framed:
@@ -215,6 +283,7 @@ class SessionLog:
         if self.info is not None and self.info == info:
             return
         self.info = info
+        self._robots = frozenset(r.name for r in info.robots)
         self.framed = False
         colors = robot_colors((r.name, r.role) for r in info.robots)
         self.robots.set_episode(info, colors)
@@ -288,10 +357,13 @@ class Recorder:
         self.token = None
 
     def run(self) -> dict[str, Any]:
+        """Record until ``stop``; then close the recording whatever ended the loop (a stop,
+        or an exception, which is raised again once the file is closed and verifies)."""
         o = self.options
         o.out.parent.mkdir(parents=True, exist_ok=True)
         config = load_config(o.config, connect=o.connect)
         session = open_session(config, o.connect_retry_s, self.stop)  # before the file: no empty one on failure
+        book = None
         try:
             rec = rr.RecordingStream(APP_ID, recording_id=f"{o.session}-{int(time.time())}")
             live.open_sinks(rec, o.out, o.view, blueprint())
@@ -311,8 +383,19 @@ class Recorder:
                 self._handle_queued(book)
                 # Let the next samples gather: woken once per batch, not once per sample.
                 self.stop.wait(BATCH_WAIT_S)
+        except BaseException:
+            log.exception("recorder: stopped by an error; closing %s", o.out)
+            raise
         finally:
             session.close()  # no callback runs after this
+            if book is not None:
+                summary = self._close(book, rec)
+        return summary
+
+    def _close(self, book: SessionLog, rec: rr.RecordingStream) -> dict[str, Any]:
+        """Log what came before the session closed (for at most `DRAIN_S`), write the counts,
+        close the recording; the counts."""
+        o = self.options
         self.inbox.put(_STOP)
         give_up = time.monotonic() + DRAIN_S
         unlogged = 0
@@ -321,7 +404,10 @@ class Recorder:
                 self._handle(book, item)
             else:
                 unlogged += 1
-        book.flush()  # every row drawn, before the counts say so
+        try:
+            book.flush()  # every row drawn, before the counts say so
+        except Exception:  # noqa: BLE001 - the file must still be closed
+            log.exception("recorder: could not send the last rows")
         with self._arrived_lock:
             arrived = dict(sorted(self._arrived.items()))
         summary = book.summary()
@@ -330,8 +416,10 @@ class Recorder:
         if unlogged:
             log.warning("recorder: %d queued message(s) not logged: no time left after the stop", unlogged)
         counts_path(o.out).write_text(json.dumps(summary, indent=2) + "\n")
-        book.logs.note("counts: " + json.dumps(summary))  # a direct log: nothing left buffered
-        live.close(rec, o.view)
+        try:
+            book.logs.note("counts: " + json.dumps(summary))  # a direct log: nothing left buffered
+        finally:
+            live.close(rec, o.view)
         return summary
 
     def _declare(self, session: zenoh.Session) -> None:

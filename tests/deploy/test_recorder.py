@@ -3,6 +3,7 @@ test publishing a realistic session (every message type, two robots, at the real
 through a Zenoh client; then SIGTERM, `rerun rrd verify`, and the file read back."""
 
 import collections
+from dataclasses import replace
 import json
 import math
 import os
@@ -24,16 +25,16 @@ from deploy.recording import synthetic
 from deploy.recording.geometry import Planar
 from deploy.recording.recorder import SessionLog, counts_path
 from messages.keys import Keys
+from messages.schema import decode
 from messages.sensing import LineOfSightRequest
 from messages.telemetry import Plan
 from messages.template import BodyVelocityCommand, TemplateSensors
 from messages.world import EpisodeEvent, EpisodeInfo, RobotState, WorldState
 
 import rerun as rr
-from loopback import client, free_port
+from loopback import RERUN, client, free_port, verify  # noqa: F401 (verify: also test_view's)
 
 REPO = Path(__file__).resolve().parents[2]
-RERUN = Path(sys.executable).with_name("rerun")
 MSGPACK = zenoh.Encoding("application/msgpack")
 
 
@@ -112,11 +113,6 @@ def text_logs(path: Path, entity: str) -> list[str]:
             column = next(n for n in batch.schema.names if n.endswith(":text"))
             texts += [v[0] if isinstance(v, list) else v for v in batch.column(column).to_pylist()]
     return texts
-
-
-def verify(path: Path) -> None:
-    result = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 0, result.stdout + result.stderr
 
 
 TICKS = 40
@@ -407,7 +403,9 @@ def test_what_a_key_may_carry_is_the_key_layouts_at_the_episodes_fidelity(tmp_pa
     sensed = next(p for k, p in messages if k == keys.sensors("red"))
     template = TemplateSensors(robot="red", tick=1, time=0.01, fidelity="unicycle", pose=np.zeros(3), v=0.0,
                                omega=0.0).encode()
-    book.sample(keys.sensors("red"), template)  # before the episode, any fidelity's type is taken
+    blue = TemplateSensors(robot="blue", tick=1, time=0.01, fidelity="unicycle", pose=np.zeros(3), v=0.0, omega=0.0)
+    book.sample(keys.sensors("blue"), blue.encode())  # before the episode, any fidelity's type is taken
+    assert book.malformed == {}
     book.sample(keys.episode(), messages[0][1])
     book.sample(keys.sensors("red"), sensed)
     book.sample(keys.sensors("red"), template)  # a unicycle's sensors in a mujoco episode
@@ -461,7 +459,7 @@ def test_without_link_poses_the_torso_is_drawn_and_early_plans_wait_for_the_worl
         RobotState(name=r.name, base_pose=r.base_pose, com=r.com, left_sole=r.left_sole, right_sole=r.right_sole,
                    link_poses=None) for r in state.robots))
     book.sample(keys.world_state(), bare.encode())
-    book.sample(keys.plan("red"), plan)
+    book.sample(keys.plan("red"), [p for k, p in messages if k == keys.plan("red")][1])  # the next tick's
     book.flush()  # the drawings are buffered rows until then
     rec.flush()
     rec.disconnect()
@@ -469,3 +467,119 @@ def test_without_link_poses_the_torso_is_drawn_and_early_plans_wait_for_the_worl
     rows = temporal_rows(tmp_path / "unit.rrd")
     assert rows["/world/robots/red/base"] == 1 and "/world/robots/red/links/boxes" not in rows
     assert rows["/world/robots/red/plan/footsteps"] == 1
+
+
+def test_ticks_and_times_off_the_clock_are_refused_and_the_timelines_stay_sane(tmp_path):
+    """The issue's two single messages that broke a recorder: a command at tick 2^63 - 1
+    (its timeline at ~9e16 s, every later text log an OverflowError) and sensors at tick
+    2^62; and a status with an absurd time. Each is refused with its reason, nothing after
+    them is, and the file verifies."""
+    book, rec = _book(tmp_path)
+    keys = Keys("unit")
+    messages = list(synthetic.messages("unit", 30))
+    half = len(messages) // 2
+    for key, payload in messages[:half]:
+        book.sample(key, payload)
+    assert book.malformed == {}
+    red_tick = book._clocks["red"].floor
+    assert red_tick > 5
+    later = dict(messages[half:])  # a payload of each key
+    forged = {
+        keys.command("red"): replace(decode(later[keys.command("red")]), tick=2**63 - 1),
+        keys.sensors("red"): replace(decode(later[keys.sensors("red")]), tick=2**62),
+        keys.world_events(): EpisodeEvent(kind="end", tick=2**40, time=1.0, detail="forged"),
+        keys.status("red"): replace(decode(later[keys.status("red")]), time=1e300),
+    }
+    for key, message in forged.items():
+        book.sample(key, message.encode())
+    reasons = book.refused.counts()
+    assert set(reasons) == {keys.command("red"), keys.sensors("red"), keys.world_events(), keys.status("red")}
+    assert book.tick <= red_tick + 1 and book.sim_time < 1.0  # the timelines where the clocks are
+    for key, payload in messages[half:]:  # the real stream goes on, all of it taken
+        book.sample(key, payload)
+    assert sum(book.malformed.values()) == 4
+    assert book._clocks["red"].floor == 29
+    book.logs.note("a text log after the forgeries")  # raised OverflowError before
+    book.flush()
+    rec.flush()
+    rec.disconnect()
+    verify(tmp_path / "unit.rrd")
+
+
+def test_sigint_and_an_error_in_the_loop_both_leave_a_verifying_file(tmp_path, router):
+    """Ctrl-C (SIGINT) on a recorder process mid-stream, and an exception out of its loop
+    (raised here into an in-process recorder's batch handling): either way the file is
+    closed with its footer, the counts are written, and the exception is raised after."""
+    from deploy.recording.recorder import Recorder, RecorderOptions
+
+    keys = Keys("inttest")
+    messages = list(synthetic.messages("inttest", 100))
+    session = client(router)
+    process = None
+    try:
+        process = start("record", "--out", str(tmp_path / "int.rrd"), "--session", "inttest", "--connect", router)
+        wait_for_recorder(session, keys)
+        pub = Publisher(session)
+        for key, payload in messages[:200]:
+            pub.put(key, payload)
+        process.send_signal(signal.SIGINT)
+        code, _, err = stop(process)
+        process = None
+        assert code == 0, err[-3000:]
+        verify(tmp_path / "int.rrd")
+        assert json.loads(counts_path(tmp_path / "int.rrd").read_text())["messages"] > 0
+
+        class Failing(Recorder):  # a bug in drawing, once the first samples are in
+            def _handle_queued(self, book: SessionLog) -> None:
+                super()._handle_queued(book)
+                if book.received:
+                    raise RuntimeError("a drawing bug")
+
+        out = tmp_path / "error.rrd"
+        stop_event = threading.Event()
+        recorder = Failing(RecorderOptions(out=out, session="inttest", connect=(router,)), stop_event)
+        failed: list[BaseException] = []
+
+        def run() -> None:
+            try:
+                recorder.run()
+            except BaseException as exc:  # noqa: BLE001 - what the test looks at
+                failed.append(exc)
+
+        thread = threading.Thread(target=run)
+        thread.start()
+        give_up = time.monotonic() + 20.0
+        while recorder.token is None and time.monotonic() < give_up:
+            time.sleep(0.05)
+        time.sleep(0.3)
+        for key, payload in messages[:50]:
+            pub.put(key, payload)
+        thread.join(30.0)
+        assert not thread.is_alive()
+        stop_event.set()
+    finally:
+        session.close()
+        stop(process)
+    assert len(failed) == 1 and str(failed[0]) == "a drawing bug"
+    verify(out)
+    assert json.loads(counts_path(out).read_text())["messages"] > 0
+
+
+def test_a_new_world_after_the_last_one_went_away_starts_every_clock_afresh(tmp_path):
+    book, rec = _book(tmp_path)
+    keys = Keys("unit")
+    messages = list(synthetic.messages("unit", 20))
+    for key, payload in messages:
+        book.sample(key, payload)
+    world = keys.liveliness("world", "world")
+    book.token(world, False)
+    book.sample(*messages[3])  # the old world's clocks still hold while none is there
+    assert sum(book.malformed.values()) == 1
+    book.token(world, True)
+    for key, payload in messages[1:]:  # the new world from tick 0: nothing refused
+        book.sample(key, payload)
+    assert sum(book.malformed.values()) == 1 and book._clocks["red"].floor == 19
+    book.flush()
+    rec.flush()
+    rec.disconnect()
+    verify(tmp_path / "unit.rrd")
