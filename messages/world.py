@@ -29,6 +29,8 @@ EVENT_KINDS: dict[str, str] = {
     "evasion_end": "an evader stopped running",
     "deadline_miss": "lockstep: a robot's command did not arrive in time",
     "robot_lost": "a robot's process disappeared (its liveliness token went away)",
+    "pose_lost": "an external robot's pose is not known: its pose source stopped, jumped or came from the future",
+    "pose_found": "an external robot's pose is trusted again",
     "end": "the episode's last tick",
 }
 

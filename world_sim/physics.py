@@ -31,6 +31,7 @@ import math
 import mujoco
 import numpy as np
 
+from messages import nao
 from messages.body import (
     CENTER_OF_PRESSURE_BOUND, FOOT_FORCE_RANGE, JOINT_ANGLE_BOUND, JOINT_SPEED_BOUND, JointCommand, Proprioception,
 )
@@ -42,8 +43,8 @@ from world_sim.scenario import Scenario
 from world_sim.scene import RobotHandles, all_robot_handles, build_scene, initial_data
 
 FIDELITY = "mujoco"
-DEFAULT_FALL_HEIGHT = 0.18  # m; the torso origin stands at 0.30 m with bent knees
-DEFAULT_FALL_TILT = math.radians(45.0)
+DEFAULT_FALL_HEIGHT = nao.FALL_HEIGHT
+DEFAULT_FALL_TILT = nao.FALL_TILT
 DEFAULT_CLEARANCE_HORIZON = 1.0  # m; farther obstacles all read this
 
 

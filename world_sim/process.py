@@ -34,6 +34,19 @@ sensing questions (queries) wait in Zenoh's channels too and the loop answers th
 after each command it takes and whenever it looks for one it expects, mostly from answers
 computed already, right after the tick's sensors went out (`_prepare_answers`).
 
+External robots (``external = true`` in the scenario: a real NAO, or lola-sim) are not
+simulated: their bodies publish their own sensors and take their own commands, and their
+pose comes from `pose/<robot>` (world_sim.tracked, world_sim.external). The world answers
+their questions from its newest snapshot (their ticks are their bodies', not the world's),
+counts them in line of sight, and publishes them in the world state. A pose stream that
+stops, jumps or comes from the future leaves the robot lost (events `pose_lost` and
+`pose_found`): its questions are refused with the reason and the episode goes on. In
+lockstep the world keeps pace with them: before each tick it waits (up to the deadline)
+until each tracked external robot's newest pose has reached the tick's time, and it holds
+an external robot's question until its newest snapshot is within one period of that
+robot's newest pose, so that neither side runs ahead. The world waits before tick 0 for a
+first pose of every external robot too.
+
 Nothing from the wire is trusted: commands and requests are decoded with the schema's
 validation; a malformed one is dropped (a request gets `reply_err` with the reason) and
 counted, with a log line for the first few of each kind, and the world keeps running.
@@ -59,12 +72,14 @@ from messages.inbox import Inbox
 from messages.keys import Keys, Kind
 from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, stop_on_signals
 from messages.sensing import LineOfSightRequest, ObstacleRequest
-from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry
+from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry, WorldState
 from world_sim.clock import LockstepClock, RealtimeClock
 from world_sim.oracle import Pose
 from world_sim.templates import make_physics
 from world_sim.scenario import Scenario
+from world_sim.external import TrackLimits
 from world_sim.sensing import SensingError, SensingService, TickNotHeld
+from world_sim.tracked import NoBodies, TrackedRobots
 from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("world")
@@ -97,6 +112,7 @@ class WorldOptions:
     state_every: int = 1  # publish the world state every n-th tick
     name: str = WORLD_NAME
     fidelity: str = "mujoco"  # or "unicycle", "lip": see world_sim.templates
+    track_limits: TrackLimits = field(default_factory=TrackLimits)  # external robots' pose sources
 
 
 def episode_info(scenario: Scenario, clock: str, link_names: tuple[str, ...], fidelity: str) -> EpisodeInfo:
@@ -120,6 +136,8 @@ def judge(scenario: Scenario, tick: int, poses: Mapping[str, Pose],
     for pursuer in scenario.robots:
         for evader in scenario.robots:
             if pursuer.role != "pursuer" or evader.role != "evader":
+                continue
+            if pursuer.name not in poses or evader.name not in poses:  # an external robot lost
                 continue
             a, b = poses[pursuer.name], poses[evader.name]
             distance = math.hypot(a.x - b.x, a.y - b.y)
@@ -171,7 +189,9 @@ class World:
         self.stop = stop
         self.keys = Keys(options.session)
         self.scenario = options.scenario
-        self.physics = make_physics(self.scenario, options.fidelity)
+        simulated = self.scenario.simulated()
+        self.physics = make_physics(simulated, options.fidelity) if simulated.robots else NoBodies(simulated, options.fidelity)
+        self.external = self.scenario.external_robots
         self.command_type = self.physics.command_type  # what command/<robot> carries at this fidelity
         self.sensing = SensingService(self.scenario)
         robots = self.physics.robots
@@ -183,7 +203,13 @@ class World:
             raise ValueError(f"clock must be lockstep or realtime, got {options.clock!r}")
         self.info = episode_info(self.scenario, self.clock.mode, self.physics.link_names, self.physics.fidelity)
         self.drops = DropCounter(log, "world")
-        self.presence = _Presence(frozenset(robots))
+        self.tracked = TrackedRobots(self.external, options.track_limits, self.drops)
+        self._lost: dict[str, str] = {}  # external robots lost at the last tick, and why
+        self._held_questions: list[tuple[str, zenoh.Query, str]] = []  # lockstep: external robots' questions held
+        self._ended = False  # after the last tick: held questions are answered at once
+        self._wall_start: float | None = None  # monotonic, at tick 0
+        # Every robot's agent, simulated or external: the episode starts when all are up.
+        self.presence = _Presence(frozenset(r.name for r in self.scenario.robots))
         self.recorder_up = threading.Event()  # a recorder announced itself (see wait_recorder)
         # refused: every request answered with an error; not_held: of those, the ones naming
         # a tick outside the sensing history (an agent far behind, or ahead of, the world).
@@ -207,12 +233,15 @@ class World:
         sure = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK,
                     reliability=zenoh.Reliability.RELIABLE)
         self._command_robots = {k.command(robot): robot for robot in self.physics.robots}
-        self._commands = Inbox(s, k.every(Kind.COMMAND), k.command(self.physics.robots[0]))
+        self._external_commands = {k.command(robot) for robot in self.external}  # their bodies take them
+        self._commands = Inbox(s, k.every(Kind.COMMAND), k.command(self.scenario.robots[0].name))
+        self.tracked.declare(s, k)
         for robot in self.physics.robots:
             self.publishers.declare(f"sensors/{robot}", k.sensors(robot), **fast)
         # The sensing questions wait in Zenoh's channels for the loop (see `_serve_questions`).
-        self._question_robots = {k.los_query(robot): robot for robot in self.physics.robots}
-        self._question_robots.update({k.obstacle_query(robot): robot for robot in self.physics.robots})
+        every_robot = [r.name for r in self.scenario.robots]
+        self._question_robots = {k.los_query(robot): robot for robot in every_robot}
+        self._question_robots.update({k.obstacle_query(robot): robot for robot in every_robot})
         self._questions = [(s.declare_queryable(k.every(Kind.LOS), zenoh.handlers.FifoChannel(QUESTIONS_HELD)), "los"),
                            (s.declare_queryable(k.every(Kind.OBSTACLE), zenoh.handlers.FifoChannel(QUESTIONS_HELD)),
                             "obstacle")]
@@ -230,7 +259,8 @@ class World:
         key = str(sample.key_expr)
         robot = self._command_robots.get(key)
         if robot is None:
-            self.drops.drop("command", key, "no robot of this episode has this key")
+            if key not in self._external_commands:
+                self.drops.drop("command", key, "no robot of this episode has this key")
             return
         if sample.kind != zenoh.SampleKind.PUT:
             self.drops.drop("command", key, "a DELETE, not a command")
@@ -286,6 +316,10 @@ class World:
     def _serve_questions(self) -> None:
         """Answer every sensing question that has come (on this, the loop's, thread: no
         Python callback thread of Zenoh's competes with the loop for the interpreter)."""
+        if self._held_questions:
+            held, self._held_questions = self._held_questions, []
+            for kind, query, robot in held:
+                self._answer_external(kind, query, robot)
         for queryable, kind in self._questions:
             while True:
                 try:
@@ -294,7 +328,23 @@ class World:
                     break
                 if query is None:
                     break
-                self._answer(kind, query)
+                robot = self._question_robots.get(str(query.key_expr))
+                if robot in self.external:
+                    self._answer_external(kind, query, robot)
+                else:
+                    self._answer(kind, query)
+
+    def _answer_external(self, kind: str, query: zenoh.Query, robot: str) -> None:
+        """An external robot's question: in lockstep held until the world's newest snapshot
+        is within one period of the robot's newest pose (while the robot is tracked and
+        the world runs); then answered from that snapshot."""
+        if self.clock.mode == "lockstep" and not self.stop.is_set() and not self._ended:
+            newest = self.sensing.newest_time()
+            ahead = self.tracked.newest_time(robot)
+            if robot not in self._lost and (newest is None or newest < ahead - self.scenario.control_period_s - 1e-9):
+                self._held_questions.append((kind, query, robot))
+                return
+        self._answer(kind, query, newest=True)
 
     def linger(self, seconds: float) -> None:
         """After the episode: keep answering questions for ``seconds`` (the last ticks'
@@ -304,7 +354,7 @@ class World:
             self._serve_questions()
             time.sleep(min(STOP_POLL_S / 5, max(0.0, give_up - time.monotonic())))
 
-    def _answer(self, kind: str, query: zenoh.Query) -> None:
+    def _answer(self, kind: str, query: zenoh.Query, newest: bool = False) -> None:
         request_type = LineOfSightRequest if kind == "los" else ObstacleRequest
         key = str(query.key_expr)
         try:
@@ -316,8 +366,11 @@ class World:
             request = request_type.decode(query.payload.to_bytes())
             if request.robot != robot:
                 raise SensingError(f"{request.robot!r} asked on the key of {robot!r}: ask on your own")
-            _, payload = self.sensing.answer(request)
-            self._note_question(kind, robot, request.tick)
+            if newest:
+                _, payload = self.sensing.answer_newest(request)
+            else:
+                _, payload = self.sensing.answer(request)
+                self._note_question(kind, robot, request.tick)
         except (WireError, SensingError) as exc:
             with self._queries_lock:
                 self.queries["refused"] += 1
@@ -389,7 +442,10 @@ class World:
         give_up = time.monotonic() + wait
         while not self.stop.is_set() and not (
             self.presence.all_up.is_set() and (self.recorder_up.is_set() or not self.options.wait_recorder)
+            and self.tracked.all_seen()
         ):
+            self.tracked.drain(self.physics.time)
+            self._serve_questions()
             if time.monotonic() >= give_up:
                 with self.presence.lock:
                     absent = sorted(self.presence.robots - self.presence.up)
@@ -397,17 +453,23 @@ class World:
                     log.warning("world: no agent for %s after %.1f s; starting anyway", ", ".join(absent), wait)
                 if self.options.wait_recorder and not self.recorder_up.is_set():
                     log.warning("world: no recorder after %.1f s; starting anyway", wait)
+                unseen = sorted(set(self.external) - self.tracked.seen_before_start)
+                if unseen:
+                    log.warning("world: no pose of %s after %.1f s; starting anyway", ", ".join(unseen), wait)
                 return
-            self.presence.all_up.wait(0.05)
+            self.presence.all_up.wait(0.01 if self.external else 0.05)
         # Drain: arrivals before the start are not news.
         while not self.presence.changes.empty():
             self.presence.changes.get_nowait()
 
     def run(self) -> dict[str, object]:
         self.declare()
-        log.info("world: session %s, scenario %s, %s, robots %s", self.options.session, self.scenario.name,
-                 self.clock.mode, ", ".join(self.physics.robots))
+        log.info("world: session %s, scenario %s, %s, robots %s%s", self.options.session, self.scenario.name,
+                 self.clock.mode, ", ".join(self.physics.robots) or "none simulated",
+                 f", external {', '.join(self.external)}" if self.external else "")
         self.wait_for_agents()
+        self.tracked.started = True  # poses count from here: the sources' clocks are anchored at the start
+        self._wall_start = time.monotonic()
         self.publishers.put("episode", self.info.encode())
         self._event("start", 0, f"{self.scenario.name}: {self.scenario.n_ticks} ticks of "
                                 f"{self.scenario.control_period_s * 1e3:g} ms, {self.clock.mode}")
@@ -423,6 +485,8 @@ class World:
         if kind != "end":  # a capture or a fall: its own event, then the end
             self._event(kind, tick, detail, robot)
             detail = kind
+        self._ended = True
+        self._serve_questions()
         summary = self.summary(tick, detail)
         self._event("end", tick, self._end_text(summary))
         summary["published"] = dict(self.publishers.published)  # the end event included
@@ -432,10 +496,47 @@ class World:
         """The world at ``tick``: sensing snapshot in, is it over? (Its ground truth goes
         out in `_record`, after the commands: the agents wait for nothing of it.)"""
         poses = self.physics.poses()
-        self.sensing.update(tick, self.physics.time, poses)
-        self._report_presence(tick)
         falls = {robot: self.physics.fall_reason(robot) for robot in self.physics.robots}
+        if self.external:
+            tracked = self._observe_external(tick)
+            poses.update(tracked)
+            falls.update(self.tracked.fall_reasons(tracked))
+        self.sensing.update(tick, self.physics.time, poses, self._lost)
+        self._report_presence(tick)
         return judge(self.scenario, tick, poses, falls)
+
+    def _track_time(self) -> float:
+        """The clock external robots' poses are judged by: lockstep, the world's time (the
+        sources keep pace with it); real time, the wall clock since the start, which the
+        sources keep to whether or not the world falls behind it."""
+        if self.clock.mode == "lockstep" or self._wall_start is None:
+            return self.physics.time
+        return time.monotonic() - self._wall_start
+
+    def _observe_external(self, tick: int) -> dict[str, Pose]:
+        """The external robots at ``tick``: their poses (in lockstep waited for, up to the
+        deadline, until the newest has reached the tick's time), the lost ones' reasons in
+        `_lost`, and an event whenever one is lost or found again."""
+        now = self.physics.time
+        self.tracked.drain(self._track_time())
+        if self.clock.mode == "lockstep":
+            behind = [r for r in self.external if (r not in self._lost or tick == 0)
+                      and self.tracked.newest_time(r) < now - 1e-9]
+            give_up = time.monotonic() + self.options.deadline_s
+            while behind and not self.stop.is_set() and time.monotonic() < give_up:
+                time.sleep(QUESTION_POLL_S * 5)
+                self.tracked.drain(now)
+                self._serve_questions()
+                behind = [r for r in behind if self.tracked.newest_time(r) < now - 1e-9]
+        tracked, lost = self.tracked.update(self._track_time())
+        for robot, reason in lost.items():
+            if robot not in self._lost and (tick > 0 or self.tracked.tracks[robot].last is not None):
+                self._event("pose_lost", tick, reason, robot)
+        for robot in tracked:
+            if robot in self._lost and self.tracked.tracks[robot].losses > 0:
+                self._event("pose_found", tick, f"{robot}'s pose is trusted again", robot)
+        self._lost = lost
+        return tracked
 
     def _advance(self, tick: int, started: float) -> None:
         """Tell every body what it feels at ``tick``, collect the commands, step."""
@@ -467,7 +568,10 @@ class World:
         """The ground truth of ``tick`` out (every `state_every`-th tick, and the last), and
         its obstacle contacts counted."""
         if tick == self.scenario.n_ticks or tick % self.options.state_every == 0:
-            self.publishers.put("state", self.physics.world_state(tick).encode())
+            state = self.physics.world_state(tick)
+            if self.external:
+                state = WorldState(tick=tick, time=state.time, robots=(*state.robots, *self.tracked.states()))
+            self.publishers.put("state", state.encode())
         self._track_obstacles()
 
     def _track_obstacles(self) -> None:
@@ -506,6 +610,7 @@ class World:
             "end": reason, "last_tick": tick, "sim_time_s": round(self.physics.time, 6),
             "commands": self.clock.stats(), "dropped": self.drops.counts(), "queries": queries,
             "tick_cost_ms": percentiles(self.tick_costs, scale=1e3), "obstacles": obstacles,
+            "external": self.tracked.summary(self._track_time()),
             "published": dict(self.publishers.published),
         }
 

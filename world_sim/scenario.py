@@ -21,6 +21,9 @@
     y = 0.0
     yaw = 0.0
     field_of_view_rad = 3.14            # optional: this robot's own, beats [sensing]
+    external = false                    # optional: true, the world does not simulate it (a
+                                        # real NAO, or lola-sim): it takes the robot's torso
+                                        # pose from pose/<robot> (world_sim.external)
 
     [sensing]                           # optional; one field of view for robots and obstacles
     field_of_view_rad = 6.283185307179586    # one number for everyone (default 2π),
@@ -82,6 +85,9 @@ class RobotSpec:
     y: float
     yaw: float = 0.0
     field_of_view_rad: float | None = None  # None: the [sensing] value for its role
+    # True: the world does not simulate it; its body is elsewhere (a NAO bridge) and its pose
+    # comes from a pose source on pose/<robot> (world_sim.external).
+    external: bool = False
 
     def placement(self) -> RobotPlacement:
         return RobotPlacement(self.name, self.x, self.y, self.yaw)
@@ -137,6 +143,16 @@ class Scenario:
 
     def placements(self) -> list[RobotPlacement]:
         return [robot.placement() for robot in self.robots]
+
+    @property
+    def external_robots(self) -> tuple[str, ...]:
+        """The robots the world does not simulate, in the scenario's order."""
+        return tuple(robot.name for robot in self.robots if robot.external)
+
+    def simulated(self) -> Scenario:
+        """The same scenario with only the robots the world simulates (what its physics
+        builds); may hold none."""
+        return dataclasses.replace(self, robots=tuple(r for r in self.robots if not r.external))
 
     def with_seed(self, seed: int) -> Scenario:
         return dataclasses.replace(self, seed=_integer("seed", seed, lo=0))
@@ -217,7 +233,8 @@ def _robot(table: _Table) -> RobotSpec:
         raise ScenarioError(f"{table.path('role')}: {role!r} is not one of {', '.join(ROLES)}")
     robot = RobotSpec(
         name=name, role=role, x=table.number("x"), y=table.number("y"), yaw=table.number("yaw", default=0.0),
-        field_of_view_rad=table.number("field_of_view_rad", default=None, positive=True, hi=FULL_CIRCLE))
+        field_of_view_rad=table.number("field_of_view_rad", default=None, positive=True, hi=FULL_CIRCLE),
+        external=table.boolean("external", default=False))
     table.reject_unknown()
     return robot
 
@@ -332,6 +349,12 @@ class _Table:
                lo: float | None = None, hi: float | None = None) -> Any:
         present, value = self._take(key, default)
         return _number(self.path(key), value, positive=positive, lo=lo, hi=hi) if present else value
+
+    def boolean(self, key: str, default: Any = _MISSING) -> Any:
+        present, value = self._take(key, default)
+        if present and not isinstance(value, bool):
+            raise ScenarioError(f"{self.path(key)}: expected true or false, got {type(value).__name__}")
+        return value
 
     def integer(self, key: str, default: Any = _MISSING, *, lo: int | None = None) -> Any:
         present, value = self._take(key, default)

@@ -28,10 +28,16 @@ Decisions:
   are held.
 - Noise draws come from a generator seeded by (noise seed, robot, measurement tick, kind),
   so a run's answers do not depend on the order or number of queries.
+- An external robot (world_sim.external) may be lost at a tick: the world does not know
+  where it is. Its own questions about that tick are refused with the reason; to the others
+  it is not there (not seen; when every opponent is lost, the nearest is reported not
+  visible as the first of them). Its questions name its own body's ticks, not the world's:
+  `answer_newest` answers them from the newest snapshot, and the reply names the asked tick.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from collections import OrderedDict
@@ -61,6 +67,7 @@ class _Snapshot:
     tick: int
     time: float
     poses: Mapping[str, Pose]
+    lost: Mapping[str, str] = field(default_factory=dict)  # robot -> why the world does not know its pose
 
 
 @dataclass(frozen=True)
@@ -97,11 +104,13 @@ class SensingService:
         self._history: OrderedDict[int, _Held] = OrderedDict()  # by tick, oldest first
         self._last: _Held | None = None
 
-    def update(self, tick: int, time: float, poses: Mapping[str, Pose]) -> None:
-        missing = set(self._roles) - set(poses)
+    def update(self, tick: int, time: float, poses: Mapping[str, Pose], lost: Mapping[str, str] | None = None) -> None:
+        """The snapshot of ``tick``: every robot's pose, or (``lost``) why it has none."""
+        lost = dict(lost or {})
+        missing = set(self._roles) - set(poses) - set(lost)
         if missing:
             raise ValueError(f"poses lack robots {sorted(missing)}")
-        snapshot = _Snapshot(tick, time, dict(poses))
+        snapshot = _Snapshot(tick, time, dict(poses), lost)
         with self._lock:
             last = self._last
             if last is not None and tick <= last.now.tick:
@@ -134,6 +143,28 @@ class SensingService:
             return self._line_of_sight(asker, held)
         return self._closest_obstacle(asker, held)
 
+    def answer_newest(self, request: LineOfSightRequest | ObstacleRequest) -> tuple[LineOfSightReply | ObstacleReply, bytes]:
+        """The reply from the newest snapshot, naming the request's tick: for a robot whose
+        ticks are its own body's (an external robot), not the world's."""
+        asker = self._known(request.robot)
+        with self._lock:
+            held = self._last
+        if held is None:
+            raise SensingError("the episode has not begun: no measurement yet")
+        reply, _ = self.answer_from(asker, held, request)
+        reply = dataclasses.replace(reply, tick=request.tick)
+        return reply, reply.encode()
+
+    def answer_from(self, asker: str, held: _Held, request: LineOfSightRequest | ObstacleRequest):
+        if isinstance(request, LineOfSightRequest):
+            return self._line_of_sight(asker, held)
+        return self._closest_obstacle(asker, held)
+
+    def newest_time(self) -> float | None:
+        """The time of the newest snapshot, or None before the first."""
+        with self._lock:
+            return None if self._last is None else self._last.now.time
+
     def prepare(self, tick: int, line_of_sight: tuple[str, ...] = (), obstacle: tuple[str, ...] = ()) -> None:
         """Compute the replies of ``tick`` for these askers now, ahead of their questions
         (a tick not held, or an unknown robot, is left for the question to be refused)."""
@@ -142,13 +173,15 @@ class SensingService:
         if held is None:
             return
         for asker in line_of_sight:
-            if asker in self._roles:
+            if asker in self._roles and asker not in held.now.lost:
                 self._line_of_sight(asker, held)
         for asker in obstacle:
-            if asker in self._roles:
+            if asker in self._roles and asker not in held.now.lost:
                 self._closest_obstacle(asker, held)
 
     def _line_of_sight(self, asker: str, held: _Held) -> tuple[LineOfSightReply, bytes]:
+        if asker in held.camera.lost:
+            raise SensingError(held.camera.lost[asker])
         with self._lock:
             cached = held.sightings.get(asker)
             if cached is not None:
@@ -161,6 +194,8 @@ class SensingService:
             return held.sightings[asker], held.sighting_payloads[asker]
 
     def _closest_obstacle(self, asker: str, held: _Held) -> tuple[ObstacleReply, bytes]:
+        if asker in held.now.lost:
+            raise SensingError(held.now.lost[asker])
         with self._lock:
             cached = held.obstacles.get(asker)
             if cached is not None:
@@ -182,6 +217,11 @@ class SensingService:
         opponents = [name for name, other in self._roles.items() if other != role]
         if not opponents:
             raise SensingError(f"{asker} has no opponent in this scenario")
+        located = [name for name in opponents if name in camera.poses]
+        if not located:  # every opponent lost: nobody to see
+            return LineOfSightReply(robot=asker, target=opponents[0], tick=camera.tick, time=camera.time,
+                                    visible=False, bearing=None, range=None)
+        opponents = located
         pose = camera.poses[asker]
         fov = self._fov[asker]
         with_range = role == "evader"  # A2: only the evader measures distance

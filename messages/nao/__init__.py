@@ -64,6 +64,12 @@ STEP_WIDTH = 0.125  # m
 # 0.10 m ahead. Used to keep robots' bodies apart, and off obstacles, where they start.
 FOOTPRINT_RADIUS = 0.155
 
+# When the world counts a NAO as fallen, simulated or tracked: its torso origin (0.30 m up
+# in the stand pose, knees bent) below this height, or the torso's z axis tilted this far
+# from the vertical.
+FALL_HEIGHT = 0.18  # m
+FALL_TILT = 0.7853981633974483  # rad, 45 degrees
+
 # The standing pose of the `stand` keyframe; every joint not listed is at 0. Hip pitch
 # + knee + ankle pitch = 0 keeps the sole parallel to the torso.
 STAND_POSE: dict[str, float] = {
@@ -130,7 +136,7 @@ STAND_KEYFRAME = "stand"
 __all__ = [
     "MODEL_PATH", "HIP_OFFSET_Y", "HIP_OFFSET_Z", "THIGH_LENGTH", "TIBIA_LENGTH", "FOOT_HEIGHT",
     "SOLE_FRONT", "SOLE_BACK", "SOLE_INNER", "SOLE_OUTER", "IMU_POSITION", "FSR_POSITIONS", "FOOTPRINT_RADIUS",
-    "GRAVITY", "COM_HEIGHT", "STEP_WIDTH",
+    "GRAVITY", "COM_HEIGHT", "STEP_WIDTH", "FALL_HEIGHT", "FALL_TILT",
     "STAND_POSE", "stand_pose", "sole_rectangle", "position_actuator_name", "velocity_actuator_name",
     "sole_site_name", "sole_geom_name", "foot_contact_sensor_name", "fsr_site_name",
     "TORSO_BODY", "IMU_SITE", "IMU_ACCELEROMETER", "IMU_GYRO", "IMU_ORIENTATION",
