@@ -19,8 +19,11 @@ old" and "from the future" are measured in the world's time. Checks, in this ord
   (a wrong clock; never re-anchored, so a source cannot move itself into the future).
 - a jump: from the newest accepted pose it moved faster than ``max_speed_m_s`` (plus
   ``position_slack_m`` for a tracker's noise) or turned faster than ``max_turn_rate``:
-  refused. While the robot is lost there is no pose to jump from: the first pose after a
-  loss is accepted if it passes the other checks (the robot is found again where it is).
+  refused.
+- found again: once the robot is lost (`update` said so) there is no trusted pose to jump
+  from; it is found where its source puts it once ``confirm`` poses in a row agree with each
+  other (none a jump from the one before), so a source that flickers between places stays
+  lost, and one whose robot was carried elsewhere is followed there.
 - not upright enough to be a NAO's torso is not a refusal: `fall_reason` reports it.
 
 The robot is lost while it has received no acceptable pose for ``stale_s`` of world time
@@ -62,6 +65,7 @@ class TrackLimits:
     max_speed_m_s: float = DEFAULT_MAX_SPEED_M_S
     max_turn_rate: float = DEFAULT_MAX_TURN_RATE
     position_slack_m: float = DEFAULT_POSITION_SLACK_M
+    confirm: int = 3
 
     def __post_init__(self) -> None:
         for name in ("stale_s", "future_s", "max_speed_m_s", "max_turn_rate"):
@@ -70,6 +74,8 @@ class TrackLimits:
                 raise ValueError(f"TrackLimits.{name} must be a positive number, got {value!r}")
         if not (math.isfinite(self.position_slack_m) and self.position_slack_m >= 0):
             raise ValueError(f"TrackLimits.position_slack_m must be >= 0, got {self.position_slack_m!r}")
+        if self.confirm < 1:
+            raise ValueError(f"TrackLimits.confirm must be at least 1, got {self.confirm!r}")
 
 
 @dataclass
@@ -87,13 +93,16 @@ class PoseTrack:
     last_refusal: str | None = None
     losses: int = 0  # how often the robot went from tracked to lost
     _was_lost: bool = True
+    _refused_since: str | None = None  # the last refusal since the newest accepted pose
+    _candidates: list = field(default_factory=list)  # lost: the poses in a row that agree
 
     def offer(self, pose: TrackedPose, world_time: float) -> str | None:
-        """Take ``pose``, received when the world's clock read ``world_time``; None when it
-        is accepted, else why it is refused (counted)."""
+        """Take ``pose``, received when the world's clock read ``world_time``: None when it
+        is accepted (or, the robot lost, kept as a candidate for finding it again), else
+        why it is refused (counted)."""
         if pose.robot != self.robot:
             return self._refuse("other_robot", f"a pose of {pose.robot!r} on {self.robot!r}'s key")
-        lost = self.lost_reason(world_time) is not None
+        lost = self._was_lost
         if self.offset is None:
             self.offset = world_time - pose.time
         elif self.last is not None and pose.time <= self.last.time:
@@ -106,31 +115,45 @@ class PoseTrack:
             return self._refuse("future", f"from the future: {at - world_time:.3f} s ahead of the world "
                                           f"(bound {self.limits.future_s:g} s)")
         if self.last is not None and not lost:
-            reason = self._jump(pose)
+            reason = self._jump(self.last, pose)
             if reason is not None:
                 return self._refuse("jump", reason)
+        elif self.last is not None:  # found again only where poses in a row agree
+            reason = self._jump(self._candidates[-1], pose) if self._candidates else None
+            if reason is not None:
+                self._candidates.clear()
+                self._candidates.append(pose)
+                return self._refuse("jump", reason)
+            self._candidates.append(pose)
+            if len(self._candidates) < self.limits.confirm:
+                return None  # not refused, not trusted yet: a candidate
+            self._candidates.clear()
         self.last, self.last_world_time, self.last_received = pose, at, world_time
         self.accepted += 1
         self._was_lost = False
+        self._refused_since = None
         return None
 
-    def _jump(self, pose: TrackedPose) -> str | None:
-        last = self.last
-        assert last is not None
+    @staticmethod
+    def _jump_limits(limits: TrackLimits, last: TrackedPose, pose: TrackedPose) -> str | None:
         dt = pose.time - last.time
         distance = float(np.hypot(*(pose.base_pose[:2] - last.base_pose[:2])))
-        limit = self.limits.max_speed_m_s * dt + self.limits.position_slack_m
+        limit = limits.max_speed_m_s * dt + limits.position_slack_m
         if distance > limit:
-            return (f"a jump: {distance:.3f} m in {dt:.3f} s, more than {self.limits.max_speed_m_s:g} m/s "
-                    f"(+{self.limits.position_slack_m:g} m)")
+            return (f"a jump: {distance:.3f} m in {dt:.3f} s, more than {limits.max_speed_m_s:g} m/s "
+                    f"(+{limits.position_slack_m:g} m)")
         turn = abs(wrap_angle(yaw_of_quaternion(pose.base_pose[3:]) - yaw_of_quaternion(last.base_pose[3:])))
-        if turn > self.limits.max_turn_rate * dt + self.limits.position_slack_m:
-            return f"a jump: turned {turn:.2f} rad in {dt:.3f} s, more than {self.limits.max_turn_rate:g} rad/s"
+        if turn > limits.max_turn_rate * dt + limits.position_slack_m:
+            return f"a jump: turned {turn:.2f} rad in {dt:.3f} s, more than {limits.max_turn_rate:g} rad/s"
         return None
+
+    def _jump(self, last: TrackedPose, pose: TrackedPose) -> str | None:
+        """Why going from ``last`` to ``pose`` is faster than a NAO, or None."""
+        return self._jump_limits(self.limits, last, pose)
 
     def _refuse(self, kind: str, reason: str) -> str:
         self.refused[kind] += 1
-        self.last_refusal = reason
+        self.last_refusal = self._refused_since = reason
         return reason
 
     def lost_reason(self, world_time: float) -> str | None:
@@ -142,8 +165,8 @@ class PoseTrack:
             if age <= self.limits.stale_s:
                 return None
             why = f"no pose for {age:.3f} s (bound {self.limits.stale_s:g} s)"
-        if self.last_refusal is not None:
-            why += f"; last refused: {self.last_refusal}"
+        if self._refused_since is not None:
+            why += f"; last refused: {self._refused_since}"
         return f"{self.robot} is lost: {why}"
 
     def update(self, world_time: float) -> str | None:

@@ -40,9 +40,12 @@ def test_a_stream_that_stops_is_lost_after_the_bound_and_found_when_it_resumes()
     assert track.update(last + 0.25) is None
     reason = track.update(last + 0.26)
     assert reason is not None and "no pose for 0.260 s (bound 0.25 s)" in reason and track.losses == 1
-    # It resumes 2 s later, 0.4 m further on: after a loss there is nothing to jump from.
-    assert track.offer(tracked(last + 2.0, 0.6), last + 2.0) is None
-    assert track.update(last + 2.0) is None and track.losses == 1
+    # It resumes 2 s later, 0.4 m further on: after a loss there is nothing to jump from;
+    # found once three poses in a row agree.
+    for i in range(3):
+        assert track.offer(tracked(last + 2.0 + i * 0.012, 0.6), last + 2.0 + i * 0.012) is None
+        assert (track.update(last + 2.0 + i * 0.012) is None) == (i == 2)
+    assert track.losses == 1 and track.pose().x == 0.6
 
 
 def test_a_jump_is_refused_and_the_robot_lost_if_the_source_stays_there():
@@ -56,11 +59,16 @@ def test_a_jump_is_refused_and_the_robot_lost_if_the_source_stays_there():
         assert track.offer(tracked(t + i * 0.012, 2.0), t + i * 0.012) is not None
     lost = track.update(t + 20 * 0.012)
     assert lost is not None and "last refused: a jump" in lost and track.losses == 1
-    # Lost, the next pose is taken where it is.
-    assert track.offer(tracked(t + 20 * 0.012, 2.0), t + 20 * 0.012) is None
-    assert track.update(t + 20 * 0.012) is None and track.pose().x == 2.0
+    # Lost, a source that flickers between places stays lost...
+    for i in range(20, 30):
+        track.offer(tracked(t + i * 0.012, 2.0 if i % 2 else -2.0), t + i * 0.012)
+        assert track.update(t + i * 0.012) is not None
+    # ...and one that stays at its new place is followed there once three poses agree.
+    for i in range(30, 33):
+        assert track.offer(tracked(t + i * 0.012, 2.0), t + i * 0.012) is None
+    assert track.update(t + 32 * 0.012) is None and track.pose().x == 2.0
     # Turning too fast is a jump as well.
-    t2 = t + 21 * 0.012
+    t2 = t + 33 * 0.012
     assert track.offer(tracked(t2, 2.0, yaw=1.0), t2).startswith("a jump: turned")
 
 
@@ -80,8 +88,10 @@ def test_a_restarted_source_is_taken_again_once_the_robot_is_lost():
     track = PoseTrack("red", TrackLimits(stale_s=0.25))
     walk(track, 50.0, 0.0, 5)
     assert track.offer(tracked(0.0, 0.05), 0.06) is not None  # the clock went back: refused while tracked
-    assert track.offer(tracked(0.5, 0.05), 1.0) is None  # lost by now: a restarted source
-    assert track.offer(tracked(0.512, 0.05), 1.012) is None and track.update(1.012) is None
+    assert track.update(1.0) is not None  # lost by now: the next poses are a restarted source's
+    for i in range(3):
+        assert track.offer(tracked(0.5 + i * 0.012, 0.05), 1.0 + i * 0.012) is None
+    assert track.update(1.024) is None and track.last.time == 0.524
 
 
 def test_a_fall_is_read_from_the_tracked_torso():
