@@ -38,6 +38,8 @@ COMMANDS: tuple[Command, ...] = (
     Command("nao-bridge", "deploy.commands.nao_bridge",
             "run on a NAO v6: its LoLA socket on the wire, with the safety layer between agent and motors"),
     Command("lola-sim", "deploy.commands.lola_sim", "serve LoLA's socket from a simulated NAO (MuJoCo), as a NAO v6 does"),
+    Command("pose-relay", "deploy.commands.pose_relay",
+            "relay a tracker's poses (CSV lines on stdin or UDP) to the world as TrackedPose on pose/<robot>"),
     Command("run", "deploy.commands.run",
             "run a whole session here: router, world, agents (and recorder) as processes"),
     Command("record", "deploy.commands.record", "record a session into a Rerun file (.rrd)"),
