@@ -4,6 +4,12 @@
     world    python -m deploy.cli world  --fidelity F --connect ... (lockstep or real time)
     agents   python -m deploy.cli agent  --name R --role ... one per robot of the scenario
     recorder python -m deploy.cli record ... unless RunOptions.record is false
+    per external robot of the scenario (``external = true``), its body instead of the world's:
+    lola-sim python -m deploy.cli lola-sim --robot R --socket DIR/lola-R.sock --scenario ...
+             (a MuJoCo NAO at the robot's start pose; its ground truth is the pose source)
+    bridge   python -m deploy.cli nao-bridge --robot R --socket DIR/lola-R.sock ...
+    (lockstep runs both in lockstep: lola-sim waits for the bridge, the bridge for the agent,
+    and the world keeps pace with the robot's poses; see world_sim.process)
 
 Each child runs in its own process group (its own session), so Ctrl-C in the terminal
 reaches only the launcher, which then stops the children in order: the world first (it
@@ -95,6 +101,7 @@ class RunOptions:
     record: bool = True  # also start the recorder (the session's .rrd)
     topology: str = SECURE_TOPOLOGY  # one of TOPOLOGIES
     view: str | None = None  # the URL of a viewer the recorder also streams into, live
+    lola_trace: bool = True  # external robots: lola-sim writes its ground truth to DIR/lola-<robot>.npz
 
     def __post_init__(self) -> None:
         if self.topology not in TOPOLOGIES:
@@ -200,19 +207,44 @@ class Launcher:
             self.children["recorder"] = Child("recorder", self._cli(*recorder), logs)
         self.children["world"] = Child("world", self._cli(*world), logs)
         for robot in o.scenario.robots:
+            # An external robot's body is a NAO: its agent runs the joint-level controller.
+            fidelity = "mujoco" if robot.external else o.fidelity
             agent = ["agent", "--config", str(configs[f"agent-{robot.name}"]), "--name", robot.name, "--role", robot.role, "--session", self.session_name,
-                     "--connect", endpoint, "--fidelity", o.fidelity, "--params", str(params),
+                     "--connect", endpoint, "--fidelity", fidelity, "--params", str(params),
                      "--sensor-rate", repr(o.sensor_rate_hz), "--control-period", repr(o.scenario.control_period_s)]
             self.children[f"agent-{robot.name}"] = Child(f"agent-{robot.name}", self._cli(*agent), logs)
+        for robot in o.scenario.external_robots:
+            self._start_body(robot, endpoint, configs, logs)
+
+    def _start_body(self, robot: str, endpoint: str, configs: dict[str, Path], logs: Path) -> None:
+        """An external robot's body: lola-sim serving a LoLA socket (its ground truth the
+        robot's pose source) and the NAO bridge on that socket. The bridge is listed first,
+        so that it stops first (it ramps the robot down while lola-sim still serves)."""
+        o = self.options
+        socket_path = o.out / f"lola-{robot}.sock"
+        clock = "--lockstep" if o.clock == "lockstep" else "--realtime"
+        bridge = ["nao-bridge", "--robot", robot, "--session", self.session_name, "--socket", str(socket_path),
+                  "--config", str(configs[f"body-{robot}"]), "--connect", endpoint, "--connect-timeout", "60"]
+        if o.clock == "lockstep":
+            bridge += ["--lockstep", "--deadline-ms", repr(max(o.deadline_ms, 200.0))]
+        sim = ["lola-sim", "--robot", robot, "--session", self.session_name, "--socket", str(socket_path), clock,
+               "--scenario", str(o.scenario_path), "--seed", str(o.scenario.seed),
+               "--config", str(configs[f"pose-{robot}"]), "--connect", endpoint]
+        if o.lola_trace:
+            sim += ["--trace", str(o.out / f"lola-{robot}.npz")]
+        self.children[f"bridge-{robot}"] = Child(f"bridge-{robot}", self._cli(*bridge), logs)
+        self.children[f"lola-sim-{robot}"] = Child(f"lola-sim-{robot}", self._cli(*sim), logs)
 
     def zenoh_configs(self, endpoint: str) -> tuple[Path, dict[str, Path]]:
         """The router's config and each participant's (world, agent-<robot>, recorder,
         launcher): fresh credentials for the secure star, the shipped open files otherwise."""
         o = self.options
-        names = ["world", *(f"agent-{r.name}" for r in o.scenario.robots), "recorder", "launcher"]
+        external = o.scenario.external_robots
+        names = ["world", *(f"agent-{r.name}" for r in o.scenario.robots), *(f"body-{r}" for r in external),
+                 *(f"pose-{r}" for r in external), "recorder", "launcher"]
         if o.topology == SECURE_TOPOLOGY:
             self.credentials = make_credentials(o.out / CREDENTIALS_DIR, self.session_name,
-                                                [r.name for r in o.scenario.robots], listen=[endpoint],
+                                                [r.name for r in o.scenario.robots], nao=external, listen=[endpoint],
                                                 connect=[endpoint], replace=True, scenario=o.scenario.name)
             return self.credentials.router, {name: self.credentials.client(name) for name in names}
         log.warning("launcher: topology %s is OPEN: no authentication, no access control; any process that "
@@ -246,6 +278,7 @@ class Launcher:
             codes["world"] = world.stop(grace=15.0)
         for name, child in self.children.items():
             if name not in ("world", "router"):
+                # A body's bridge ramps the robot down on SIGTERM, then leaves: lola-sim after it.
                 # Agents leave by themselves once the world has gone: give them a moment.
                 codes[name] = child.stop(own_accord_s=2.0 if name.startswith("agent-") else 0.0)
         router = self.children.get("router")
@@ -383,6 +416,8 @@ class Launcher:
             events = list(self.events)
         capture = next((e for e in events if e.kind == "capture"), None)
         falls = {e.robot for e in events if e.kind == "fall"}
+        # An external robot's body may fall where the world does not see it (lost, or after the end).
+        falls |= {r for r in o.scenario.external_robots if (self.children[f"lola-sim-{r}"].last_json() or {}).get("fell")}
         sim_time = world.get("sim_time_s", self.metrics.latest_time)
         wall = (self.ended_at or time.monotonic()) - self.started_at if self.started_at is not None else None
         robots = {}
@@ -425,7 +460,24 @@ class Launcher:
             "launcher_wall_time_s": round(total_wall_s, 3),
             "bad_payloads": self.bad_payloads,
             "recording": self.recording_counts(world, agents),
+            "external": self.external_summary(world),
         }
+
+    def external_summary(self, world: dict[str, Any]) -> dict[str, Any]:
+        """Per external robot: how the world tracked its pose, what its body saw (lola-sim:
+        a fall, the largest tilt; the bridge: its states and every intervention)."""
+        tracked = world.get("external") or {}
+        out = {}
+        for robot in self.options.scenario.external_robots:
+            sim = self.children[f"lola-sim-{robot}"].last_json() or {}
+            bridge = self.children[f"bridge-{robot}"].last_json() or {}
+            out[robot] = {
+                "pose": tracked.get(robot),
+                "lola_sim": {key: sim.get(key) for key in ("cycles", "answered", "missed", "poses", "fell",
+                                                           "max_tilt_deg", "sim_time_s")},
+                "bridge": {key: bridge.get(key) for key in ("cycles", "states", "interventions", "error")},
+            }
+        return out
 
     def recording_counts(self, world: dict[str, Any], agents: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
         """Per key: what the world and the agents published, what the recorder wrote to the
