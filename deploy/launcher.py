@@ -10,6 +10,9 @@
     bridge   python -m deploy.cli nao-bridge --robot R --socket DIR/lola-R.sock ...
     (lockstep runs both in lockstep: lola-sim waits for the bridge, the bridge for the agent,
     and the world keeps pace with the robot's poses; see world_sim.process)
+    pose     python -m deploy.cli pose-relay --odometry --robot R ... with pose_source="odometry":
+             the robot's odometry is its pose source instead of lola-sim's ground truth, and
+             the summary reports its drift against that truth (lola-sim's trace)
 
 Each child runs in its own process group (its own session), so Ctrl-C in the terminal
 reaches only the launcher, which then stops the children in order: the world first (it
@@ -53,6 +56,7 @@ import zenoh
 
 from deploy.access.credentials import Credentials, make_credentials
 from deploy.metrics import RunMetrics
+from deploy.pose_relay import odometry_drift
 from deploy.paths import CLIENT_CONFIG, PEER_CONFIG, PEER_ROUTER_CONFIG, REPO, ROUTER_CONFIG
 from deploy.toml_writer import toml_text
 from messages.errors import WireError
@@ -78,6 +82,7 @@ DRAIN_EVERY_S = 0.05
 # Per channel: room for many seconds of a fast lockstep run between two drains. A full
 # channel would make Zenoh wait (it does not drop), so the loop must keep draining.
 TELEMETRY_CAPACITY = 8192
+POSE_SOURCES = ("sim", "odometry")
 
 
 def free_port() -> int:
@@ -102,12 +107,15 @@ class RunOptions:
     topology: str = SECURE_TOPOLOGY  # one of TOPOLOGIES
     view: str | None = None  # the URL of a viewer the recorder also streams into, live
     lola_trace: bool = True  # external robots: lola-sim writes its ground truth to DIR/lola-<robot>.npz
+    pose_source: str = "sim"  # external robots' poses: "sim" (lola-sim's ground truth) or "odometry"
 
     def __post_init__(self) -> None:
         if self.topology not in TOPOLOGIES:
             raise ValueError(f"topology must be one of {', '.join(TOPOLOGIES)}, got {self.topology!r}")
         if self.view is not None and not self.record:
             raise ValueError("a live view needs the recorder")
+        if self.pose_source not in POSE_SOURCES:
+            raise ValueError(f"pose_source must be one of {', '.join(POSE_SOURCES)}, got {self.pose_source!r}")
 
 
 class Child:
@@ -230,8 +238,14 @@ class Launcher:
         sim = ["lola-sim", "--robot", robot, "--session", self.session_name, "--socket", str(socket_path), clock,
                "--scenario", str(o.scenario_path), "--seed", str(o.scenario.seed),
                "--config", str(configs[f"pose-{robot}"]), "--connect", endpoint]
-        if o.lola_trace:
+        if o.lola_trace or o.pose_source == "odometry":
             sim += ["--trace", str(o.out / f"lola-{robot}.npz")]
+        if o.pose_source == "odometry":
+            sim.append("--no-pose")
+            relay = ["pose-relay", "--robot", robot, "--session", self.session_name, "--odometry",
+                     "--scenario", str(o.scenario_path), "--record", str(o.out / f"odometry-{robot}.npz"),
+                     "--source", "odometry", "--config", str(configs[f"pose-{robot}"]), "--connect", endpoint]
+            self.children[f"pose-{robot}"] = Child(f"pose-{robot}", self._cli(*relay), logs)
         self.children[f"bridge-{robot}"] = Child(f"bridge-{robot}", self._cli(*bridge), logs)
         self.children[f"lola-sim-{robot}"] = Child(f"lola-sim-{robot}", self._cli(*sim), logs)
 
@@ -471,7 +485,11 @@ class Launcher:
         for robot in self.options.scenario.external_robots:
             sim = self.children[f"lola-sim-{robot}"].last_json() or {}
             bridge = self.children[f"bridge-{robot}"].last_json() or {}
+            drift = None
+            if self.options.pose_source == "odometry":
+                drift = odometry_drift(self.options.out / f"odometry-{robot}.npz", self.options.out / f"lola-{robot}.npz")
             out[robot] = {
+                "pose_source": self.options.pose_source, "odometry_drift": drift,
                 "pose": tracked.get(robot),
                 "lola_sim": {key: sim.get(key) for key in ("cycles", "answered", "missed", "poses", "fell",
                                                            "max_tilt_deg", "sim_time_s")},

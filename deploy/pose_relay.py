@@ -19,7 +19,15 @@ quaternion far from unit length is counted by its reason and logged (the first f
 the relay goes on. With a planar tracker the world cannot see a fall in the pose (the torso
 is taken as upright): the bridge's own fall detection still holds the robot.
 
-Pure parsing here (`parse_line`); `run_relay` adds the I/O.
+Without a tracker (``--odometry``), the robot's own odometry is its pose source: the relay
+reads the robot's `Plan` on `plan/<robot>` (its agent's odometry frame) and anchors that frame
+at the robot's start pose from the scenario, at the first plan (`OdometryPoses`): the torso
+is taken at the CoM estimate's ground point, headed as the support foot, at the CoM
+estimate's height, upright. It drifts as odometry does; `odometry_drift` measures the drift
+against a ground truth (lola-sim's trace) when there is one. ``record`` keeps every pose
+published, for that.
+
+Pure parsing here (`parse_line`, `OdometryPoses`); `run_relay` adds the I/O.
 """
 
 from __future__ import annotations
@@ -32,16 +40,20 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from pathlib import Path
+from typing import Callable, Mapping
 
 import numpy as np
 import zenoh
 
+from messages.angles import wrap_angle, yaw_of_quaternion
 from messages.errors import WireError
 from messages.keys import Keys
 from messages.names import name_problem
 from messages.runtime import MSGPACK, DropCounter, stop_on_signals
+from messages.telemetry import Plan
 from messages.tracking import MAX_SOURCE_TEXT, TrackedPose
+from world_sim.oracle import Pose
 
 log = logging.getLogger("pose-relay")
 
@@ -60,8 +72,10 @@ class RelayOptions:
     robots: tuple[str, ...]
     session: str
     source: str = "pose-relay"
-    udp: str | None = None  # HOST:PORT to listen on; None: stdin
+    udp: str | None = None  # HOST:PORT to listen on; None: stdin (unless odometry)
     torso_height: float = DEFAULT_TORSO_HEIGHT
+    odometry: Mapping[str, Pose] | None = None  # robot -> start pose: poses from its plan, not from lines
+    record: Path | None = None  # write every pose published here (.npz) at the end
 
     def __post_init__(self) -> None:
         if not self.robots:
@@ -74,6 +88,10 @@ class RelayOptions:
             raise ValueError(f"source: 1 to {MAX_SOURCE_TEXT} characters")
         if not (math.isfinite(self.torso_height) and 0.0 < self.torso_height < 2.0):
             raise ValueError(f"torso_height must be in (0, 2) m, got {self.torso_height!r}")
+        if self.odometry is not None and set(self.odometry) != set(self.robots):
+            raise ValueError("odometry: a start pose for every robot relayed")
+        if self.odometry is not None and self.udp is not None:
+            raise ValueError("odometry or UDP, not both")
 
 
 def parse_line(line: str, robots: tuple[str, ...], now: float, source: str,
@@ -119,6 +137,55 @@ def _number(name: str, text: str) -> float:
     return value
 
 
+class OdometryPoses:
+    """One robot's odometry as world poses, anchored at its start pose by its first plan."""
+
+    def __init__(self, robot: str, start: Pose, source: str) -> None:
+        self.robot, self.start, self.source = robot, start, source
+        self.frame: str | None = None
+        self.anchor: Pose | None = None  # the odometry frame's origin in the world
+
+    def pose(self, plan: Plan) -> TrackedPose:
+        x, y = float(plan.com_estimate[0]), float(plan.com_estimate[1])
+        yaw = float(plan.support_foot[2])
+        if self.anchor is None or plan.frame != self.frame:  # a new frame (the agent restarted): anchor again
+            self.frame = plan.frame
+            theta = wrap_angle(self.start.yaw - yaw)
+            c, s = math.cos(theta), math.sin(theta)
+            self.anchor = Pose(self.start.x - (c * x - s * y), self.start.y - (s * x + c * y), theta)
+            log.info("pose-relay: %s's odometry frame %r anchored at its start (%.3f, %.3f, %.3f)", self.robot,
+                     plan.frame, self.start.x, self.start.y, self.start.yaw)
+        a = self.anchor
+        c, s = math.cos(a.yaw), math.sin(a.yaw)
+        heading = wrap_angle(a.yaw + yaw)
+        base = np.array([a.x + c * x - s * y, a.y + s * x + c * y, float(plan.com_estimate[2]),
+                         math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2)])
+        return TrackedPose(robot=self.robot, time=plan.time, base_pose=base, source=self.source)
+
+
+def odometry_drift(odometry: Path, truth: Path) -> dict[str, float] | None:
+    """How far the odometry poses (a relay's ``record``) were from the truth (lola-sim's
+    trace, on the same body clock: the bridge stamps cycle k with lola-sim's time of cycle
+    k): position error at the end, its largest and mean (m), heading error at the end (rad),
+    and the end error per metre walked. None when either file has no poses."""
+    try:
+        odo, true = np.load(odometry), np.load(truth)
+    except OSError:
+        return None
+    t, poses = odo["time"], odo["pose"]
+    truth_t, truth_poses = true["time"], true["base_pose"]
+    if not len(t) or not len(truth_t):
+        return None
+    rows = np.clip(np.searchsorted(truth_t, t), 0, len(truth_t) - 1)
+    error = np.hypot(*(poses[:, :2] - truth_poses[rows, :2]).T)
+    walked = float(np.sum(np.hypot(*np.diff(truth_poses[rows, :2], axis=0).T))) if len(rows) > 1 else 0.0
+    heading = abs(wrap_angle(yaw_of_quaternion(poses[-1, 3:]) - yaw_of_quaternion(truth_poses[rows[-1], 3:])))
+    return {"end_m": round(float(error[-1]), 4), "max_m": round(float(error.max()), 4),
+            "mean_m": round(float(error.mean()), 4), "end_heading_rad": round(heading, 4),
+            "walked_m": round(walked, 4), "end_per_m_walked": round(float(error[-1]) / walked, 4) if walked > 0 else None,
+            "poses": int(len(t))}
+
+
 @dataclass
 class Relay:
     """Lines in, poses out, on an open session."""
@@ -130,6 +197,21 @@ class Relay:
 
     def __post_init__(self) -> None:
         self.drops = DropCounter(log, "pose-relay")
+        self.kept: list[tuple[float, np.ndarray]] = []
+
+    def write_record(self) -> None:
+        path = self.options.record
+        if path is None:
+            return
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, time=np.array([t for t, _ in self.kept]),
+                 pose=np.array([p for _, p in self.kept]).reshape(-1, 7))
+
+    def published(self, pose: TrackedPose) -> None:
+        self.publish(pose)
+        self.counts["published"] += 1
+        if self.options.record is not None:
+            self.kept.append((pose.time, pose.base_pose))
 
     def line(self, text: str) -> None:
         self.counts["lines"] += 1
@@ -139,10 +221,8 @@ class Relay:
             self.counts["refused"] += 1
             self.drops.drop("line", text.strip()[:60], str(exc))
             return
-        if pose is None:
-            return
-        self.publish(pose)
-        self.counts["published"] += 1
+        if pose is not None:
+            self.published(pose)
 
     def summary(self) -> dict[str, object]:
         return {**self.counts, "dropped": self.drops.counts()}
@@ -192,11 +272,39 @@ def run_relay(options: RelayOptions, session: zenoh.Session, stop: threading.Eve
                   for robot in options.robots}
     relay = Relay(options, lambda pose: publishers[pose.robot].put(pose.encode()))
     with stop_on_signals(stop, log):
-        if options.udp is not None:
+        if options.odometry is not None:
+            _relay_odometry(relay, session, keys, options.odometry, stop)
+        elif options.udp is not None:
             _read_udp(relay, options.udp, stop)
         else:
             _read_stdin(relay, stop)
+    relay.write_record()
     return relay.summary()
+
+
+def _relay_odometry(relay: Relay, session: zenoh.Session, keys: Keys, starts: Mapping[str, Pose],
+                    stop: threading.Event) -> None:
+    """Each robot's plans → its odometry poses, until ``stop``."""
+    sources = {keys.plan(robot): OdometryPoses(robot, start, relay.options.source) for robot, start in starts.items()}
+    channels = [session.declare_subscriber(key, zenoh.handlers.FifoChannel(256)) for key in sources]
+    while not stop.is_set():
+        idle = True
+        for channel in channels:
+            sample = channel.try_recv()
+            if sample is None:
+                continue
+            idle = False
+            key = str(sample.key_expr)
+            try:
+                plan = Plan.decode(sample.payload.to_bytes())
+                if plan.robot != sources[key].robot:
+                    raise WireError("Plan", "robot", f"names {plan.robot!r}")
+                relay.published(sources[key].pose(plan))
+            except WireError as exc:
+                relay.counts["refused"] += 1
+                relay.drops.drop("plan", key, str(exc))
+        if idle:
+            time.sleep(0.002)
 
 
 __all__ = ["LineError", "Relay", "RelayOptions", "parse_line", "run_relay"]

@@ -19,7 +19,8 @@ physics waits.
 
 The ground truth (the torso's pose, as a tracker would measure it) goes out as
 `TrackedPose` on `pose/<robot>` every `pose_every` cycles (by default every cycle:
-83⅓ Hz, a motion-capture system's rate). `trace` writes every cycle's truth at the end: the
+83⅓ Hz, a motion-capture system's rate), unless another source has that key
+(`publish_pose=False`, e.g. the robot's odometry: the trace still holds the truth). `trace` writes every cycle's truth at the end: the
 targets and stiffness in force, the joints' true angles, the torso's tilt and pose, the
 chest button, whether the client answered; that is what tests check the bridge's safety
 behaviour against.
@@ -80,6 +81,7 @@ class LolaSimOptions:
     duration_s: float | None = None  # of simulated time; None: until stopped
     answer_timeout_s: float = 10.0  # lockstep: how long a cycle waits for the answer
     pose_every: int = 1
+    publish_pose: bool = True  # False: another pose source (the robot's odometry) has pose/<robot>
     trace: Path | None = None
     exit_when_client_leaves: bool = False
     config: Path | None = None
@@ -302,7 +304,7 @@ class LolaSim:
         body = self.body
         if self.fell is None and not body.hanging:
             self.fell = body.world.fall_reason(self.options.robot)
-        if body.cycles % self.options.pose_every == 0:
+        if self.options.publish_pose and body.cycles % self.options.pose_every == 0:
             pose = TrackedPose(robot=self.options.robot, time=body.time, base_pose=self._base_pose(), source=SOURCE)
             self._pose.put(pose.encode())
             self.counts["poses"] += 1

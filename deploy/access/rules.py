@@ -152,8 +152,8 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
             .add(Does.WATCH, [f"{token}/world/*", k.liveliness("agent", r)])
             .done()))
         subjects.append(Subject(
-            f"pose-{r}", f"{r}'s pose source (a tracker)",
-            _Grants(k).add(Does.PUBLISH, [k.pose(r)]).done()))
+            f"pose-{r}", f"{r}'s pose source (a tracker, or its odometry from its plan)",
+            _Grants(k).add(Does.PUBLISH, [k.pose(r)]).add(Does.SUBSCRIBE, [k.plan(r)]).done()))
     subjects.append(Subject(
         "recorder", "records everything of the session; only listens",
         _Grants(k)

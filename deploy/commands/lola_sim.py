@@ -68,6 +68,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="lockstep: how long a cycle waits for the client (default 10)")
     parser.add_argument("--pose-every", type=int, default=1, metavar="N",
                         help="publish the ground-truth pose every N cycles (default 1: 83 Hz)")
+    parser.add_argument("--no-pose", action="store_true",
+                        help="publish no pose (another source, e.g. the robot's odometry, has pose/<robot>)")
     parser.add_argument("--trace", type=Path, default=None, metavar="FILE.npz", help="write every cycle's truth at the end")
     parser.add_argument("--exit-when-client-leaves", action="store_true", help="stop when the client disconnects")
     parser.add_argument("--config", type=Path, default=DEFAULT_CLIENT_CONFIG, metavar="FILE",
@@ -104,7 +106,7 @@ def options_from(args: argparse.Namespace) -> LolaSimOptions:
             scenario=resolve_scenario(args.scenario) if args.scenario else None, seed=args.seed, noise=noise,
             lola=lola, start_stiffness=args.start_stiffness, hang_height=args.hang, pushes=tuple(pushes),
             presses=tuple(presses), duration_s=args.duration, answer_timeout_s=args.answer_timeout,
-            pose_every=args.pose_every, trace=args.trace, exit_when_client_leaves=args.exit_when_client_leaves,
+            pose_every=args.pose_every, publish_pose=not args.no_pose, trace=args.trace, exit_when_client_leaves=args.exit_when_client_leaves,
             config=args.config, connect=tuple(args.connect))
     except ValueError as exc:
         raise UsageError(str(exc)) from None

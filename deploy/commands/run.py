@@ -5,6 +5,8 @@ its own process (see `deploy.launcher`).
     pursuit run --scenario cylinder --fidelity lip --duration 60 --out runs/cyl-lip --realtime --seed 3
     pursuit run --scenario cylinder --fidelity mujoco --duration 30 --out runs/cyl-mujoco
     pursuit run --scenario cylinder --fidelity lip --out runs/cyl-lip --view   # watched live
+    pursuit run --scenario mixed --fidelity mujoco --out runs/mixed --realtime  # red on lola-sim + nao-bridge
+    pursuit run --scenario external --fidelity mujoco --out runs/ext --pose-source odometry
 
 Writes DIR/summary.json (and prints it), DIR/controller.toml (the scenario's controller
 table, as the agents read it), DIR/session.rrd and DIR/logs/. The run's credentials live in
@@ -21,7 +23,7 @@ from pathlib import Path
 
 from deploy.commands.common import check_names, log_to_stderr
 from deploy.commands.world import find_scenario, resolve_scenario, with_overrides
-from deploy.launcher import SECURE_TOPOLOGY, TOPOLOGIES, RunOptions, run_session
+from deploy.launcher import POSE_SOURCES, SECURE_TOPOLOGY, TOPOLOGIES, RunOptions, run_session
 from deploy.recording import live  # without Rerun: a run that does not record needs none
 
 
@@ -45,6 +47,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "password, and the router lets each do only its part (access control); open-star: the "
                              "same star, OPEN (no authentication, no access control); peer: processes find each "
                              "other through the router and talk directly, OPEN (faster, for a trusted machine)")
+    parser.add_argument("--pose-source", choices=POSE_SOURCES, default="sim",
+                        help="robots marked external in the scenario: their pose from lola-sim's ground truth "
+                             "(sim, the default: a tracker's stand-in) or from their own odometry (odometry: "
+                             "the summary reports its drift against lola-sim's truth)")
     parser.add_argument("--quiet", action="store_true", help="no progress line, no summary on stdout")
     live.add_view_option(parser)
     parser.set_defaults(run=run)
@@ -58,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
                          clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
                          sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr,
-                         topology=args.topology,
+                         topology=args.topology, pose_source=args.pose_source,
                          view=live.resolve_view(args.view, args.out / "logs" / "viewer.log"))
     summary = run_session(options)
     if not args.quiet:

@@ -118,3 +118,45 @@ def test_datagrams_on_udp_become_poses_and_sigterm_ends_the_relay(router):
     assert yaw_of_quaternion(poses[0].base_pose[3:]) == pytest.approx(0.5)
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["published"] >= len(poses) and summary["refused"] == 0
+
+
+def plan(frame: str, t: float, com: tuple[float, float], yaw: float):
+    from messages.telemetry import Plan
+
+    return Plan(robot="red", tick=round(t / 0.012), time=t, frame=frame, footsteps=np.zeros((0, 3)),
+                support_foot=np.array([com[0], com[1] + 0.05, yaw]), support_side="left",
+                com_prediction=np.zeros((0, 2)), zmp_prediction=np.zeros((0, 2)),
+                com_estimate=np.array([com[0], com[1], 0.26]), measured_zmp=None,
+                forbidden_half_plane=None, support_region=None)
+
+
+def test_odometry_is_anchored_at_the_start_pose_and_moves_with_the_plan():
+    from deploy.pose_relay import OdometryPoses
+    from world_sim.oracle import Pose
+
+    source = OdometryPoses("red", Pose(-1.2, 0.5, math.pi / 2), "odometry")
+    first = source.pose(plan("red-odom", 0.0, (0.3, 0.1), 0.2))  # the odometry frame is anywhere
+    assert np.allclose(first.base_pose[:3], [-1.2, 0.5, 0.26])
+    assert yaw_of_quaternion(first.base_pose[3:]) == pytest.approx(math.pi / 2)
+    # 0.1 m forward in the odometry's own heading (0.2 rad) is 0.1 m along the world's +y.
+    later = source.pose(plan("red-odom", 1.0, (0.3 + 0.1 * math.cos(0.2), 0.1 + 0.1 * math.sin(0.2)), 0.2))
+    assert np.allclose(later.base_pose[:2], [-1.2, 0.6]) and later.time == 1.0
+    # A new frame (the agent restarted) is anchored at the start again.
+    again = source.pose(plan("red-odom-2", 2.0, (0.0, 0.0), 0.0))
+    assert np.allclose(again.base_pose[:2], [-1.2, 0.5])
+
+
+def test_odometry_drift_against_the_truth(tmp_path):
+    from deploy.pose_relay import odometry_drift
+
+    t = np.arange(0, 2.0, 0.012)
+    truth = np.zeros((len(t), 7))
+    truth[:, 0], truth[:, 3] = 0.1 * t, 1.0  # walking 0.1 m/s along x
+    odometry = truth[::5].copy()
+    odometry[:, 1] = 0.02 * t[::5]  # drifting sideways, 2 cm/s
+    np.savez(tmp_path / "truth.npz", time=t, base_pose=truth)
+    np.savez(tmp_path / "odo.npz", time=t[::5], pose=odometry)
+    drift = odometry_drift(tmp_path / "odo.npz", tmp_path / "truth.npz")
+    assert drift["end_m"] == pytest.approx(0.02 * t[::5][-1], abs=1e-4) and drift["max_m"] == drift["end_m"]
+    assert drift["walked_m"] == pytest.approx(0.1 * t[::5][-1], abs=1e-3) and drift["end_per_m_walked"] == pytest.approx(0.2, abs=1e-3)
+    assert odometry_drift(tmp_path / "missing.npz", tmp_path / "truth.npz") is None
