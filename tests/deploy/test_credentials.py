@@ -124,9 +124,9 @@ PUBLISHERS = {  # key (under the prefix) -> who may publish it
     "sensors/blue": {"world"}, "command/blue": {"agent-blue"},
     "world/state": {"world"}, "world/events": {"world"}, "episode": {"world"},
 }
-READERS = {  # key -> who may subscribe to it
+READERS = {  # key -> who may subscribe to it (pose-red: an odometry relay reads the plan)
     "sensors/red": {"agent-red", "recorder"}, "body/red": {"recorder"}, "pose/red": {"world", "recorder"},
-    "command/red": {"body-red", "recorder"}, "plan/red": {"recorder"}, "status/red": {"recorder", "launcher"},
+    "command/red": {"body-red", "recorder"}, "plan/red": {"recorder", "pose-red"}, "status/red": {"recorder", "launcher"},
     "sensors/blue": {"agent-blue", "recorder"}, "command/blue": {"world", "recorder"},
     "world/state": {"recorder", "launcher"}, "world/events": {"recorder", "launcher"}, "episode": {"recorder"},
 }
