@@ -30,7 +30,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="where to write them (made 0700)")
     parser.add_argument("--nao", action="append", default=[], metavar="ROBOT",
                         help="a robot on a real body: its NAO bridge, not the world, publishes its sensors and "
-                             "takes its commands, and a pose source publishes its pose (repeatable)")
+                             "takes its commands, and a pose source publishes its pose (repeatable; the "
+                             "scenario's robots marked external are such robots without it)")
     parser.add_argument("--tls", action="store_true",
                         help="mutual TLS: a certificate authority and a certificate per participant; every "
                              "endpoint tls/HOST:PORT (for processes on several machines)")
@@ -62,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--port must be 1-65535")
     scenario = resolve_scenario(args.scenario)
     try:
-        made = make_credentials(args.out, args.session, [r.name for r in scenario.robots], nao=args.nao,
+        # The scenario's external robots are on bodies of their own, --nao or not.
+        nao = list(dict.fromkeys([*scenario.external_robots, *args.nao]))
+        made = make_credentials(args.out, args.session, [r.name for r in scenario.robots], nao=nao,
                                 tls_hosts=hosts, listen=args.listen, connect=args.connect, port=args.port,
                                 days=args.days, replace=args.replace, scenario=scenario.name)
     except (CredentialsError, ValueError) as exc:

@@ -74,3 +74,19 @@ def test_both_robots_external_the_world_simulating_none(tmp_path):
     check_session(tmp_path, summary, ("red", "blue"), round(seconds / 0.01))
     print(f"\nexternal: {summary['wall_time_s']} s wall for {summary['sim_time_s']} s, min distance "
           f"{summary['min_distance_m']} m, evader ran from {summary['robots']['blue']['evading_since_s']} s")
+
+
+def test_without_a_tracker_the_robots_odometry_is_its_pose_and_its_drift_is_reported(tmp_path):
+    seconds = 8
+    summary = pursuit_run(tmp_path, "--scenario", "mixed", "--fidelity", "mujoco", "--duration", str(seconds),
+                          "--pose-source", "odometry", timeout=400.0)
+    assert summary["end"] == "duration" and summary["failure"] is None
+    assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
+    red = summary["external"]["red"]
+    assert red["pose_source"] == "odometry" and red["lola_sim"]["poses"] == 0  # lola-sim's truth only in its trace
+    pose, drift = red["pose"], red["odometry_drift"]
+    assert pose["accepted"] > 50 and pose["losses"] == 0 and sum(pose["refused"].values()) == 0
+    # Odometry drifts, but by centimetres over a metre: the world still tracks the right robot.
+    assert drift["walked_m"] > 0.3 and 0.0 < drift["end_m"] < 0.2 and drift["max_m"] >= drift["end_m"]
+    assert not summary["robots"]["red"]["fell"] and summary["robots"]["blue"]["evading_since_s"] is not None
+    print(f"\nodometry drift: {drift}")
