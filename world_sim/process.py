@@ -208,6 +208,7 @@ class World:
         self._held_questions: list[tuple[str, zenoh.Query, str]] = []  # lockstep: external robots' questions held
         self._ended = False  # after the last tick: held questions are answered at once
         self._wall_start: float | None = None  # monotonic, at tick 0
+        self._pose_wait_s = 0.0  # lockstep: this tick's wait for the external robots' poses
         # Every robot's agent, simulated or external: the episode starts when all are up.
         self.presence = _Presence(frozenset(r.name for r in self.scenario.robots))
         self.recorder_up = threading.Event()  # a recorder announced itself (see wait_recorder)
@@ -522,12 +523,14 @@ class World:
         if self.clock.mode == "lockstep":
             behind = [r for r in self.external if (r not in self._lost or tick == 0)
                       and self.tracked.newest_time(r) < now - 1e-9]
+            waited = time.perf_counter()
             give_up = time.monotonic() + self.options.deadline_s
             while behind and not self.stop.is_set() and time.monotonic() < give_up:
                 time.sleep(QUESTION_POLL_S * 5)
                 self.tracked.drain(now)
                 self._serve_questions()
                 behind = [r for r in behind if self.tracked.newest_time(r) < now - 1e-9]
+            self._pose_wait_s = time.perf_counter() - waited
         tracked, lost = self.tracked.update(self._track_time())
         for robot, reason in lost.items():
             if robot not in self._lost and (tick > 0 or self.tracked.tracks[robot].last is not None):
@@ -561,8 +564,9 @@ class World:
             if command is not None:
                 self.physics.apply(robot, command)
         self.physics.step()
-        # What the world itself spends per tick, without the wait for the agents.
-        self.tick_costs.append(busy + time.perf_counter() - resumed)
+        # What the world itself spends per tick, without the waits for the agents and the poses.
+        self.tick_costs.append(busy - self._pose_wait_s + time.perf_counter() - resumed)
+        self._pose_wait_s = 0.0
 
     def _record(self, tick: int) -> None:
         """The ground truth of ``tick`` out (every `state_every`-th tick, and the last), and
