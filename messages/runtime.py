@@ -25,6 +25,19 @@ DROPS_LOGGED_FIRST = 5
 DROPS_LOGGED_EVERY = 100
 
 
+def ready(channel) -> Iterator:
+    """What a Zenoh channel (a subscriber's or queryable's FIFO) holds now, one at a time,
+    without waiting; nothing more once the session is closing."""
+    while True:
+        try:
+            item = channel.try_recv()
+        except zenoh.ZError:  # the session is closing
+            return
+        if item is None:
+            return
+        yield item
+
+
 def percentiles(samples: Iterable[float], scale: float = 1.0) -> dict[str, float] | None:
     """``{"p50", "p99", "max"}`` of the samples times ``scale`` (s → ms: 1e3), rounded to
     4 decimals, the percentiles interpolated linearly between order statistics; None when
@@ -117,4 +130,4 @@ def stop_on_signals(stop: threading.Event, log: logging.Logger | None = None) ->
             signal.signal(sig, old)
 
 
-__all__ = ["CountedPublishers", "DropCounter", "MSGPACK", "percentiles", "stop_on_signals"]
+__all__ = ["CountedPublishers", "DropCounter", "MSGPACK", "percentiles", "ready", "stop_on_signals"]

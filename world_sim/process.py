@@ -70,7 +70,7 @@ import zenoh
 from messages.errors import WireError
 from messages.inbox import Inbox
 from messages.keys import Keys, Kind
-from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, stop_on_signals
+from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, ready, stop_on_signals
 from messages.sensing import LineOfSightRequest, ObstacleRequest
 from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry, WorldState
 from world_sim.clock import LockstepClock, RealtimeClock
@@ -322,13 +322,7 @@ class World:
             for kind, query, robot in held:
                 self._answer_external(kind, query, robot)
         for queryable, kind in self._questions:
-            while True:
-                try:
-                    query = queryable.try_recv()
-                except zenoh.ZError:  # the session is closing
-                    break
-                if query is None:
-                    break
+            for query in ready(queryable):
                 robot = self._question_robots.get(str(query.key_expr))
                 if robot in self.external:
                     self._answer_external(kind, query, robot)

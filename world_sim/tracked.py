@@ -30,7 +30,7 @@ from messages import nao
 from messages.body import JointCommand
 from messages.errors import WireError
 from messages.keys import Keys, Kind
-from messages.runtime import DropCounter
+from messages.runtime import DropCounter, ready
 from messages.tracking import TrackedPose
 from messages.world import RobotState, WorldState
 from world_sim.external import PoseTrack, TrackLimits
@@ -63,16 +63,9 @@ class TrackedRobots:
 
     def drain(self, world_time: float) -> None:
         """Every pose that has come, checked against its robot's track at ``world_time``."""
-        channel = self._channel
-        if channel is None:
+        if self._channel is None:
             return
-        while True:
-            try:
-                sample = channel.try_recv()
-            except zenoh.ZError:  # the session is closing
-                return
-            if sample is None:
-                return
+        for sample in ready(self._channel):
             self._take(sample, world_time)
 
     def _take(self, sample: zenoh.Sample, world_time: float) -> None:

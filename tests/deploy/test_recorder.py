@@ -31,6 +31,7 @@ from messages.world import EpisodeEvent, EpisodeInfo, RobotState, WorldState
 
 import rerun as rr
 from loopback import client, free_port
+from rrd_rows import temporal_rows
 
 REPO = Path(__file__).resolve().parents[2]
 RERUN = Path(sys.executable).with_name("rerun")
@@ -90,14 +91,6 @@ class Publisher:
                 reliability=zenoh.Reliability.RELIABLE)
         self.publishers[key].put(payload)
         self.counts[key] += 1
-
-
-def temporal_rows(path: Path) -> dict[str, int]:
-    rows: collections.Counter = collections.Counter()
-    for chunk in RrdReader(str(path)).stream().to_chunks():
-        if not chunk.is_static:
-            rows[chunk.entity_path] += chunk.num_rows
-    return rows
 
 
 def static_entities(path: Path) -> set[str]:

@@ -8,21 +8,11 @@ plans and the line of sight between them."""
 
 from __future__ import annotations
 
-import collections
 from pathlib import Path
 
-from rerun.chunk import RrdReader
-
 from messages.keys import Keys
+from rrd_rows import temporal_rows
 from test_run import pursuit_run
-
-
-def entity_rows(path: Path) -> dict[str, int]:
-    rows: collections.Counter = collections.Counter()
-    for chunk in RrdReader(str(path)).stream().to_chunks():
-        if not chunk.is_static:
-            rows[chunk.entity_path] += chunk.num_rows
-    return rows
 
 
 def check_session(out: Path, summary: dict, external: tuple[str, ...], ticks: int) -> dict[str, int]:
@@ -46,7 +36,7 @@ def check_session(out: Path, summary: dict, external: tuple[str, ...], ticks: in
         # Its agent's questions were answered (a handful refused before the episode began).
         queries = summary["robots"][name]["agent"]["queries"]
         assert queries["los"] > 0.9 * ticks / 2 * 0.01 / 0.012 and queries["failed"] <= 25, queries
-    rows = entity_rows(out / "session.rrd")
+    rows = temporal_rows(out / "session.rrd")
     keys = Keys(summary["session"])
     for name in ("red", "blue"):
         drawn = f"/world/robots/{name}/base" if name in external else f"/world/robots/{name}/links/boxes"
