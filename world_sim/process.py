@@ -12,7 +12,9 @@ Per tick k (keys from `messages.keys.Keys`):
                                             from the snapshot of the tick the request names
                                             (the last 100 ticks are held; see world_sim.sensing)
     episode             EpisodeInfo         at the start, and as a queryable for late joiners
-    world/events        EpisodeEvent        start, deadline_miss, robot_lost, capture, fall, end
+    world/events        EpisodeEvent        start, deadline_miss, robot_lost, pose_lost, pose_found,
+                                            capture, fall, end
+    pose/<robot>        TrackedPose         read: an external robot's pose (see below)
     alive/world/<name>  liveliness token while the world runs
 
 Order within a tick: the sensors first (the agents, hence the tick, wait for them), then the

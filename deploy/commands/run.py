@@ -29,7 +29,8 @@ from deploy.recording import live  # without Rerun: a run that does not record n
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = ("Start the router, the world and one agent per robot as separate processes on a free "
-        "loopback port, show progress, stop them all at the end or on Ctrl-C, write DIR/summary.json.")
+        "loopback port (and, per robot marked external in the scenario, lola-sim and nao-bridge as its body), show "
+        "progress, stop them all at the end or on Ctrl-C, write DIR/summary.json.")
     parser.add_argument("--scenario", required=True, metavar="NAME|PATH")
     parser.add_argument("--fidelity", required=True, choices=("unicycle", "lip", "mujoco"))
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="replace the scenario's duration")
