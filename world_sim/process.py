@@ -46,8 +46,9 @@ stops, jumps or comes from the future leaves the robot lost (events `pose_lost` 
 lockstep the world keeps pace with them: before each tick it waits (up to the deadline)
 until each tracked external robot's newest pose has reached the tick's time, and it holds
 an external robot's question until its newest snapshot is within one period of that
-robot's newest pose, so that neither side runs ahead. The world waits before tick 0 for a
-first pose of every external robot too.
+robot's newest pose, so that neither side runs ahead by more than its pose source's lag
+(hence, in lockstep, a pose counts as from the future only beyond `LOCKSTEP_FUTURE_S`). The
+world waits before tick 0 for a first pose of every external robot too.
 
 Nothing from the wire is trusted: commands and requests are decoded with the schema's
 validation; a malformed one is dropped (a request gets `reply_err` with the reason) and
@@ -56,6 +57,7 @@ counted, with a log line for the first few of each kind, and the world keeps run
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import queue
@@ -97,6 +99,7 @@ QUESTION_POLL_S = 0.0001
 QUESTION_POLL_FAST_S = 0.003
 QUESTION_POLL_MAX_S = 0.002
 QUESTIONS_HELD = 256  # per kind; the loop answers them at least every STOP_POLL_S
+LOCKSTEP_FUTURE_S = 3.0  # lockstep: how far ahead of the world an external robot's pose may be
 
 
 @dataclass(frozen=True)
@@ -205,7 +208,12 @@ class World:
             raise ValueError(f"clock must be lockstep or realtime, got {options.clock!r}")
         self.info = episode_info(self.scenario, self.clock.mode, self.physics.link_names, self.physics.fidelity)
         self.drops = DropCounter(log, "world")
-        self.tracked = TrackedRobots(self.external, options.track_limits, self.drops)
+        limits = options.track_limits
+        if options.clock == "lockstep":
+            # The world's clock trails a body's by as much as its pose source lags (the pacing
+            # releases the body by the poses that have come): only a clock far off is refused.
+            limits = dataclasses.replace(limits, future_s=max(limits.future_s, LOCKSTEP_FUTURE_S))
+        self.tracked = TrackedRobots(self.external, limits, self.drops)
         self._lost: dict[str, str] = {}  # external robots lost at the last tick, and why
         self._held_questions: list[tuple[str, zenoh.Query, str]] = []  # lockstep: external robots' questions held
         self._ended = False  # after the last tick: held questions are answered at once

@@ -49,7 +49,7 @@ def phase(tick: int) -> str:
     if 100 <= tick < 140:
         return "jumped"  # 2 m aside: a tracker's mix-up
     if tick >= 160:
-        return "future"  # its clock 0.5 s ahead
+        return "future"  # its clock 5 s ahead (lockstep refuses beyond 3 s)
     return "steady"
 
 
@@ -57,7 +57,7 @@ def red_pose(tick: int) -> TrackedPose:
     kind = phase(tick)
     x = -1.0 + 0.1 * tick * PERIOD
     y = (2.0 if tick % 2 else -2.0) if kind == "jumped" else 0.0  # flickering between two wrong places
-    t = SOURCE_CLOCK + tick * PERIOD + (0.5 if kind == "future" else 0.0)
+    t = SOURCE_CLOCK + tick * PERIOD + (5.0 if kind == "future" else 0.0)
     return TrackedPose(robot="red", time=t, base_pose=np.array([x, y, 0.3, 1.0, 0.0, 0.0, 0.0]), source="test")
 
 
