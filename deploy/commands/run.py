@@ -53,6 +53,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "(sim, the default: a tracker's stand-in) or from their own odometry (odometry: "
                              "the summary reports its drift against lola-sim's truth)")
     parser.add_argument("--quiet", action="store_true", help="no progress line, no summary on stdout")
+    parser.add_argument("--no-record", dest="record", action="store_false",
+                        help="no recorder, no session.rrd (the summary and tracks.npz are still written)")
     live.add_view_option(parser)
     parser.set_defaults(run=run)
 
@@ -65,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
                          clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
                          sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr,
-                         topology=args.topology, pose_source=args.pose_source,
+                         topology=args.topology, record=args.record, pose_source=args.pose_source,
                          view=live.resolve_view(args.view, args.out / "logs" / "viewer.log"))
     summary = run_session(options)
     if not args.quiet:
