@@ -21,8 +21,8 @@ def run(args: argparse.Namespace) -> int:
           f"files in {args.out}/ (replay: pursuit replay {args.out}/session.rrd)", flush=True)
     session = argparse.Namespace(
         scenario="cylinder", fidelity="mujoco", duration=args.duration, out=args.out, clock="lockstep",
-        seed=None, session=None, deadline_ms=100.0, sensor_rate=50.0, quiet=False, topology="star", record=True, pose_source="sim",
-        view=args.view,
+        seed=None, session=None, deadline_ms=100.0, sensor_rate=50.0, quiet=False, topology="star", record=True,
+        pose_source="sim", view=args.view,
     )
     code = run_command.run(session)
     if code == 0:
