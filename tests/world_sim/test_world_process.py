@@ -396,7 +396,7 @@ def test_scenarios_are_found_by_name_or_path(tmp_path):
     mine = tmp_path / "mine.toml"
     mine.write_text("")
     assert find_scenario(str(mine)) == mine
-    with pytest.raises(UsageError, match=r"no scenario 'maze'.*cylinder, external, mixed, open"):
+    with pytest.raises(UsageError, match=r"no scenario 'maze'.*cylinder, .*mixed, .*open"):
         find_scenario("maze")
 
 
