@@ -77,7 +77,7 @@ OPEN_TOPOLOGY_CONFIGS = {"open-star": (ROUTER_CONFIG, CLIENT_CONFIG), "peer": (P
 TOPOLOGIES = (SECURE_TOPOLOGY, *OPEN_TOPOLOGY_CONFIGS)
 CREDENTIALS_DIR = "credentials"
 STOP_GRACE_S = 5.0
-BRIDGE_STOP_GRACE_S = 20.0
+LONG_STOP_GRACE_S = 20.0
 PROGRESS_EVERY_S = 0.5
 DRAIN_EVERY_S = 0.05
 # Per channel: room for many seconds of a fast lockstep run between two drains. A full
@@ -294,9 +294,10 @@ class Launcher:
         for name, child in self.children.items():
             if name not in ("world", "router"):
                 # A body's bridge ramps the robot down on SIGTERM (about 2 s of LoLA cycles) and
-                # then closes its session: more grace than the others; lola-sim stops after it.
-                # Agents leave by themselves once the world has gone: give them a moment.
-                grace = BRIDGE_STOP_GRACE_S if name.startswith("bridge-") else STOP_GRACE_S
+                # then closes its session, and the recorder writes the file's end: more grace
+                # than the others (a loaded machine took more than 5 s); lola-sim stops after
+                # the bridge. Agents leave by themselves once the world has gone: give them a moment.
+                grace = LONG_STOP_GRACE_S if name.startswith("bridge-") or name == "recorder" else STOP_GRACE_S
                 codes[name] = child.stop(grace=grace, own_accord_s=2.0 if name.startswith("agent-") else 0.0)
         router = self.children.get("router")
         if router is not None:

@@ -129,8 +129,9 @@ class _Trace:
 class LolaSim:
     """The server on a bound socket and an open session, until ``stop``."""
 
-    def __init__(self, options: LolaSimOptions, session: zenoh.Session, server: socket.socket,
+    def __init__(self, options: LolaSimOptions, session: zenoh.Session, server: socket.socket | None,
                  stop: threading.Event) -> None:
+        """``server``: the bound socket, or None to be set before `run`."""
         self.options = options
         self.stop = stop
         self.server = server
@@ -337,10 +338,14 @@ def run_lola_sim(options: LolaSimOptions, stop: threading.Event | None = None) -
         config = load_config(options.config, connect=options.connect, listen=options.listen)
         session = open_session(config, options.connect_retry_s, stop)
         try:
-            server = bind_socket(options.socket_path)
+            # The simulator first, then the socket: a client that can connect gets its packets
+            # at once (building the MuJoCo body takes seconds on a busy machine, and a bridge
+            # gives up on a LoLA silent for a second).
+            sim = LolaSim(options, session, None, stop)
+            server = sim.server = bind_socket(options.socket_path)
             try:
                 log.info("lola-sim %s: serving LoLA at %s (%s)", options.robot, options.socket_path, options.clock)
-                return LolaSim(options, session, server, stop).run()
+                return sim.run()
             finally:
                 server.close()
                 with contextlib.suppress(FileNotFoundError):
