@@ -19,7 +19,8 @@ physics waits.
 
 The ground truth (the torso's pose, as a tracker would measure it) goes out as
 `TrackedPose` on `pose/<robot>` every `pose_every` cycles (by default every cycle:
-83⅓ Hz, a motion-capture system's rate). `trace` writes every cycle's truth at the end: the
+83⅓ Hz, a motion-capture system's rate), unless another source has that key
+(`publish_pose=False`, e.g. the robot's odometry: the trace still holds the truth). `trace` writes every cycle's truth at the end: the
 targets and stiffness in force, the joints' true angles, the torso's tilt and pose, the
 chest button, whether the client answered, and how far inside its sole the true CoP was
 when the robot stood on one foot (NaN else); that is what tests check the bridge's safety
@@ -83,6 +84,7 @@ class LolaSimOptions:
     duration_s: float | None = None  # of simulated time; None: until stopped
     answer_timeout_s: float = 10.0  # lockstep: how long a cycle waits for the answer
     pose_every: int = 1
+    publish_pose: bool = True  # False: another pose source (the robot's odometry) has pose/<robot>
     trace: Path | None = None
     exit_when_client_leaves: bool = False
     config: Path | None = None
@@ -131,8 +133,9 @@ class _Trace:
 class LolaSim:
     """The server on a bound socket and an open session, until ``stop``."""
 
-    def __init__(self, options: LolaSimOptions, session: zenoh.Session, server: socket.socket,
+    def __init__(self, options: LolaSimOptions, session: zenoh.Session, server: socket.socket | None,
                  stop: threading.Event) -> None:
+        """``server``: the bound socket, or None to be set before `run`."""
         self.options = options
         self.stop = stop
         self.server = server
@@ -310,7 +313,7 @@ class LolaSim:
         margin = self._judge_contacts() if self.fell is None and not body.hanging else None
         if self.trace is not None:
             self.trace.rows["cop_margin"].append(math.nan if margin is None else margin)
-        if body.cycles % self.options.pose_every == 0:
+        if self.options.publish_pose and body.cycles % self.options.pose_every == 0:
             pose = TrackedPose(robot=self.options.robot, time=body.time, base_pose=self._base_pose(), source=SOURCE)
             self._pose.put(pose.encode())
             self.counts["poses"] += 1
@@ -360,10 +363,14 @@ def run_lola_sim(options: LolaSimOptions, stop: threading.Event | None = None) -
         config = load_config(options.config, connect=options.connect, listen=options.listen)
         session = open_session(config, options.connect_retry_s, stop)
         try:
-            server = bind_socket(options.socket_path)
+            # The simulator first, then the socket: a client that can connect gets its packets
+            # at once (building the MuJoCo body takes seconds on a busy machine, and a bridge
+            # gives up on a LoLA silent for a second).
+            sim = LolaSim(options, session, None, stop)
+            server = sim.server = bind_socket(options.socket_path)
             try:
                 log.info("lola-sim %s: serving LoLA at %s (%s)", options.robot, options.socket_path, options.clock)
-                return LolaSim(options, session, server, stop).run()
+                return sim.run()
             finally:
                 server.close()
                 with contextlib.suppress(FileNotFoundError):
