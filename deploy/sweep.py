@@ -67,10 +67,12 @@ class Job:
     fidelity: str
     duration_s: float | None
     record: bool = False
+    deadline_ms: float = 2000.0  # lockstep: a loaded machine must not change the outcome
 
     def command(self, out: Path) -> list[str]:
         words = ["pursuit", "run", "--scenario", str(self.scenario), "--fidelity", self.fidelity,
-                 "--seed", str(self.seed), "--out", str(out / "runs" / self.name), "--quiet"]
+                 "--seed", str(self.seed), "--out", str(out / "runs" / self.name), "--quiet",
+                 "--deadline-ms", repr(self.deadline_ms)]
         if self.duration_s is not None:
             words += ["--duration", repr(self.duration_s)]
         if not self.record:
@@ -186,7 +188,9 @@ def groups(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
         clearances = [r["min_clearance_m"] for r in ok if r["min_clearance_m"] is not None]
         table.append({
             "group": group, "fidelity": fidelity, "runs": len(runs), "failed": len(runs) - len(ok),
-            "escaped_rate": round(1 - len(captured) / len(ok), 3) if ok else None,
+            # Escaped: the episode ran its whole length (a fall ends it early, and is no escape).
+            "escaped_rate": round(sum(r["end"] == "duration" and not r["captured"] for r in ok) / len(ok), 3)
+            if ok else None,
             "captures": len(captured),
             "capture_time_median_s": round(float(np.median([r["capture_time_s"] for r in captured])), 1) if captured else None,
             "margin_rate": round(sum(d >= MARGIN_M for d in distances) / len(distances), 3) if distances else None,
@@ -247,8 +251,8 @@ def figure(out: Path, table: list[dict[str, Any]], rows_file: Path) -> Path | No
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(max(6, 1.2 * len(table) + 2), 7), sharex=True)
     top.bar(range(len(table)), [g["escaped_rate"] or 0.0 for g in table], color="tab:blue")
     for i, g in enumerate(table):
-        top.text(i, (g["escaped_rate"] or 0.0) + 0.02, f"{g['runs'] - g['failed'] - g['captures']}/{g['runs'] - g['failed']}",
-                 ha="center", fontsize=8)
+        top.text(i, (g["escaped_rate"] or 0.0) + 0.02, f"{round((g['escaped_rate'] or 0.0) * (g['runs'] - g['failed']))}"
+                 f"/{g['runs'] - g['failed']}", ha="center", fontsize=8)
     top.set_ylim(0, 1.15)
     top.set_ylabel("evader escaped (share of runs)")
     distances = [[float(r["min_distance_m"]) for r in rows if r["group"] == g["group"] and r["fidelity"] == g["fidelity"]

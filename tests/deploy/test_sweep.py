@@ -11,7 +11,7 @@ import numpy as np
 
 from deploy.cli import build_parser
 from deploy.paths import REPO
-from deploy.sweep import STALL_WINDOW_S, read_jobs, stalled_s
+from deploy.sweep import STALL_WINDOW_S, groups, read_jobs, stalled_s
 
 
 def sweep(*args: str) -> subprocess.CompletedProcess:
@@ -72,3 +72,17 @@ def test_a_sweep_with_nothing_to_run_or_a_bad_preset_says_so(tmp_path):
     assert empty.returncode != 0 and "nothing to run" in empty.stderr
     bad = sweep("--out", str(tmp_path / "s"), "--random", "tight:3")
     assert bad.returncode != 0 and "PRESET" in bad.stderr
+
+
+def test_a_run_ended_by_a_fall_is_no_escape():
+    def run(end, captured, distance):
+        return {"group": "g", "fidelity": "lip", "end": end, "failure": None, "captured": captured,
+                "capture_time_s": 20.0 if captured else None, "min_distance_m": distance, "falls": int(end == "fall"),
+                "contacts": 0, "min_clearance_m": 0.2, "evader_stalled_s": 0.0, "pursuer_stalled_s": 0.0}
+
+    [line] = groups([run("duration", False, 0.7), run("capture", True, 0.35), run("fall", False, 0.6),
+                     run("duration", False, 0.45)])
+    assert line["runs"] == 4 and line["captures"] == 1 and line["falls"] == 1
+    assert line["escaped_rate"] == 0.5  # the two that ran their whole length uncaught
+    assert line["margin_rate"] == 0.5  # 0.7 and 0.6 kept 0.5 m
+    assert line["min_distance_m"] == 0.35
