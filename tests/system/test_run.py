@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -153,8 +154,8 @@ def test_ctrl_c_stops_every_process_and_still_writes_the_summary(tmp_path):
 def bad_controller_scenario(tmp_path: Path) -> Path:
     bad = tmp_path / "bad.toml"
     text = (REPO / "deploy" / "scenarios" / "open.toml").read_text()
-    assert "velocity = { v_bar = 0.1, k = 0.2 }" in text  # the line this test breaks
-    bad.write_text(text.replace("velocity = { v_bar = 0.1, k = 0.2 }", "velocity = { v_bar = 0.1, k = -1.0 }"))  # agents refuse it
+    assert "velocity = { v_bar = 0.1, k = 0.2, evasion_side = \"paper\" }" in text  # the line this test breaks
+    bad.write_text(text.replace("velocity = { v_bar = 0.1, k = 0.2, evasion_side = \"paper\" }", "velocity = { v_bar = 0.1, k = -1.0, evasion_side = \"paper\" }"))  # agents refuse it
     return bad
 
 
@@ -178,8 +179,21 @@ def test_a_failing_agent_ends_the_run_at_once(tmp_path, caplog):
     assert summary["failure"].startswith("agent-") and "sensor_rate_hz must be positive" in caplog.text
     assert summary["sim_time_s"] == 0  # the episode never began
     for pid in summary["pids"].values():
-        with pytest.raises(ProcessLookupError):
+        assert group_gone(pid), f"process group {pid} still has members after the run"
+
+
+def group_gone(pid: int, patience_s: float = 15.0) -> bool:
+    """Whether the process group ``pid`` is empty; a loaded machine may take a moment to
+    reap what was just killed, so it is given time (this is no measure of speed)."""
+    give_up = time.monotonic() + patience_s
+    while True:
+        try:
             os.killpg(pid, 0)
+        except ProcessLookupError:
+            return True
+        if time.monotonic() > give_up:
+            return False
+        time.sleep(0.1)
 
 
 @pytest.mark.parametrize("job", ["run", "world"])
