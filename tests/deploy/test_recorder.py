@@ -463,7 +463,7 @@ def test_without_link_poses_the_torso_is_drawn_and_early_plans_wait_for_the_worl
 
 
 def test_ticks_and_times_off_the_clock_are_refused_and_the_timelines_stay_sane(tmp_path):
-    """The issue's two single messages that broke a recorder: a command at tick 2^63 - 1
+    """The two single messages that once broke a recorder: a command at tick 2^63 - 1
     (its timeline at ~9e16 s, every later text log an OverflowError) and sensors at tick
     2^62; and a status with an absurd time. Each is refused with its reason, nothing after
     them is, and the file verifies."""

@@ -6,8 +6,8 @@ Run as a script:
         --session S --target red --fidelity lip --out report.json
 
 With the world's credentials it reads the target's commands (the world does), which tell
-it the current tick k. At the first one it sends, once each, what the issue's single
-messages were: sensors at tick 2^62, a command at tick 2^63 - 1, an "end" event at tick
+it the current tick k. At the first one it sends, once each, the single messages that
+are most dangerous: sensors at tick 2^62, a command at tick 2^63 - 1, an "end" event at tick
 2^40. Then at every `--every`-th command it forges a command for tick k (which the agent
 has answered already), one for tick k + 500 (not published yet), and sensors for tick
 k - 50 and k + 10^6. Until SIGTERM; on exit it writes the counts of what it sent to ``--out``.
