@@ -95,6 +95,7 @@ STOP_GRACE_S = 5.0
 RECORDER_RESTARTS = 5
 AGENT_RESTARTS = 3  # per robot
 LONG_STOP_GRACE_S = 20.0
+BRIDGE_LOCKSTEP_DEADLINE_MS = 2000.0
 PROGRESS_EVERY_S = 0.5
 DRAIN_EVERY_S = 0.05
 # Per channel: room for many seconds of a fast lockstep run between two drains. A full
@@ -278,7 +279,10 @@ class Launcher:
         bridge = ["nao-bridge", "--robot", robot, "--session", self.session_name, "--socket", str(socket_path),
                   "--config", str(configs[f"body-{robot}"]), "--connect", endpoint, "--connect-timeout", "60"]
         if o.clock == "lockstep":
-            bridge += ["--lockstep", "--deadline-ms", repr(max(o.deadline_ms, 200.0))]
+            # Lockstep waits for the agent while it lives; the deadline only guards against a
+            # hung one. A short one turns a loaded machine's slow tick into late commands,
+            # and the bridge's safety layer then holds and stops the robot as if it were real.
+            bridge += ["--lockstep", "--deadline-ms", repr(max(o.deadline_ms, BRIDGE_LOCKSTEP_DEADLINE_MS))]
         sim = ["lola-sim", "--robot", robot, "--session", self.session_name, "--socket", str(socket_path), clock,
                "--scenario", str(o.scenario_path), "--seed", str(o.scenario.seed),
                "--config", str(configs[f"pose-{robot}"]), "--connect", endpoint]
