@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
-import sys
 from pathlib import Path
 
 from deploy.commands.world import resolve_scenario
+from deploy.commands.common import log_to_stderr
 from deploy.errors import UsageError, require_names
 from messages.lola import SOCKET_PATH, LolaConfig
 from world_sim.lola_body import DEFAULT_PUSH_S, Press, Push, SensorNoise
@@ -113,8 +112,7 @@ def options_from(args: argparse.Namespace) -> LolaSimOptions:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not logging.getLogger().handlers:
-        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
+    log_to_stderr()
     options = options_from(args)
     try:
         summary = run_lola_sim(options)

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
-import sys
 import threading
 from pathlib import Path
 
+from deploy.commands.common import log_to_stderr
 from deploy.errors import UsageError, require_names
 from messages.lola import SOCKET_PATH, LolaConfig
 from robot_agent.bridge.process import STATUS_EVERY, BridgeOptions, run_bridge
@@ -88,8 +87,7 @@ def options_from(args: argparse.Namespace) -> BridgeOptions:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not logging.getLogger().handlers:
-        logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
+    log_to_stderr()
     options = options_from(args)
     try:
         config = load_config(args.config, connect=tuple(args.connect))
