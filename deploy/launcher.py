@@ -232,6 +232,14 @@ class Launcher:
 
     # --- processes -------------------------------------------------------------------------------
 
+    @property
+    def external_deadline_ms(self) -> float:
+        """Lockstep: how long an external robot's bridge waits for its agent, and the world
+        for its pose. It guards against a hung agent only: a short one turns a loaded
+        machine's slow tick into late commands (the safety layer then holds and stops the
+        robot as if it were real) and into a robot the world has lost."""
+        return max(self.options.deadline_ms, BRIDGE_LOCKSTEP_DEADLINE_MS)
+
     def _cli(self, *args: str) -> list[str]:
         return [sys.executable, "-m", "deploy.cli", *args]
 
@@ -247,6 +255,9 @@ class Launcher:
                  "--fidelity", o.fidelity, f"--{o.clock}", "--seed", str(o.scenario.seed),
                  "--duration", repr(o.scenario.duration_s), "--deadline-ms", repr(o.deadline_ms),
                  "--wait-agents", repr(o.wait_agents_s)]
+        if o.scenario.external_robots and o.clock == "lockstep":
+            # An external robot's pose keeps pace with its bridge, which waits that long for its agent.
+            world += ["--pose-deadline-ms", repr(self.external_deadline_ms)]
         if o.record:
             world.append("--wait-recorder")  # lossless: the first tick waits for the recorder too
             self._recorder_argv = ["record", "--config", str(configs["recorder"]), "--session", self.session_name,
@@ -279,10 +290,7 @@ class Launcher:
         bridge = ["nao-bridge", "--robot", robot, "--session", self.session_name, "--socket", str(socket_path),
                   "--config", str(configs[f"body-{robot}"]), "--connect", endpoint, "--connect-timeout", "60"]
         if o.clock == "lockstep":
-            # Lockstep waits for the agent while it lives; the deadline only guards against a
-            # hung one. A short one turns a loaded machine's slow tick into late commands,
-            # and the bridge's safety layer then holds and stops the robot as if it were real.
-            bridge += ["--lockstep", "--deadline-ms", repr(max(o.deadline_ms, BRIDGE_LOCKSTEP_DEADLINE_MS))]
+            bridge += ["--lockstep", "--deadline-ms", repr(self.external_deadline_ms)]
         sim = ["lola-sim", "--robot", robot, "--session", self.session_name, "--socket", str(socket_path), clock,
                "--scenario", str(o.scenario_path), "--seed", str(o.scenario.seed),
                "--config", str(configs[f"pose-{robot}"]), "--connect", endpoint]

@@ -43,8 +43,9 @@ their questions from its newest snapshot (their ticks are their bodies', not the
 counts them in line of sight, and publishes them in the world state. A pose stream that
 stops, jumps or comes from the future leaves the robot lost (events `pose_lost` and
 `pose_found`): its questions are refused with the reason and the episode goes on. In
-lockstep the world keeps pace with them: before each tick it waits (up to the deadline)
-until each tracked external robot's newest pose has reached the tick's time, and it holds
+lockstep the world keeps pace with them: before each tick it waits (up to the pose
+deadline; before tick 0 up to the agents' wait, so that a slow start does not leave them
+lost) until each tracked external robot's newest pose has reached the tick's time, and it holds
 an external robot's question until its newest snapshot is within one period of that
 robot's newest pose, so that neither side runs ahead by more than its pose source's lag
 (hence, in lockstep, a pose counts as from the future only beyond `LOCKSTEP_FUTURE_S`). The
@@ -119,6 +120,9 @@ class WorldOptions:
     listen: tuple[str, ...] = ()  # replaces the config's listen endpoints
     clock: str = "lockstep"  # or "realtime"
     deadline_s: float = 0.1  # lockstep: how long a tick waits for the commands
+    # Lockstep: how long a tick waits for the external robots' poses (None: deadline_s). Their
+    # bodies keep pace with their agents, not with the world, so a slow agent tick delays them.
+    pose_deadline_s: float | None = None
     wait_agents_s: float = 30.0  # before tick 0; 0 starts at once
     wait_recorder: bool = False  # also wait (as long) for a recorder, so it misses no tick
     connect_retry_s: float = 10.0
@@ -539,7 +543,10 @@ class World:
             behind = [r for r in self.external if (r not in self._lost or tick == 0)
                       and self.tracked.newest_time(r) < now - 1e-9]
             waited = time.perf_counter()
-            give_up = time.monotonic() + self.options.deadline_s
+            patience = self.options.pose_deadline_s or self.options.deadline_s
+            if tick == 0:  # the first pose after the start comes after each chain's first tick
+                patience = max(patience, self.options.wait_agents_s)
+            give_up = time.monotonic() + patience
             while behind and not self.stop.is_set() and time.monotonic() < give_up:
                 time.sleep(QUESTION_POLL_S * 5)
                 self.tracked.drain(now)

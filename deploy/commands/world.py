@@ -83,6 +83,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(clock="lockstep")
     parser.add_argument("--deadline-ms", type=float, default=100.0, metavar="N",
                         help="lockstep: how long a tick waits for the commands (default 100)")
+    parser.add_argument("--pose-deadline-ms", type=float, default=None, metavar="N",
+                        help="lockstep: how long a tick waits for the external robots' poses (default: --deadline-ms)")
     parser.add_argument("--seed", type=int, default=None, metavar="N", help="replace the scenario's seed")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="replace the scenario's duration")
     parser.add_argument("--wait-recorder", action="store_true",
@@ -101,12 +103,15 @@ def run(args: argparse.Namespace) -> int:
     check_names(session=args.session)
     if not args.deadline_ms > 0:
         raise UsageError("--deadline-ms must be positive")
+    if args.pose_deadline_ms is not None and not args.pose_deadline_ms > 0:
+        raise UsageError("--pose-deadline-ms must be positive")
     if args.state_every < 1:
         raise UsageError("--state-every must be at least 1")
     scenario = with_overrides(resolve_scenario(args.scenario), args.seed, args.duration)
     options = WorldOptions(
         scenario=scenario, session=args.session, config=args.config, connect=tuple(args.connect),
         listen=tuple(args.listen), clock=args.clock, deadline_s=args.deadline_ms / 1e3,
+        pose_deadline_s=None if args.pose_deadline_ms is None else args.pose_deadline_ms / 1e3,
         wait_agents_s=args.wait_agents, wait_recorder=args.wait_recorder, state_every=args.state_every,
         fidelity=args.fidelity, connect_retry_s=args.connect_retry)
     try:

@@ -154,3 +154,63 @@ def next_tick(sensors, world, timeout: float = 10.0) -> int:
         time.sleep(0.0005)
     kill_if_running(world)
     raise AssertionError("no sensors for 10 s: " + world.communicate()[1][-3000:])
+
+
+def test_in_lockstep_the_world_waits_for_a_slow_external_robot_instead_of_losing_it(tmp_path, router):
+    """An external robot's body keeps pace with its agent, not with the world: its first pose
+    after the start comes only after its agent's first tick, and a loaded machine's slow tick
+    delays a later one. A world that simulates no robot has nothing else to keep pace with;
+    it waits (before tick 0 as long as for the agents, then up to `--pose-deadline-ms`)
+    rather than run on with the robots lost."""
+    path = tmp_path / "external.toml"
+    path.write_text(SCENARIO.replace(f"duration_s = {N_TICKS * PERIOD}", "duration_s = 0.4")
+                    .replace("yaw = 3.141592653589793", "yaw = 3.141592653589793\nexternal = true"))
+    keys = Keys("extslow")
+    session = client(router)
+    world = None
+    # Before the world's tick 0 pose, longer than the pose deadline; before tick 20's, longer
+    # than a pose may be missing before the robot is lost (0.25 s of world time: 25 ticks of
+    # a 60 ms deadline).
+    pause_before = {0: 1.5, 20: 2.0}
+    try:
+        events: list[EpisodeEvent] = []
+        states: dict[int, WorldState] = {}
+        session.declare_subscriber(keys.world_events(), lambda s: events.append(EpisodeEvent.decode(s.payload.to_bytes())))
+        session.declare_subscriber(keys.world_state(), lambda s: states.__setitem__(
+            (state := WorldState.decode(s.payload.to_bytes())).tick, state))
+        poses = {r: session.declare_publisher(keys.pose(r)) for r in ("red", "blue")}
+        tokens = [session.liveliness().declare_token(keys.liveliness("agent", r)) for r in ("red", "blue")]  # noqa: F841
+
+        def put_poses(tick: int) -> None:
+            for robot, publisher in poses.items():
+                publisher.put(TrackedPose(robot=robot, time=SOURCE_CLOCK + tick * PERIOD, source="test", base_pose=np.array(
+                    [-1.0 if robot == "red" else 0.5, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0])).encode())
+
+        world = start_world(path, keys.session, router, "--fidelity", "unicycle", "--deadline-ms", "60",
+                            "--pose-deadline-ms", "1000")
+        give_up = time.monotonic() + 30.0
+        while not all(p.matching_status.matching for p in poses.values()) and time.monotonic() < give_up:
+            time.sleep(0.01)
+        put_poses(-100)  # seen before the start (a second earlier: not this run's first pose)
+        for tick in range(41):
+            give_up = time.monotonic() + 10.0
+            while not (tick == 0 and any(e.kind == "start" for e in events) or tick - 1 in states):
+                if world.poll() is not None or time.monotonic() > give_up:
+                    kill_if_running(world)
+                    raise AssertionError(f"no world state of tick {tick - 1}: " + world.communicate()[1][-3000:])
+                time.sleep(0.002)
+            time.sleep(pause_before.get(tick, 0.0))
+            put_poses(tick)
+        code, out, err = finish(world, timeout=60)
+        world = None
+    finally:
+        kill_if_running(world)
+        session.close()
+    assert code == 0, err[-3000:]
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["end"] == "duration" and math.isclose(summary["sim_time_s"], 0.4, abs_tol=1e-6)
+    assert not [e for e in events if e.kind == "pose_lost"], [(e.kind, e.tick, e.detail) for e in events]
+    for robot in ("red", "blue"):
+        track = summary["external"][robot]
+        assert track["losses"] == 0 and track["lost_ticks"] == 0 and track["accepted"] == 41, track
+    assert all({r.name for r in states[t].robots} == {"red", "blue"} for t in range(41))
