@@ -88,6 +88,7 @@ def _pooled(entries: list[dict[str, float] | None]) -> dict[str, float] | None:
 
 
 CPU_SAMPLE_S = 0.02
+THREAD_SAMPLE_EVERY = 25  # CPU samples per sample of every thread
 
 
 def _process_cpu_s(pid: int) -> float | None:
@@ -98,6 +99,26 @@ def _process_cpu_s(pid: int) -> float | None:
     except OSError:
         return None
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _threads_cpu_s(pid: int) -> dict[str, float]:
+    """A live process's CPU seconds per thread name (digits dropped, so that a pool's
+    threads add up: "rx-0", "rx-1" → "rx-"), from /proc; empty once it has exited."""
+    groups: dict[str, float] = {}
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return groups
+    for task in tasks:
+        try:
+            with open(f"/proc/{pid}/task/{task}/stat") as stat:
+                text = stat.read()
+        except OSError:
+            continue
+        name = text[text.index("(") + 1:text.rindex(")")].rstrip("0123456789") or "?"
+        fields = text.rsplit(")", 1)[1].split()
+        groups[name] = groups.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return groups
 
 
 class LauncherSampler:
@@ -136,16 +157,42 @@ class _CpuMeter(LauncherSampler):
         super().__init__(launcher, CPU_SAMPLE_S)
         self.first: dict[str, float] = {}
         self.last: dict[str, float] = {}
+        self.first_threads: dict[str, dict[str, float]] = {}
+        self._samples = 0
+        self.last_threads: dict[str, dict[str, float]] = {}
 
     def sample(self) -> None:
         launcher = self.launcher
-        snapshot = {name: _process_cpu_s(child.pid) for name, child in list(launcher.children.items())}
+        pids = {name: child.pid for name, child in list(launcher.children.items())}
+        snapshot = {name: _process_cpu_s(pid) for name, pid in pids.items()}
         snapshot["launcher"] = time.process_time()
         snapshot = {name: value for name, value in snapshot.items() if value is not None}
-        if launcher.started_at is not None:
-            if not self.first:
-                self.first = snapshot
-            self.last = snapshot
+        if launcher.started_at is None:
+            return
+        self._samples += 1
+        # Every thread's file is many reads: at a lower rate, so that the meter (in the
+        # launcher's process) does not weigh on the launcher's own figure.
+        if not self.first or self._samples % THREAD_SAMPLE_EVERY == 0:
+            threads = {name: _threads_cpu_s(pid) for name, pid in [*pids.items(), ("launcher", os.getpid())]}
+            threads = {name: groups for name, groups in threads.items() if groups}
+            if not self.first_threads:
+                self.first_threads = threads
+            self.last_threads = threads
+        if not self.first:
+            self.first = snapshot
+        self.last = snapshot
+
+    def threads_per_tick_ms(self, ticks: float) -> dict[str, dict[str, float]] | None:
+        """Per process, its threads' CPU per tick grouped by thread name (Zenoh's runtime
+        threads are named by their pool: rx, tx, net, acc, app; Python's by their own)."""
+        if not ticks or not self.first_threads:
+            return None
+        out = {}
+        for name, last in self.last_threads.items():
+            first = self.first_threads.get(name, {})
+            spent = {group: round(1e3 * (value - first.get(group, 0.0)) / ticks, 3) for group, value in last.items()}
+            out[name] = dict(sorted(((g, v) for g, v in spent.items() if v >= 0.005), key=lambda item: -item[1]))
+        return out
 
     def per_tick_ms(self, ticks: float) -> dict[str, float] | None:
         if not ticks or not self.first or not os.path.exists("/proc/self/stat"):
@@ -179,7 +226,10 @@ def system_run(scenario_path: Path, fidelity: str, out: Path, duration_s: float,
         "tick_latency_ms": _pooled([robot.get("round_trip_ms") for robot in robots.values()]),
         "agent_tick_ms": _pooled([robot.get("tick_ms") for robot in robots.values()]),
         "world_tick_cost_ms": (summary.get("world") or {}).get("tick_cost_ms"),
-        "cpu_ms_per_tick": meter.per_tick_ms(round((summary.get("sim_time_s") or 0.0) / scenario.control_period_s)),
+        "cpu_ms_per_tick": (cpu := meter.per_tick_ms(round((summary.get("sim_time_s") or 0.0) / scenario.control_period_s))),
+        "cpu_ms_per_tick_by_thread": meter.threads_per_tick_ms(round((summary.get("sim_time_s") or 0.0)
+                                                                     / scenario.control_period_s)),
+        **overhead(cpu, summary),
         "late_commands": sum(robot.get("late_commands") or 0 for robot in robots.values()),
         "missed_commands": sum(robot.get("missed_commands") or 0 for robot in robots.values()),
         "recording_bytes": (out / "session.rrd").stat().st_size if (out / "session.rrd").exists() else None,
@@ -280,6 +330,23 @@ def transport_echoes(samples: int = ECHO_SAMPLES) -> dict[str, Any]:
 
     return {f"{topology.replace('-', '_')}_{'paced' if pause else 'back_to_back'}": transport_echo(samples, topology, pause)
             for topology in TOPOLOGIES for pause in (0.0, CONTROL_PERIOD_S)}
+
+
+def overhead(cpu: dict[str, float] | None, summary: dict[str, Any]) -> dict[str, Any]:
+    """The runtime's cost against the control's: every process's CPU per tick over the
+    controllers' and the physics' own (each timed on its thread in the same run), and each
+    agent's process CPU over its controller's."""
+    controllers = {name: (robot.get("agent") or {}).get("controller_cpu_ms") for name, robot in summary["robots"].items()}
+    physics = (summary.get("world") or {}).get("physics_cpu_ms")
+    if not cpu or physics is None or any(value is None for value in controllers.values()):
+        return {"control_cpu_ms": None, "runtime_over_control": None, "agent_over_controller": None}
+    control = sum(controllers.values()) + physics
+    return {
+        "control_cpu_ms": {"controllers": controllers, "physics": physics, "total": round(control, 3)},
+        "runtime_over_control": round(sum(cpu.values()) / control, 3) if control > 0 else None,
+        "agent_over_controller": {name: round(cpu[f"agent-{name}"] / ms, 3) if ms and f"agent-{name}" in cpu else None
+                                  for name, ms in controllers.items()},
+    }
 
 
 def _run_name(run: dict[str, Any]) -> str:

@@ -589,7 +589,8 @@ class Launcher:
                 "round_trip_ms": commands.get("round_trip_ms"),
                 "evading_since_s": status["evading_since_s"],
                 "agent": {key: agent.get(key) for key in ("ticks", "subscriptions", "queries", "dropped",
-                                                          "skipped_sensors", "published")},
+                                                          "skipped_sensors", "published", "cpu_per_tick_ms",
+                                                          "controller_cpu_ms")},
             }
         min_distance = self.metrics.min_distance()
         return {
@@ -603,7 +604,7 @@ class Launcher:
                        else round(entry["min_distance_m"], 4)} for entry in self.metrics.pair_distances()],
             "limit_cycle": self.metrics.limit_cycle(),
             "robots": robots,
-            "world": {"tick_cost_ms": world.get("tick_cost_ms"), "dropped": world.get("dropped"),
+            "world": {"tick_cost_ms": world.get("tick_cost_ms"), "physics_cpu_ms": world.get("physics_cpu_ms"), "dropped": world.get("dropped"),
                       "queries": world.get("queries")},
             "events": [{"kind": e.kind, "time": e.time, "robot": e.robot, "detail": e.detail}
                        for e in events if e.kind != "deadline_miss"][:50],

@@ -203,6 +203,10 @@ class Agent:
         self._cpu_from: float | None = None  # the process's CPU time at the first tick
         self.queries = {"los": 0, "obstacle": 0, "failed": 0}
         self.tick_ms: list[float] = []
+        # The control law's own CPU (this thread's, from the sensors decoded to the command
+        # built), beside `cpu_per_tick_ms`, the whole process's: what the rest costs.
+        self.controller_cpu_s = 0.0
+        self.controller_ticks = 0
         self.mpc_ms: list[float] = []
         self.qp_fallbacks = 0
         self.world_seen = threading.Event()
@@ -339,6 +343,7 @@ class Agent:
             self._use(self._ask(tick))
         fidelity = self.options.fidelity
         plan = None
+        controller_from = time.thread_time()
         if fidelity == "unicycle":
             # Within the wire's sanity bounds whatever the parameters say (the schema would refuse it).
             command: Message = BodyVelocityCommand(robot=self.name, tick=tick, v=_clip(self.command.v, MAX_SPEED),
@@ -347,6 +352,7 @@ class Agent:
             command, plan = self._lip_command(sensed)  # type: ignore[arg-type]
         else:
             command, plan = self._joint_command(sensed)  # type: ignore[arg-type]
+        controller_cpu = time.thread_time() - controller_from
         self.body.send(command)  # type: ignore[union-attr]
         # tick_ms: what the world waits for, from the sensors to the command sent.
         elapsed_ms = (time.perf_counter() - started) * 1e3
@@ -356,6 +362,9 @@ class Agent:
         self.last_tick = tick
         if len(self.tick_ms) < TIMING_SAMPLES:
             self.tick_ms.append(elapsed_ms)
+        if not first:  # the first tick's imports and factorisations are not the controller's running cost
+            self.controller_cpu_s += controller_cpu
+            self.controller_ticks += 1
         if plan is not None:
             self._publish_plan(*plan)
         # Also at once when the evader starts or stops running: the launcher and the recorder
@@ -561,6 +570,8 @@ class Agent:
             # All in: every thread of the process (Zenoh's too), from the first tick to now.
             "cpu_per_tick_ms": (round(1e3 * (time.process_time() - self._cpu_from) / self.ticks, 4)
                                 if self._cpu_from is not None and self.ticks else None),
+            "controller_cpu_ms": (round(1e3 * self.controller_cpu_s / self.controller_ticks, 4)
+                                  if self.controller_ticks else None),
         }
 
 

@@ -239,6 +239,7 @@ class World:
         self.queries = {"los": 0, "obstacle": 0, "episode": 0, "refused": 0, "not_held": 0}
         self._queries_lock = threading.Lock()
         self.tick_costs: deque = deque(maxlen=100_000)
+        self.physics_cpu_s = 0.0  # the simulator's step alone (this thread's CPU), beside tick_costs
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
         self.publishers = CountedPublishers(session)
         self._asked: dict[tuple[str, str], tuple[int, int]] = {}  # (kind, robot) -> last two ticks asked
@@ -585,7 +586,9 @@ class World:
         for robot, command in outcome.commands.items():
             if command is not None:
                 self.physics.apply(robot, command)
+        physics_from = time.thread_time()
         self.physics.step()
+        self.physics_cpu_s += time.thread_time() - physics_from
         # What the world itself spends per tick, without the waits for the agents and the poses.
         self.tick_costs.append(busy - self._pose_wait_s + time.perf_counter() - resumed)
         self._pose_wait_s = 0.0
@@ -636,6 +639,7 @@ class World:
             "end": reason, "last_tick": tick, "sim_time_s": round(self.physics.time, 6),
             "commands": self.clock.stats(), "dropped": self.drops.counts(), "queries": queries,
             "tick_cost_ms": percentiles(self.tick_costs, scale=1e3), "obstacles": obstacles,
+            "physics_cpu_ms": round(1e3 * self.physics_cpu_s / tick, 4) if tick else None,
             "external": self.tracked.summary(self._track_time()),
             "published": dict(self.publishers.published),
         }

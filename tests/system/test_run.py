@@ -121,6 +121,13 @@ def test_lip_lockstep_run_walks_without_falling(tmp_path):
         assert not robot["fell"] and robot["mpc_solve_ms"]["p50"] > 0
         assert robot["min_obstacle_clearance_m"] > 0
     assert summary["robots"]["red"]["path_length_m"] > 0.2  # walking, not standing
+    # The control's own CPU beside the processes': the controller's is part of its agent's,
+    # the physics' part of what the world's tick costs.
+    for robot in summary["robots"].values():
+        agent = robot["agent"]
+        assert 0 < agent["controller_cpu_ms"] < agent["cpu_per_tick_ms"], agent
+    world = summary["world"]
+    assert 0 < world["physics_cpu_ms"] < world["tick_cost_ms"]["max"], world
     own_keys_only(summary)
     print(f"\nlip: {summary['real_time_factor']}x real time, red tick {summary['robots']['red']['tick_ms']}, "
           f"mpc {summary['robots']['red']['mpc_solve_ms']}")
