@@ -388,8 +388,12 @@ def bench_system(ticks: int) -> dict[str, Any]:
         "tick_latency_ms_peer": {**(two["peer"]["tick_latency_ms"] or {}), "from": "the same, every process a peer"},
         "transport_echo_ms": echo,
         "real_time_factor": {_run_name(r): r["real_time_factor"] for r in runs},
+        # Every process's CPU per tick over the controllers' and the physics' own, in each run.
+        "runtime_over_control": {_run_name(r): r["runtime_over_control"] for r in runs},
+        "agent_over_controller": {_run_name(r): r["agent_over_controller"] for r in runs},
         "runs": runs,
-        "targets": {"tick_latency_p50_ms": 0.3, "two_robot_real_time_factor": 3.0, "for": "mujoco_2_robots"},
+        "targets": {"tick_latency_p50_ms": 0.3, "two_robot_real_time_factor": 3.0, "runtime_over_control": 1.6,
+                    "agent_over_controller": 1.3, "for": "mujoco_2_robots"},
         "wall_s": round(time.monotonic() - started, 1),
         "load_average": {"start": [round(v, 2) for v in load_start], "end": [round(v, 2) for v in os.getloadavg()]},
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "processor": platform.machine()},
