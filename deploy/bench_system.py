@@ -165,7 +165,8 @@ class _CpuMeter(LauncherSampler):
         launcher = self.launcher
         pids = {name: child.pid for name, child in list(launcher.children.items())}
         snapshot = {name: _process_cpu_s(pid) for name, pid in pids.items()}
-        snapshot["launcher"] = time.process_time()
+        # The launcher runs in this process: its CPU without this sampling thread's own.
+        snapshot["launcher"] = time.process_time() - time.thread_time()
         snapshot = {name: value for name, value in snapshot.items() if value is not None}
         if launcher.started_at is None:
             return

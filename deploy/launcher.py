@@ -44,11 +44,14 @@ machine and for measuring what security costs; the launcher says so in a warning
 
 The launcher is a client of the router too. It subscribes to the world state, the events
 and the agents' status (it is not an agent) to show a progress line and to compute
-`DIR/summary.json` (see `deploy.metrics`); for `pursuit report` it also keeps the tracks
+`DIR/summary.json` (see `deploy.metrics`); for `pursuit report` it also writes the tracks
 (`DIR/tracks.npz`) and a copy of the scenario file (`DIR/scenario.toml`). The world states
-and the statuses (several per tick) wait in Zenoh's channels and the launcher's loop reads
-them in batches every `DRAIN_EVERY_S`, instead of a Python callback thread waking for
-each; the events (a few per run) come on a callback.
+and the statuses wait in Zenoh's channels and the launcher's loop reads them in batches
+every `DRAIN_EVERY_S`, instead of a Python callback thread waking for each; the events (a
+few per run) come on a callback. Of the world states it decodes only the newest of each
+batch, for the progress line: the track of every one the world keeps itself and writes at
+the end (`--tracks`, world_sim.track_log), so that the launcher's cost does not grow with
+the tick rate.
 """
 
 from __future__ import annotations
@@ -80,6 +83,7 @@ from messages.runtime import TickWindow, stop_on_signals
 from messages.telemetry import Status
 from messages.world import EpisodeEvent, WorldState
 from world_sim.scenario import Scenario
+from world_sim.track_log import load_track_arrays
 from world_sim.zenoh_session import load_config, open_session
 
 log = logging.getLogger("launcher")
@@ -233,6 +237,11 @@ class Launcher:
     # --- processes -------------------------------------------------------------------------------
 
     @property
+    def world_tracks(self) -> Path:
+        """Where the world writes the ground truth's track (merged into tracks.npz)."""
+        return self.options.out / "world-tracks.npz"
+
+    @property
     def external_deadline_ms(self) -> float:
         """Lockstep: how long an external robot's bridge waits for its agent, and the world
         for its pose. It guards against a hung agent only: a short one turns a loaded
@@ -254,7 +263,7 @@ class Launcher:
         world = ["world", *zenoh_config, "--scenario", str(o.scenario_path), "--session", self.session_name, "--connect", endpoint,
                  "--fidelity", o.fidelity, f"--{o.clock}", "--seed", str(o.scenario.seed),
                  "--duration", repr(o.scenario.duration_s), "--deadline-ms", repr(o.deadline_ms),
-                 "--wait-agents", repr(o.wait_agents_s)]
+                 "--wait-agents", repr(o.wait_agents_s), "--tracks", str(self.world_tracks)]
         if o.scenario.external_robots and o.clock == "lockstep":
             # An external robot's pose keeps pace with its bridge, which waits that long for its agent.
             world += ["--pose-deadline-ms", repr(self.external_deadline_ms)]
@@ -425,11 +434,19 @@ class Launcher:
             self.started_at = time.monotonic()
         self.metrics.on_state(state)
 
-    def _drain(self, channels: list[tuple[object, Any]]) -> None:
-        """Everything the telemetry channels hold now, each to its handler."""
-        for channel, handle in channels:
+    def _drain(self, channels: list[tuple[object, Any, bool]]) -> None:
+        """Everything the telemetry channels hold now, each to its handler; of a channel
+        marked newest-only, only its newest sample (the world states: for the progress and
+        the clock; their track comes from the world at the end, so that the launcher costs
+        a decode per drain, not per tick)."""
+        for channel, handle, newest_only in channels:
+            newest = None
             while (sample := channel.try_recv()) is not None:  # type: ignore[attr-defined]
-                handle(sample)
+                if not newest_only:
+                    handle(sample)
+                newest = sample
+            if newest_only and newest is not None:
+                handle(newest)
 
     def _on_event(self, sample: zenoh.Sample) -> None:
         try:
@@ -504,8 +521,9 @@ class Launcher:
             session = open_session(config, retry_s=20.0, stop=self.stop)
             k = self.keys
             channel = zenoh.handlers.FifoChannel
-            telemetry = [(session.declare_subscriber(k.world_state(), channel(TELEMETRY_CAPACITY)), self._on_state),
-                         (session.declare_subscriber(k.every(Kind.STATUS), channel(TELEMETRY_CAPACITY)), self._on_status)]
+            telemetry = [(session.declare_subscriber(k.world_state(), channel(TELEMETRY_CAPACITY)), self._on_state, True),
+                         (session.declare_subscriber(k.every(Kind.STATUS), channel(TELEMETRY_CAPACITY)), self._on_status,
+                          False)]
             held = [session.declare_subscriber(k.world_events(), self._on_event),  # noqa: F841 (held until close)
                     session.liveliness().declare_token(k.liveliness("launcher", "launcher"))]
             world = self.children["world"]
@@ -545,10 +563,26 @@ class Launcher:
             child = every.get(name)
             if code != 0 and child is not None:
                 self._fault(child.name, child, " at the stop (it ignored SIGTERM)" if child.killed_at_stop else "")
+        self._take_world_tracks()
         summary = self.summary(codes, time.monotonic() - wall_start)
         (o.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         self.save_figure_inputs()
         return summary
+
+    def _take_world_tracks(self) -> None:
+        """The world's own track of every world state, in place of the states the launcher
+        sampled; a world that died wrote none, and the sampled ones are what there is."""
+        path = self.world_tracks
+        if not path.exists():
+            log.warning("launcher: the world wrote no track (%s); the tracks are the world states sampled", path)
+            return
+        try:
+            self.metrics.use_world_tracks(load_track_arrays(path))
+        except (OSError, ValueError, KeyError) as exc:
+            log.warning("launcher: the world's track %s is unreadable (%s); the tracks are the world states sampled",
+                        path, exc)
+            return
+        path.unlink()
 
     def save_figure_inputs(self) -> None:
         """What `pursuit report` draws from: the tracks, and the scenario file as run."""

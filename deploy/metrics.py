@@ -32,6 +32,7 @@ from messages.angles import yaw_of_quaternion
 from messages.runtime import percentiles
 from messages.telemetry import Status
 from messages.world import WorldState
+from world_sim.track_log import TRACK_ARRAYS
 
 CYCLE_MAX_RESIDUAL = 0.15
 CYCLE_MAX_RADIUS_M = 20.0
@@ -40,7 +41,7 @@ MAX_SAMPLES = 2_000_000
 # The per-robot arrays of `tracks.npz` (written here, read by `deploy.report.run_data`):
 # name → columns per sample (None: one value), on the world states' clock and on the
 # statuses' clock.
-TRACK_WORLD_ARRAYS = {"time": None, "torso_xy": 2, "yaw": None, "com_xy": 2, "left_sole": 3, "right_sole": 3}
+TRACK_WORLD_ARRAYS = TRACK_ARRAYS
 TRACK_STATUS_ARRAYS = {"status_time": None, "speed": None, "turn_rate": None, "evading": None}
 
 
@@ -104,6 +105,18 @@ class RunMetrics:
                          if p in positions and e in positions]
             if distances:
                 self.latest_distance = min(distances)
+
+    def use_world_tracks(self, arrays: dict[str, np.ndarray]) -> None:
+        """The tracks the world kept of every world state (`world_sim.track_log`), in place
+        of those fed by `on_state` (which, to spare the launcher a decode per tick, saw only
+        some of them)."""
+        with self._lock:
+            for name, track in self._tracks.items():
+                if f"{name}/time" not in arrays:
+                    continue
+                track.time, track.yaw = arrays[f"{name}/time"], arrays[f"{name}/yaw"]
+                track.xy, track.com_xy = arrays[f"{name}/torso_xy"], arrays[f"{name}/com_xy"]
+                track.left_sole, track.right_sole = arrays[f"{name}/left_sole"], arrays[f"{name}/right_sole"]
 
     def on_status(self, status: Status) -> None:
         with self._lock:

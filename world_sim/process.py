@@ -86,6 +86,7 @@ from world_sim.oracle import Pose
 from world_sim.templates import make_physics
 from world_sim.scenario import Scenario
 from world_sim.external import TrackLimits
+from world_sim.track_log import TrackLog
 from world_sim.sensing import SensingError, SensingService, TickNotHeld
 from world_sim.tracked import NoBodies, TrackedRobots
 from world_sim.zenoh_session import load_config, open_session
@@ -130,6 +131,7 @@ class WorldOptions:
     name: str = WORLD_NAME
     fidelity: str = "mujoco"  # or "unicycle", "lip": see world_sim.templates
     track_limits: TrackLimits = field(default_factory=TrackLimits)  # external robots' pose sources
+    tracks: Path | None = None  # where to write the ground truth's track at the end (world_sim.track_log)
 
 
 def episode_info(scenario: Scenario, clock: str, link_names: tuple[str, ...], fidelity: str) -> EpisodeInfo:
@@ -239,6 +241,7 @@ class World:
         self.queries = {"los": 0, "obstacle": 0, "episode": 0, "refused": 0, "not_held": 0}
         self._queries_lock = threading.Lock()
         self.tick_costs: deque = deque(maxlen=100_000)
+        self.track_log = TrackLog() if options.tracks is not None else None
         self.physics_cpu_s = 0.0  # the simulator's step alone (this thread's CPU), beside tick_costs
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
         self.publishers = CountedPublishers(session)
@@ -508,10 +511,18 @@ class World:
             detail = kind
         self._ended = True
         self._serve_questions()
+        if self.track_log is not None:
+            self._save_tracks(self.options.tracks)  # type: ignore[arg-type]
         summary = self.summary(tick, detail)
         self._event("end", tick, self._end_text(summary))
         summary["published"] = dict(self.publishers.published)  # the end event included
         return summary
+
+    def _save_tracks(self, path: Path) -> None:
+        """Whole or not at all: a world killed while writing leaves no half file behind."""
+        partial = path.with_name(path.name + ".partial")
+        self.track_log.save(partial)  # type: ignore[union-attr]
+        partial.replace(path)
 
     def _observe(self, tick: int) -> tuple[str, str, str | None] | None:
         """The world at ``tick``: sensing snapshot in, is it over? (Its ground truth goes
@@ -601,6 +612,8 @@ class World:
             if self.external:
                 state = WorldState(tick=tick, time=state.time, robots=(*state.robots, *self.tracked.states()))
             self.publishers.put("state", state.encode())
+            if self.track_log is not None:
+                self.track_log.add(state)
         self._track_obstacles()
 
     def _track_obstacles(self) -> None:

@@ -93,6 +93,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="wait up to S seconds for every robot's agent before tick 0 (0: start at once)")
     parser.add_argument("--fidelity", choices=("mujoco", "unicycle", "lip"), default="mujoco",
                         help="what simulates the robots: MuJoCo NAOs (default), unicycles, or LIPs with kinematic feet")
+    parser.add_argument("--tracks", type=Path, default=None, metavar="FILE.npz",
+                        help="at the end, write the ground truth's track (every world state's robot poses) here")
     parser.add_argument("--state-every", type=int, default=1, metavar="N",
                         help="publish the ground truth every N-th tick (default 1)")
     parser.set_defaults(run=run)
@@ -113,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         listen=tuple(args.listen), clock=args.clock, deadline_s=args.deadline_ms / 1e3,
         pose_deadline_s=None if args.pose_deadline_ms is None else args.pose_deadline_ms / 1e3,
         wait_agents_s=args.wait_agents, wait_recorder=args.wait_recorder, state_every=args.state_every,
-        fidelity=args.fidelity, connect_retry_s=args.connect_retry)
+        fidelity=args.fidelity, connect_retry_s=args.connect_retry, tracks=args.tracks)
     try:
         summary = run_world(options)
     except SessionConfigError as exc:
