@@ -59,6 +59,11 @@ class MpcSolution:
     fallback: int  # 0 solved, 1 relaxed (7)/(9), 2 previous plan shifted
     iterations: int
     solve_ms: float  # update + solve, wall clock
+    # How far the relaxed problem (fallback 1) gave way: the slacks of (7) in x and y (the
+    # amount added to Σ k_i ż_i) and of (9) (the distance a footstep may lie beyond the
+    # half-plane). The solver's values when solved (pinned to 0 unless fallback 1); zeros
+    # for a shifted plan (fallback 2).
+    slacks: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 @dataclass
@@ -288,7 +293,8 @@ class IsMpc:
         both = self._com_from_state @ state.columns() + self._com_from_inputs @ u  # (2N, 2)
         com, com_velocity = both[: self.n], both[self.n:]
         steps = np.column_stack([x[lay.footstep(0)], x[lay.footstep(1)], thetas])
-        return MpcSolution(u, com, com_velocity, zmp, steps, fallback, iters, ms)
+        slacks = x[[lay.stability_slack(0), lay.stability_slack(1), lay.obstacle_slack]]
+        return MpcSolution(u, com, com_velocity, zmp, steps, fallback, iters, ms, slacks)
 
     def _shifted_previous(self, state: LipState, thetas: np.ndarray, ms: float) -> MpcSolution:
         prev = self._previous

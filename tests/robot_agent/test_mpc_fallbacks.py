@@ -89,6 +89,14 @@ def test_a_divergent_state_no_zmp_can_catch_falls_back_to_the_relaxed_problem():
     assert zmp_outside_standing_box(solution.zmp) < TOL
     assert np.max(solution.zmp[:, 0]) == pytest.approx(P.zmp_box_x / 2, abs=TOL)
     assert np.all(solution.zmp_velocity[:, 0] >= -TOL / P.delta)  # never away from the runaway
+    # Only (7) in x gave way, by exactly what the plan's ZMP leaves of x_u − z0 (the
+    # truncated tail: Σ ż_i (e^{−η(i−1)δ} − e^{−ηiδ})/η); (7) in y and (9) did not.
+    i = np.arange(1, P.n_samples + 1)
+    weights = (np.exp(-P.eta * (i - 1) * P.delta) - np.exp(-P.eta * i * P.delta)) / P.eta
+    left_over = runaway.divergent_component(P.eta) - runaway.zmp - weights @ solution.zmp_velocity
+    assert left_over[0] > 0.4  # the ZMP box lets the ZMP catch only a little of it
+    assert solution.slacks[0] == pytest.approx(left_over[0], rel=1e-3)
+    np.testing.assert_allclose(solution.slacks[1:], 0.0, atol=1e-6)
     # At rest again, the plan recovers within a few ticks (the first ones start warm from
     # the runaway's plan and may run out of iterations).
     at_rest = LipState.at_rest(np.zeros(2))
@@ -136,3 +144,28 @@ def test_a_tick_even_the_relaxed_problem_cannot_meet_shifts_the_previous_plan_by
     # And the walk's own next tick solves the hard problem again.
     recovered = mpc.solve(state, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0)
     assert recovered.fallback == 0 and np.all(np.isfinite(recovered.zmp))
+
+
+def test_the_relaxed_problem_lets_the_obstacle_slack_take_exactly_the_pinned_footsteps_violation():
+    """The committed footstep lies 5 cm beyond (9)'s half-plane and cannot move: the
+    relaxed problem's obstacle slack (one for every footstep) is then 5 cm, the least that
+    lets the pinned footstep through, and footstep 2 may use it as well but no more. The
+    iteration limit is lifted so that the relaxed problem converges (with the default
+    limit the fallback's iterate is used as it is, see `IsMpc._solve_tick`); the stability
+    slacks take what (7) leaves over, written out as in the runaway test."""
+    params = dataclasses.replace(P, solver_max_iter=20000)
+    mpc = IsMpc(params)
+    _, state, window, planned = walk_until_committed(mpc)
+    committed = planned.footsteps[0, :2].copy()
+    wall = HalfPlane(np.array([-1.0, 0.0]), np.array([committed[0] - 0.05, 0.0]))
+    solution = mpc.solve(state, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0, wall)
+    assert solution.fallback == 1
+    margins = (solution.footsteps[:, :2] - wall.point) @ wall.normal
+    assert margins[0] == pytest.approx(-0.05, abs=1e-3)  # the pin held
+    assert solution.slacks[2] == pytest.approx(0.05, abs=1e-3)
+    assert np.all(margins >= -solution.slacks[2] - 1e-4)
+    i = np.arange(1, P.n_samples + 1)
+    weights = (np.exp(-P.eta * (i - 1) * P.delta) - np.exp(-P.eta * i * P.delta)) / P.eta
+    left_over = state.divergent_component(P.eta) - state.zmp - weights @ solution.zmp_velocity
+    np.testing.assert_allclose(solution.slacks[:2], left_over, atol=1e-5)
+    assert np.max(np.abs(solution.slacks[:2])) < 2e-3  # (7) itself barely gave way
