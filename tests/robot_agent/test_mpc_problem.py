@@ -208,3 +208,109 @@ def test_every_attempt_is_counted_by_its_solver_status(committed_tick):
     attempts = mpc.stats.ticks + mpc.stats.fallbacks  # a fallback tick tries twice
     assert sum(mpc.stats.statuses.values()) == attempts
     assert mpc.stats.statuses.get("solved", 0) > 0
+
+
+def rotation(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def previewed_footsteps(window, solution, v: float, omega: float, params: MpcParams) -> dict[int, np.ndarray]:
+    """Every footstep the window names, by index (−1 the previous support foot, 0 the
+    support foot, 1..M the plan's, beyond M the preview): each previewed footstep lies v·Ts
+    ahead of the one before along that one's heading and L to its side, and turns ω·Ts
+    further (a final footstep lands beside the one before)."""
+    feet = {-1: np.array(window.previous.xy), 0: np.array(window.support.xy)}
+    headings = {-1: window.previous.theta, 0: window.support.theta}
+    m = len(solution.footsteps)
+    for j in range(1, len(window.sides) + 1):
+        if j <= m:
+            feet[j], headings[j] = solution.footsteps[j - 1, :2], solution.footsteps[j - 1, 2]
+            continue
+        final = window.final_index is not None and j >= window.final_index
+        forward = 0.0 if final else v * params.step_duration
+        lateral = params.step_width if window.sides[j - 1] == "left" else -params.step_width
+        feet[j] = feet[j - 1] + rotation(headings[j - 1]) @ np.array([forward, lateral])
+        headings[j] = headings[j - 1] + omega * params.step_duration
+    return feet
+
+
+def support_centre(window, feet: dict[int, np.ndarray], times: np.ndarray) -> np.ndarray:
+    """The centre of the support region at each time: over a segment it moves linearly
+    from lerp(f_a, f_b, α0) to lerp(f_a, f_b, α1); after the last segment it stays."""
+    knots, values = [], []
+    for seg in window.segments:
+        for t, alpha in ((seg.start, seg.alpha0), (seg.end, seg.alpha1)):
+            knots.append(t)
+            values.append(feet[seg.a] + alpha * (feet[seg.b] - feet[seg.a]))
+    knots, values = np.array(knots), np.array(values)
+    return np.column_stack([np.interp(times, knots, values[:, axis]) for axis in (0, 1)])
+
+
+def anticipative_residual(state: LipState, solution, window, v: float, omega: float, params: MpcParams) -> np.ndarray:
+    """(7) in its integral form, x_u = η ∫_0^∞ e^{−ηt} z(t) dt, with z the plan's ZMP
+    (linear between samples) over the horizon T and the centre of the previewed footsteps
+    after it (the anticipative tail), by quadrature: x_u minus the integral, per axis."""
+    eta, delta, n = params.eta, params.delta, params.n_samples
+    horizon, step = n * delta, 5e-4
+    inside = np.linspace(0.0, horizon, int(round(horizon / step)) + 1)
+    samples = delta * np.arange(n + 1)
+    zmp = np.vstack([state.zmp, solution.zmp])
+    z = np.column_stack([np.interp(inside, samples, zmp[:, axis]) for axis in (0, 1)])
+    after = np.linspace(horizon, horizon + 30.0 / eta, int(round(30.0 / eta / step)) + 1)  # e^{−30}: the rest
+    centre = support_centre(window, previewed_footsteps(window, solution, v, omega, params), after)
+    integral = (np.trapezoid(np.exp(-eta * inside)[:, None] * z, inside, axis=0)
+                + np.trapezoid(np.exp(-eta * after)[:, None] * centre, after, axis=0))
+    return state.divergent_component(eta) - eta * integral
+
+
+def test_the_anticipative_tail_meets_the_stability_constraint_with_the_previewed_footsteps():
+    """With `tail = "anticipative"` the ZMP, after the horizon, follows the centre of the
+    footsteps previewed beyond it (as the gait asks the timeline for M + preview_steps of
+    them). Walking and turning, every solved tick meets (7) in its integral form, with that
+    centre written out from the footsteps and the timeline's segments; the truncated tail's
+    (7) is off by 1e-4 to 1e-3 on the same ticks."""
+    params = MpcParams(tail="anticipative")
+    v, omega = 0.1, 0.3
+    mpc = IsMpc(params)
+    timeline = standing()
+    timeline.request(True)
+    state = LipState.at_rest(np.zeros(2))
+    worst, truncated_off, checked = 0.0, math.inf, 0
+    for k in range(90):
+        window = timeline.window(params.n_footsteps + params.preview_steps)
+        thetas = window.support.theta + omega * params.step_duration * np.arange(1, params.n_footsteps + 1)
+        solution = mpc.solve(state, window, thetas, v, omega, window.support.theta)
+        if solution.fallback == 0 and k % 3 == 0:
+            worst = max(worst, float(np.max(np.abs(anticipative_residual(state, solution, window, v, omega, params)))))
+            truncated_off = min(truncated_off, float(np.max(np.abs(
+                stability_residual(state, solution.zmp_velocity, params.delta)))))
+            checked += 1
+        state = state.step(solution.zmp_velocity[0], mpc.a, mpc.b)
+        x, y, theta = solution.footsteps[0]
+        timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
+    assert checked > 25
+    assert worst < 1e-5, worst
+    assert truncated_off > 5e-5, truncated_off  # the tail matters on every tick checked
+
+
+@pytest.mark.parametrize("push", [0.5, 2.0, -2.3])
+def test_the_zmp_box_of_rotated_feet_is_rotated_with_them(push):
+    """Standing with both feet turned by 0.6 rad about the origin, the CoM running away
+    at 3 m/s in a direction `push` rad from the feet's heading: the relaxed problem drives
+    the ZMP into the corner of (6)'s box on that side. The box, from geometry: centred
+    between the feet, along their heading ±x_z/2, across ±(y_z/2 + L/2) (it spans both
+    soles, see `SupportPlan.regions`)."""
+    theta = 0.6
+    turn = rotation(theta)
+    timeline = GaitTimeline(P, Footstep(*(turn @ [0.0, HALF_WIDTH]), theta, "left"),
+                            Footstep(*(turn @ [0.0, -HALF_WIDTH]), theta, "right"))
+    mpc = IsMpc(P)
+    runaway = LipState(np.zeros(2), 3.0 * rotation(theta + push) @ [1.0, 0.0], np.zeros(2))
+    solution = mpc.solve(runaway, timeline.window(P.n_footsteps), np.full(P.n_footsteps, theta), 0.0, 0.0, theta)
+    assert solution.fallback == 1
+    half = np.array([P.zmp_box_x / 2, P.zmp_box_y / 2 + HALF_WIDTH])
+    in_feet_frame = solution.zmp @ turn  # Rᵀ z per sample
+    assert np.max(np.abs(in_feet_frame) - half) < TOL
+    corner = half * np.sign([math.cos(push), math.sin(push)])
+    np.testing.assert_allclose(in_feet_frame[-1], corner, atol=TOL)
