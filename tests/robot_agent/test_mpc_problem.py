@@ -163,14 +163,17 @@ def test_a_committed_footstep_stays_where_it_was_planned_whatever_the_command(co
     assert back.footsteps[1, 0] < planned.footsteps[1, 0] - 0.02
 
 
-def test_the_obstacle_half_plane_moves_only_the_footsteps_it_forbids(committed_tick):
-    """(9) through the nominal place of footstep 2: footstep 2 comes to its boundary,
-    footstep 1 (committed, and on the allowed side) stays."""
+@pytest.mark.parametrize("tilt", [0.0, 0.4])
+def test_the_obstacle_half_plane_moves_only_the_footsteps_it_forbids(committed_tick, tilt):
+    """(9) 2 cm behind the planned footstep 2, facing backwards (turned by `tilt` towards
+    footstep 1's side, so that both of its components count): footstep 2 comes to its
+    boundary, footstep 1 (committed, and on the allowed side) stays."""
     mpc, _, state, window, planned = committed_tick
     f1, f2 = planned.footsteps[0, :2], planned.footsteps[1, :2]
-    boundary = np.array([f2[0] - 0.02, 0.0])
-    assert f1[0] < boundary[0]  # footstep 1 is allowed
-    wall = HalfPlane(np.array([-1.0, 0.0]), boundary)
+    turn = tilt * math.copysign(1.0, f1[1] - f2[1])
+    normal = -np.array([math.cos(turn), -math.sin(turn)])
+    wall = HalfPlane(normal, f2 + 0.02 * normal)
+    assert (f1 - wall.point) @ normal > 0.01  # footstep 1 is allowed
     solution = mpc.solve(state, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0, wall)
     assert solution.fallback == 0
     margins = (solution.footsteps[:, :2] - wall.point) @ wall.normal
@@ -314,3 +317,61 @@ def test_the_zmp_box_of_rotated_feet_is_rotated_with_them(push):
     assert np.max(np.abs(in_feet_frame) - half) < TOL
     corner = half * np.sign([math.cos(push), math.sin(push)])
     np.testing.assert_allclose(in_feet_frame[-1], corner, atol=TOL)
+
+
+def test_the_anticipative_tail_holds_a_robot_standing_away_from_the_origin():
+    """Standing at rest over the midpoint of feet placed away from the origin: after the
+    horizon the ZMP is at that midpoint (the centre of both feet), and every solved plan
+    meets (7) in its integral form with that centre written out."""
+    params = MpcParams(tail="anticipative")
+    middle = np.array([1.0, 0.5])
+    timeline = GaitTimeline(params, Footstep(*(middle + [0.0, HALF_WIDTH]), 0.0, "left"),
+                            Footstep(*(middle - [0.0, HALF_WIDTH]), 0.0, "right"))
+    window = timeline.window(params.n_footsteps + params.preview_steps)
+    state = LipState.at_rest(middle)
+    solution = IsMpc(params).solve(state, window, np.zeros(params.n_footsteps), 0.0, 0.0, 0.0)
+    assert solution.fallback == 0
+    assert np.max(np.abs(anticipative_residual(state, solution, window, 0.0, 0.0, params))) < 1e-5
+
+
+def test_the_zmp_stays_on_the_support_foot_from_the_first_knot_of_its_single_support():
+    """From standing, the first weight shift ends where single support on the support foot
+    begins: the ZMP knot on that boundary takes the support foot's box (6), not the wider
+    box of both feet that ends there, so every planned sample of that single support lies
+    within ±x_z/2, ±y_z/2 of the support foot."""
+    mpc = IsMpc(P)
+    timeline = standing()
+    timeline.request(True)
+    state = LipState.at_rest(np.zeros(2))
+    times = P.delta * np.arange(1, P.n_samples + 1)
+    half = np.array([P.zmp_box_x / 2, P.zmp_box_y / 2])
+    worst, checked = -math.inf, 0
+    for _ in range(30):  # the first weight shift lasts 0.3 s
+        window = timeline.window(P.n_footsteps)
+        solution = mpc.solve(state, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0)
+        on_support = [seg for seg in window.segments if (seg.a, seg.b, seg.alpha0, seg.alpha1) == (-1, 0, 1.0, 1.0)][0]
+        inside = (times >= on_support.start - 1e-9) & (times <= on_support.end + 1e-9)
+        if solution.fallback == 0 and inside.any():
+            worst = max(worst, float(np.max(np.abs(solution.zmp[inside] - window.support.xy) - half)))
+            checked += 1
+        state = state.step(solution.zmp_velocity[0], mpc.a, mpc.b)
+        x, y, theta = solution.footsteps[0]
+        timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
+    assert checked > 20
+    assert worst < 1e-4, worst
+
+
+@pytest.mark.parametrize("omega", [2.0, -2.0])
+def test_the_velocity_reference_turns_with_omega_over_the_horizon(omega):
+    """(5)'s reference v (cos(θ + iωδ), sin(θ + iωδ)): with a ZMP box so wide that
+    nothing but the cost shapes the plan, the planned CoM velocity turns at ω over the
+    horizon, from the heading θ = 0.5 rad."""
+    params = dataclasses.replace(P, zmp_box_x=1.0, zmp_box_y=1.0)
+    heading = 0.5
+    solution = IsMpc(params).solve(LipState.at_rest(np.zeros(2)), standing().window(P.n_footsteps),
+                                   np.zeros(P.n_footsteps), 0.1, omega, heading)
+    assert solution.fallback == 0
+    samples = np.arange(20, 51)  # 0.21 s to 0.51 s: the CoM has caught up with the reference
+    direction = np.arctan2(solution.com_velocity[samples, 1], solution.com_velocity[samples, 0])
+    reference = heading + omega * P.delta * (samples + 1)
+    assert np.max(np.abs(direction - reference)) < 0.15
