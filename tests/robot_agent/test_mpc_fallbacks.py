@@ -7,6 +7,7 @@ normally again."""
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -112,11 +113,16 @@ def test_a_tick_even_the_relaxed_problem_cannot_meet_and_no_previous_plan_holds_
     mpc = IsMpc(P)
     window = standing().window(P.n_footsteps)
     state = LipState(np.array([0.01, -0.02]), np.zeros(2), np.array([0.004, -0.003]))
+    before = time.perf_counter()
     solution = mpc.solve(state, window, np.array([0.1, 0.2]), 10.0, 0.0, 0.0)
-    assert solution.fallback == 2
+    elapsed_ms = (time.perf_counter() - before) * 1e3
+    assert solution.fallback == 2 and solution.iterations == 0
+    assert 0.0 < solution.solve_ms <= elapsed_ms  # the time spent in the call, not a shifted plan's
+    np.testing.assert_array_equal(solution.slacks, 0.0)
     assert (mpc.stats.ticks, mpc.stats.fallbacks, mpc.stats.failures) == (1, 1, 1)
     assert mpc.stats.statuses == {"primal infeasible": 2}  # the hard and the relaxed attempt
-    np.testing.assert_array_equal(solution.zmp_velocity, 0.0)
+    np.testing.assert_array_equal(solution.zmp_velocity, np.zeros((P.n_samples, 2)))
+    np.testing.assert_array_equal(solution.com_velocity, np.zeros((P.n_samples, 2)))
     np.testing.assert_array_equal(solution.zmp, np.tile([0.004, -0.003], (P.n_samples, 1)))
     np.testing.assert_array_equal(solution.com, np.tile([0.01, -0.02], (P.n_samples, 1)))
     np.testing.assert_array_equal(solution.footsteps, [[0.004, -0.003, 0.1], [0.004, -0.003, 0.2]])
@@ -127,8 +133,11 @@ def test_a_tick_even_the_relaxed_problem_cannot_meet_shifts_the_previous_plan_by
     timeline, state, window, previous = walk_until_committed(mpc)
     stats = (mpc.stats.fallbacks, mpc.stats.failures)
     impossible = standing().window(P.n_footsteps)  # every footstep pinned 3 m ahead, as above
+    before = time.perf_counter()
     solution = mpc.solve(state, impossible, np.zeros(P.n_footsteps), 10.0, 0.0, 0.0)
+    elapsed_ms = (time.perf_counter() - before) * 1e3
     assert solution.fallback == 2 and solution.iterations == 0
+    assert 0.0 < solution.solve_ms <= elapsed_ms
     assert (mpc.stats.fallbacks, mpc.stats.failures) == (stats[0] + 1, stats[1] + 1)
     for name in ("zmp", "com", "com_velocity"):
         ours, theirs = getattr(solution, name), getattr(previous, name)
@@ -140,6 +149,7 @@ def test_a_tick_even_the_relaxed_problem_cannot_meet_shifts_the_previous_plan_by
     # A shifted plan shifted again: the fallback chain does not need a solved tick in between.
     twice = mpc.solve(state, impossible, np.zeros(P.n_footsteps), 10.0, 0.0, 0.0)
     assert twice.fallback == 2
+    assert (mpc.stats.fallbacks, mpc.stats.failures) == (stats[0] + 2, stats[1] + 2)
     np.testing.assert_array_equal(twice.zmp[:-2], previous.zmp[2:])
     # And the walk's own next tick solves the hard problem again.
     recovered = mpc.solve(state, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0)
@@ -169,3 +179,22 @@ def test_the_relaxed_problem_lets_the_obstacle_slack_take_exactly_the_pinned_foo
     left_over = state.divergent_component(P.eta) - state.zmp - weights @ solution.zmp_velocity
     np.testing.assert_allclose(solution.slacks[:2], left_over, atol=1e-5)
     assert np.max(np.abs(solution.slacks[:2])) < 2e-3  # (7) itself barely gave way
+
+
+def test_an_iterate_stopped_by_the_iteration_limit_is_counted_as_inexact():
+    """With `solver_max_iter` = 10 no attempt converges: each tick's hard problem is used
+    as it stands when it nearly holds (inexact), and otherwise the relaxed problem's iterate
+    is (always usable, also inexact). Every tick thus uses exactly one inexact iterate."""
+    mpc = IsMpc(dataclasses.replace(P, solver_max_iter=10))
+    timeline = standing()
+    timeline.request(True)
+    state = LipState.at_rest(np.zeros(2))
+    for _ in range(5):
+        window = timeline.window(P.n_footsteps)
+        solution = mpc.solve(state, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0)
+        assert solution.fallback in (0, 1) and solution.iterations == 10
+        state = state.step(solution.zmp_velocity[0], mpc.a, mpc.b)
+        x, y, theta = solution.footsteps[0]
+        timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
+    assert mpc.stats.inexact == mpc.stats.ticks == 5
+    assert mpc.stats.statuses == {"maximum iterations reached": mpc.stats.ticks + mpc.stats.fallbacks}

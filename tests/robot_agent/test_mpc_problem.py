@@ -15,6 +15,7 @@ import pytest
 from test_mpc_fallbacks import HALF_WIDTH, P, standing, walk_until_committed
 
 from robot_agent.ismpc import HalfPlane, IsMpc
+from robot_agent.ismpc.problem import _csc_pattern
 from robot_agent.lip import LipState
 from robot_agent.params import MpcParams
 from robot_agent.timeline import Footstep, GaitTimeline
@@ -182,13 +183,16 @@ def test_the_obstacle_half_plane_moves_only_the_footsteps_it_forbids(committed_t
     np.testing.assert_allclose(solution.footsteps[0, :2], f1, atol=TOL)
 
 
-@pytest.mark.parametrize("heading", [0.0, math.pi / 2, -2.5])
-def test_the_velocity_term_drives_the_com_along_the_heading(heading):
-    """(5)'s k_vel (ẋc − v cos θ)² + (ẏc − v sin θ)²: with both feet turned to θ, from 2 s to 3 s
-    of walking the CoM moves along θ at about v̄ (the cost weighs it against ZMP motion)."""
+@pytest.mark.parametrize(("heading", "k_vel"), [(0.0, (10.0, 10.0)), (math.pi / 2, (10.0, 10.0)), (-2.5, (10.0, 10.0)),
+                                              (math.pi / 2, (10.0, 3.0)), (0.0, (3.0, 10.0))])
+def test_the_velocity_term_drives_the_com_along_the_heading(heading, k_vel):
+    """(5)'s k_vel,x (ẋc − v cos θ)² + k_vel,y (ẏc − v sin θ)²: with both feet turned to θ,
+    from 2 s to 3 s of walking the CoM moves along θ at about v̄ (the cost weighs it against
+    ZMP motion), also when the two axes' weights differ."""
     c, s = math.cos(heading), math.sin(heading)
     side = np.array([-s, c]) * HALF_WIDTH
-    mpc = IsMpc(P)
+    params = dataclasses.replace(P, k_vel_x=k_vel[0], k_vel_y=k_vel[1])
+    mpc = IsMpc(params)
     timeline = GaitTimeline(P, Footstep(*side, heading, "left"), Footstep(*-side, heading, "right"))
     timeline.request(True)
     state = LipState.at_rest(np.zeros(2))
@@ -202,7 +206,8 @@ def test_the_velocity_term_drives_the_com_along_the_heading(heading):
         if k >= 200:
             velocities.append(state.com_velocity.copy())
     mean = np.mean(velocities, axis=0)
-    assert mean @ [c, s] == pytest.approx(0.1, rel=0.2)
+    # A lighter weight on the axis walked along tracks less closely (0.076 m/s for k_vel = 3).
+    assert mean @ [c, s] == pytest.approx(0.1, rel=0.2 if k_vel[0] == k_vel[1] else 0.3)
     assert abs(mean @ [-s, c]) < 0.02  # no drift sideways on average
 
 
@@ -375,3 +380,16 @@ def test_the_velocity_reference_turns_with_omega_over_the_horizon(omega):
     direction = np.arctan2(solution.com_velocity[samples, 1], solution.com_velocity[samples, 0])
     reference = heading + omega * P.delta * (samples + 1)
     assert np.max(np.abs(direction - reference)) < 0.15
+
+
+def test_the_solver_prints_nothing(capfd):
+    """A 100 Hz loop must not write to the terminal: OSQP runs quiet."""
+    mpc = IsMpc(P)
+    mpc.solve(LipState.at_rest(np.zeros(2)), standing().window(P.n_footsteps), np.zeros(P.n_footsteps), 0.0, 0.0, 0.0)
+    out, err = capfd.readouterr()
+    assert (out, err) == ("", "")
+
+
+def test_a_sparsity_pattern_with_a_duplicate_entry_is_refused():
+    with pytest.raises(AssertionError, match=r"^duplicate entries in the IS-MPC sparsity pattern$"):
+        _csc_pattern(np.array([0, 1, 0]), np.array([0, 1, 0]), (2, 2))
