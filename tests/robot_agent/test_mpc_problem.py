@@ -92,13 +92,17 @@ def test_every_solved_tick_meets_the_stability_constraint(tail):
     assert worst < 1e-4, worst
 
 
-def test_the_none_tail_leaves_the_divergent_component_free():
-    """Without (7) a runaway CoM is no reason to fall back: the problem stays feasible."""
+def test_the_none_tail_leaves_the_divergent_component_free(capfd):
+    """Without (7) a runaway CoM is no reason to fall back: the problem stays feasible, and
+    it is this tick's problem that is solved (OSQP takes the free row's bounds; a bound it
+    refused would leave it solving the data it had, and print why)."""
     mpc = IsMpc(MpcParams(tail="none"))
     runaway = LipState(np.zeros(2), np.array([3.0, 0.0]), np.zeros(2))
     solution = mpc.solve(runaway, standing().window(P.n_footsteps), np.zeros(P.n_footsteps), 0.0, 0.0, 0.0)
     assert solution.fallback == 0
     assert np.max(np.abs(stability_residual(runaway, solution.zmp_velocity, P.delta))) > 0.1
+    np.testing.assert_allclose(solution.footsteps[:, :2], [[0.0, -HALF_WIDTH], [0.0, HALF_WIDTH]], atol=1e-4)  # pinned
+    assert capfd.readouterr() == ("", "")
 
 
 def kinematic_offsets(support: Footstep, footsteps: np.ndarray, sides: tuple[str, ...]) -> np.ndarray:
