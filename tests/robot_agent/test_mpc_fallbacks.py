@@ -55,6 +55,14 @@ def zmp_outside_standing_box(zmp: np.ndarray) -> float:
     return float(np.max(np.abs(zmp) - half))
 
 
+def stability_left_over(state: LipState, zmp_velocity: np.ndarray) -> np.ndarray:
+    """What (7) with the truncated tail leaves unmet, per axis: x_u − z0 minus
+    Σ ż_i (e^{−η(i−1)δ} − e^{−ηiδ})/η. The relaxed problem's stability slack takes it."""
+    i = np.arange(1, len(zmp_velocity) + 1)
+    weights = (np.exp(-P.eta * (i - 1) * P.delta) - np.exp(-P.eta * i * P.delta)) / P.eta
+    return state.divergent_component(P.eta) - state.zmp - weights @ zmp_velocity
+
+
 def test_an_obstacle_half_plane_that_excludes_the_committed_footstep_falls_back_to_the_relaxed_problem():
     """The swing foot is about to land (footstep 1 pinned where it was planned) and (9)
     now forbids that very place: the hard problem is infeasible, the relaxed one keeps the
@@ -90,11 +98,9 @@ def test_a_divergent_state_no_zmp_can_catch_falls_back_to_the_relaxed_problem():
     assert zmp_outside_standing_box(solution.zmp) < TOL
     assert np.max(solution.zmp[:, 0]) == pytest.approx(P.zmp_box_x / 2, abs=TOL)
     assert np.all(solution.zmp_velocity[:, 0] >= -TOL / P.delta)  # never away from the runaway
-    # Only (7) in x gave way, by exactly what the plan's ZMP leaves of x_u − z0 (the
-    # truncated tail: Σ ż_i (e^{−η(i−1)δ} − e^{−ηiδ})/η); (7) in y and (9) did not.
-    i = np.arange(1, P.n_samples + 1)
-    weights = (np.exp(-P.eta * (i - 1) * P.delta) - np.exp(-P.eta * i * P.delta)) / P.eta
-    left_over = runaway.divergent_component(P.eta) - runaway.zmp - weights @ solution.zmp_velocity
+    # Only (7) in x gave way, by exactly what the plan's ZMP leaves of x_u − z0; (7) in y
+    # and (9) did not.
+    left_over = stability_left_over(runaway, solution.zmp_velocity)
     assert left_over[0] > 0.4  # the ZMP box lets the ZMP catch only a little of it
     assert solution.slacks[0] == pytest.approx(left_over[0], rel=1e-3)
     np.testing.assert_allclose(solution.slacks[1:], 0.0, atol=1e-6)
@@ -174,10 +180,7 @@ def test_the_relaxed_problem_lets_the_obstacle_slack_take_exactly_the_pinned_foo
     assert margins[0] == pytest.approx(-0.05, abs=1e-3)  # the pin held
     assert solution.slacks[2] == pytest.approx(0.05, abs=1e-3)
     assert np.all(margins >= -solution.slacks[2] - 1e-4)
-    i = np.arange(1, P.n_samples + 1)
-    weights = (np.exp(-P.eta * (i - 1) * P.delta) - np.exp(-P.eta * i * P.delta)) / P.eta
-    left_over = state.divergent_component(P.eta) - state.zmp - weights @ solution.zmp_velocity
-    np.testing.assert_allclose(solution.slacks[:2], left_over, atol=1e-5)
+    np.testing.assert_allclose(solution.slacks[:2], stability_left_over(state, solution.zmp_velocity), atol=1e-5)
     assert np.max(np.abs(solution.slacks[:2])) < 2e-3  # (7) itself barely gave way
 
 
