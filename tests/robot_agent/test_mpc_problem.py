@@ -169,11 +169,13 @@ def test_a_committed_footstep_stays_where_it_was_planned_whatever_the_command(co
 
 
 @pytest.mark.parametrize("tilt", [0.0, 0.4])
-def test_the_obstacle_half_plane_moves_only_the_footsteps_it_forbids(committed_tick, tilt):
+def test_the_obstacle_half_plane_moves_only_the_footsteps_it_forbids(tilt):
     """(9) 2 cm behind the planned footstep 2, facing backwards (turned by `tilt` towards
     footstep 1's side, so that both of its components count): footstep 2 comes to its
-    boundary, footstep 1 (committed, and on the allowed side) stays."""
-    mpc, _, state, window, planned = committed_tick
+    boundary, footstep 1 (committed, and on the allowed side) stays. Each case builds its
+    own MPC: the mutation run credits construction code only to the test that ran it."""
+    mpc = IsMpc(P)
+    _, state, window, planned = walk_until_committed(mpc)
     f1, f2 = planned.footsteps[0, :2], planned.footsteps[1, :2]
     turn = tilt * math.copysign(1.0, f1[1] - f2[1])
     normal = -np.array([math.cos(turn), -math.sin(turn)])
