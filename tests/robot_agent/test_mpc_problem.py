@@ -15,6 +15,7 @@ import pytest
 from test_mpc_fallbacks import HALF_WIDTH, P, standing, walk_until_committed
 
 from robot_agent.ismpc import HalfPlane, IsMpc
+from robot_agent.ismpc.problem import _csc_pattern
 from robot_agent.lip import LipState
 from robot_agent.params import MpcParams
 from robot_agent.timeline import Footstep, GaitTimeline
@@ -91,13 +92,17 @@ def test_every_solved_tick_meets_the_stability_constraint(tail):
     assert worst < 1e-4, worst
 
 
-def test_the_none_tail_leaves_the_divergent_component_free():
-    """Without (7) a runaway CoM is no reason to fall back: the problem stays feasible."""
+def test_the_none_tail_leaves_the_divergent_component_free(capfd):
+    """Without (7) a runaway CoM is no reason to fall back: the problem stays feasible, and
+    it is this tick's problem that is solved (OSQP takes the free row's bounds; a bound it
+    refused would leave it solving the data it had, and print why)."""
     mpc = IsMpc(MpcParams(tail="none"))
     runaway = LipState(np.zeros(2), np.array([3.0, 0.0]), np.zeros(2))
     solution = mpc.solve(runaway, standing().window(P.n_footsteps), np.zeros(P.n_footsteps), 0.0, 0.0, 0.0)
     assert solution.fallback == 0
     assert np.max(np.abs(stability_residual(runaway, solution.zmp_velocity, P.delta))) > 0.1
+    np.testing.assert_allclose(solution.footsteps[:, :2], [[0.0, -HALF_WIDTH], [0.0, HALF_WIDTH]], atol=1e-4)  # pinned
+    assert capfd.readouterr() == ("", "")
 
 
 def kinematic_offsets(support: Footstep, footsteps: np.ndarray, sides: tuple[str, ...]) -> np.ndarray:
@@ -163,14 +168,19 @@ def test_a_committed_footstep_stays_where_it_was_planned_whatever_the_command(co
     assert back.footsteps[1, 0] < planned.footsteps[1, 0] - 0.02
 
 
-def test_the_obstacle_half_plane_moves_only_the_footsteps_it_forbids(committed_tick):
-    """(9) through the nominal place of footstep 2: footstep 2 comes to its boundary,
-    footstep 1 (committed, and on the allowed side) stays."""
-    mpc, _, state, window, planned = committed_tick
+@pytest.mark.parametrize("tilt", [0.0, 0.4])
+def test_the_obstacle_half_plane_moves_only_the_footsteps_it_forbids(tilt):
+    """(9) 2 cm behind the planned footstep 2, facing backwards (turned by `tilt` towards
+    footstep 1's side, so that both of its components count): footstep 2 comes to its
+    boundary, footstep 1 (committed, and on the allowed side) stays. Each case builds its
+    own MPC: the mutation run credits construction code only to the test that ran it."""
+    mpc = IsMpc(P)
+    _, state, window, planned = walk_until_committed(mpc)
     f1, f2 = planned.footsteps[0, :2], planned.footsteps[1, :2]
-    boundary = np.array([f2[0] - 0.02, 0.0])
-    assert f1[0] < boundary[0]  # footstep 1 is allowed
-    wall = HalfPlane(np.array([-1.0, 0.0]), boundary)
+    turn = tilt * math.copysign(1.0, f1[1] - f2[1])
+    normal = -np.array([math.cos(turn), -math.sin(turn)])
+    wall = HalfPlane(normal, f2 + 0.02 * normal)
+    assert (f1 - wall.point) @ normal > 0.01  # footstep 1 is allowed
     solution = mpc.solve(state, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0, wall)
     assert solution.fallback == 0
     margins = (solution.footsteps[:, :2] - wall.point) @ wall.normal
@@ -179,13 +189,16 @@ def test_the_obstacle_half_plane_moves_only_the_footsteps_it_forbids(committed_t
     np.testing.assert_allclose(solution.footsteps[0, :2], f1, atol=TOL)
 
 
-@pytest.mark.parametrize("heading", [0.0, math.pi / 2, -2.5])
-def test_the_velocity_term_drives_the_com_along_the_heading(heading):
-    """(5)'s k_vel (ẋc − v cos θ)² + (ẏc − v sin θ)²: with both feet turned to θ, from 2 s to 3 s
-    of walking the CoM moves along θ at about v̄ (the cost weighs it against ZMP motion)."""
+@pytest.mark.parametrize(("heading", "k_vel"), [(0.0, (10.0, 10.0)), (math.pi / 2, (10.0, 10.0)), (-2.5, (10.0, 10.0)),
+                                              (math.pi / 2, (10.0, 3.0)), (0.0, (3.0, 10.0))])
+def test_the_velocity_term_drives_the_com_along_the_heading(heading, k_vel):
+    """(5)'s k_vel,x (ẋc − v cos θ)² + k_vel,y (ẏc − v sin θ)²: with both feet turned to θ,
+    from 2 s to 3 s of walking the CoM moves along θ at about v̄ (the cost weighs it against
+    ZMP motion), also when the two axes' weights differ."""
     c, s = math.cos(heading), math.sin(heading)
     side = np.array([-s, c]) * HALF_WIDTH
-    mpc = IsMpc(P)
+    params = dataclasses.replace(P, k_vel_x=k_vel[0], k_vel_y=k_vel[1])
+    mpc = IsMpc(params)
     timeline = GaitTimeline(P, Footstep(*side, heading, "left"), Footstep(*-side, heading, "right"))
     timeline.request(True)
     state = LipState.at_rest(np.zeros(2))
@@ -199,7 +212,8 @@ def test_the_velocity_term_drives_the_com_along_the_heading(heading):
         if k >= 200:
             velocities.append(state.com_velocity.copy())
     mean = np.mean(velocities, axis=0)
-    assert mean @ [c, s] == pytest.approx(0.1, rel=0.2)
+    # A lighter weight on the axis walked along tracks less closely (0.076 m/s for k_vel = 3).
+    assert mean @ [c, s] == pytest.approx(0.1, rel=0.2 if k_vel[0] == k_vel[1] else 0.3)
     assert abs(mean @ [-s, c]) < 0.02  # no drift sideways on average
 
 
@@ -208,3 +222,180 @@ def test_every_attempt_is_counted_by_its_solver_status(committed_tick):
     attempts = mpc.stats.ticks + mpc.stats.fallbacks  # a fallback tick tries twice
     assert sum(mpc.stats.statuses.values()) == attempts
     assert mpc.stats.statuses.get("solved", 0) > 0
+
+
+def rotation(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def previewed_footsteps(window, solution, v: float, omega: float, params: MpcParams) -> dict[int, np.ndarray]:
+    """Every footstep the window names, by index (−1 the previous support foot, 0 the
+    support foot, 1..M the plan's, beyond M the preview): each previewed footstep lies v·Ts
+    ahead of the one before along that one's heading and L to its side, and turns ω·Ts
+    further (a final footstep lands beside the one before)."""
+    feet = {-1: np.array(window.previous.xy), 0: np.array(window.support.xy)}
+    headings = {-1: window.previous.theta, 0: window.support.theta}
+    m = len(solution.footsteps)
+    for j in range(1, len(window.sides) + 1):
+        if j <= m:
+            feet[j], headings[j] = solution.footsteps[j - 1, :2], solution.footsteps[j - 1, 2]
+            continue
+        final = window.final_index is not None and j >= window.final_index
+        forward = 0.0 if final else v * params.step_duration
+        lateral = params.step_width if window.sides[j - 1] == "left" else -params.step_width
+        feet[j] = feet[j - 1] + rotation(headings[j - 1]) @ np.array([forward, lateral])
+        headings[j] = headings[j - 1] + omega * params.step_duration
+    return feet
+
+
+def support_centre(window, feet: dict[int, np.ndarray], times: np.ndarray) -> np.ndarray:
+    """The centre of the support region at each time: over a segment it moves linearly
+    from lerp(f_a, f_b, α0) to lerp(f_a, f_b, α1); after the last segment it stays."""
+    knots, values = [], []
+    for seg in window.segments:
+        for t, alpha in ((seg.start, seg.alpha0), (seg.end, seg.alpha1)):
+            knots.append(t)
+            values.append(feet[seg.a] + alpha * (feet[seg.b] - feet[seg.a]))
+    knots, values = np.array(knots), np.array(values)
+    return np.column_stack([np.interp(times, knots, values[:, axis]) for axis in (0, 1)])
+
+
+def anticipative_residual(state: LipState, solution, window, v: float, omega: float, params: MpcParams) -> np.ndarray:
+    """(7) in its integral form, x_u = η ∫_0^∞ e^{−ηt} z(t) dt, with z the plan's ZMP
+    (linear between samples) over the horizon T and the centre of the previewed footsteps
+    after it (the anticipative tail), by quadrature: x_u minus the integral, per axis."""
+    eta, delta, n = params.eta, params.delta, params.n_samples
+    horizon, step = n * delta, 5e-4
+    inside = np.linspace(0.0, horizon, int(round(horizon / step)) + 1)
+    samples = delta * np.arange(n + 1)
+    zmp = np.vstack([state.zmp, solution.zmp])
+    z = np.column_stack([np.interp(inside, samples, zmp[:, axis]) for axis in (0, 1)])
+    after = np.linspace(horizon, horizon + 30.0 / eta, int(round(30.0 / eta / step)) + 1)  # e^{−30}: the rest
+    centre = support_centre(window, previewed_footsteps(window, solution, v, omega, params), after)
+    integral = (np.trapezoid(np.exp(-eta * inside)[:, None] * z, inside, axis=0)
+                + np.trapezoid(np.exp(-eta * after)[:, None] * centre, after, axis=0))
+    return state.divergent_component(eta) - eta * integral
+
+
+def test_the_anticipative_tail_meets_the_stability_constraint_with_the_previewed_footsteps():
+    """With `tail = "anticipative"` the ZMP, after the horizon, follows the centre of the
+    footsteps previewed beyond it (as the gait asks the timeline for M + preview_steps of
+    them). Walking and turning, every solved tick meets (7) in its integral form, with that
+    centre written out from the footsteps and the timeline's segments; the truncated tail's
+    (7) is off by 1e-4 to 1e-3 on the same ticks."""
+    params = MpcParams(tail="anticipative")
+    v, omega = 0.1, 0.3
+    mpc = IsMpc(params)
+    timeline = standing()
+    timeline.request(True)
+    state = LipState.at_rest(np.zeros(2))
+    worst, truncated_off, checked = 0.0, math.inf, 0
+    for k in range(90):
+        window = timeline.window(params.n_footsteps + params.preview_steps)
+        thetas = window.support.theta + omega * params.step_duration * np.arange(1, params.n_footsteps + 1)
+        solution = mpc.solve(state, window, thetas, v, omega, window.support.theta)
+        if solution.fallback == 0 and k % 3 == 0:
+            worst = max(worst, float(np.max(np.abs(anticipative_residual(state, solution, window, v, omega, params)))))
+            truncated_off = min(truncated_off, float(np.max(np.abs(
+                stability_residual(state, solution.zmp_velocity, params.delta)))))
+            checked += 1
+        state = state.step(solution.zmp_velocity[0], mpc.a, mpc.b)
+        x, y, theta = solution.footsteps[0]
+        timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
+    assert checked > 25
+    assert worst < 1e-5, worst
+    assert truncated_off > 5e-5, truncated_off  # the tail matters on every tick checked
+
+
+@pytest.mark.parametrize("push", [0.5, 2.0, -2.3])
+def test_the_zmp_box_of_rotated_feet_is_rotated_with_them(push):
+    """Standing with both feet turned by 0.6 rad about the origin, the CoM running away
+    at 3 m/s in a direction `push` rad from the feet's heading: the relaxed problem drives
+    the ZMP into the corner of (6)'s box on that side. The box, from geometry: centred
+    between the feet, along their heading ±x_z/2, across ±(y_z/2 + L/2) (it spans both
+    soles, see `SupportPlan.regions`)."""
+    theta = 0.6
+    turn = rotation(theta)
+    timeline = GaitTimeline(P, Footstep(*(turn @ [0.0, HALF_WIDTH]), theta, "left"),
+                            Footstep(*(turn @ [0.0, -HALF_WIDTH]), theta, "right"))
+    mpc = IsMpc(P)
+    runaway = LipState(np.zeros(2), 3.0 * rotation(theta + push) @ [1.0, 0.0], np.zeros(2))
+    solution = mpc.solve(runaway, timeline.window(P.n_footsteps), np.full(P.n_footsteps, theta), 0.0, 0.0, theta)
+    assert solution.fallback == 1
+    half = np.array([P.zmp_box_x / 2, P.zmp_box_y / 2 + HALF_WIDTH])
+    in_feet_frame = solution.zmp @ turn  # Rᵀ z per sample
+    assert np.max(np.abs(in_feet_frame) - half) < TOL
+    corner = half * np.sign([math.cos(push), math.sin(push)])
+    np.testing.assert_allclose(in_feet_frame[-1], corner, atol=TOL)
+
+
+def test_the_anticipative_tail_holds_a_robot_standing_away_from_the_origin():
+    """Standing at rest over the midpoint of feet placed away from the origin: after the
+    horizon the ZMP is at that midpoint (the centre of both feet), and every solved plan
+    meets (7) in its integral form with that centre written out."""
+    params = MpcParams(tail="anticipative")
+    middle = np.array([1.0, 0.5])
+    timeline = GaitTimeline(params, Footstep(*(middle + [0.0, HALF_WIDTH]), 0.0, "left"),
+                            Footstep(*(middle - [0.0, HALF_WIDTH]), 0.0, "right"))
+    window = timeline.window(params.n_footsteps + params.preview_steps)
+    state = LipState.at_rest(middle)
+    solution = IsMpc(params).solve(state, window, np.zeros(params.n_footsteps), 0.0, 0.0, 0.0)
+    assert solution.fallback == 0
+    assert np.max(np.abs(anticipative_residual(state, solution, window, 0.0, 0.0, params))) < 1e-5
+
+
+def test_the_zmp_stays_on_the_support_foot_from_the_first_knot_of_its_single_support():
+    """From standing, the first weight shift ends where single support on the support foot
+    begins: the ZMP knot on that boundary takes the support foot's box (6), not the wider
+    box of both feet that ends there, so every planned sample of that single support lies
+    within ±x_z/2, ±y_z/2 of the support foot."""
+    mpc = IsMpc(P)
+    timeline = standing()
+    timeline.request(True)
+    state = LipState.at_rest(np.zeros(2))
+    times = P.delta * np.arange(1, P.n_samples + 1)
+    half = np.array([P.zmp_box_x / 2, P.zmp_box_y / 2])
+    worst, checked = -math.inf, 0
+    for _ in range(30):  # the first weight shift lasts 0.3 s
+        window = timeline.window(P.n_footsteps)
+        solution = mpc.solve(state, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0)
+        on_support = [seg for seg in window.segments if (seg.a, seg.b, seg.alpha0, seg.alpha1) == (-1, 0, 1.0, 1.0)][0]
+        inside = (times >= on_support.start - 1e-9) & (times <= on_support.end + 1e-9)
+        if solution.fallback == 0 and inside.any():
+            worst = max(worst, float(np.max(np.abs(solution.zmp[inside] - window.support.xy) - half)))
+            checked += 1
+        state = state.step(solution.zmp_velocity[0], mpc.a, mpc.b)
+        x, y, theta = solution.footsteps[0]
+        timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
+    assert checked > 20
+    assert worst < 1e-4, worst
+
+
+@pytest.mark.parametrize("omega", [2.0, -2.0])
+def test_the_velocity_reference_turns_with_omega_over_the_horizon(omega):
+    """(5)'s reference v (cos(θ + iωδ), sin(θ + iωδ)): with a ZMP box so wide that
+    nothing but the cost shapes the plan, the planned CoM velocity turns at ω over the
+    horizon, from the heading θ = 0.5 rad."""
+    params = dataclasses.replace(P, zmp_box_x=1.0, zmp_box_y=1.0)
+    heading = 0.5
+    solution = IsMpc(params).solve(LipState.at_rest(np.zeros(2)), standing().window(P.n_footsteps),
+                                   np.zeros(P.n_footsteps), 0.1, omega, heading)
+    assert solution.fallback == 0
+    samples = np.arange(20, 51)  # 0.21 s to 0.51 s: the CoM has caught up with the reference
+    direction = np.arctan2(solution.com_velocity[samples, 1], solution.com_velocity[samples, 0])
+    reference = heading + omega * P.delta * (samples + 1)
+    assert np.max(np.abs(direction - reference)) < 0.15
+
+
+def test_the_solver_prints_nothing(capfd):
+    """A 100 Hz loop must not write to the terminal: OSQP runs quiet."""
+    mpc = IsMpc(P)
+    mpc.solve(LipState.at_rest(np.zeros(2)), standing().window(P.n_footsteps), np.zeros(P.n_footsteps), 0.0, 0.0, 0.0)
+    out, err = capfd.readouterr()
+    assert (out, err) == ("", "")
+
+
+def test_a_sparsity_pattern_with_a_duplicate_entry_is_refused():
+    with pytest.raises(AssertionError, match=r"^duplicate entries in the IS-MPC sparsity pattern$"):
+        _csc_pattern(np.array([0, 1, 0]), np.array([0, 1, 0]), (2, 2))
