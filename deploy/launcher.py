@@ -551,12 +551,7 @@ class Launcher:
         return summary
 
     def save_figure_inputs(self) -> None:
-        """What `pursuit report` draws from: the tracks, and the scenario file as run."""
-        o = self.options
-        self.metrics.save_tracks(o.out / "tracks.npz")
-        copy = o.out / "scenario.toml"
-        if not (copy.exists() and copy.samefile(o.scenario_path)):
-            shutil.copyfile(o.scenario_path, copy)
+        save_figure_inputs(self.options, self.metrics)
 
     def summary(self, codes: dict[str, int], total_wall_s: float) -> dict[str, Any]:
         o = self.options
@@ -565,48 +560,12 @@ class Launcher:
                   else {} for name in self.roles}
         with self._lock:
             events = list(self.events)
-        capture = next((e for e in events if e.kind == "capture"), None)
-        falls = {e.robot for e in events if e.kind == "fall"}
         # An external robot's body may fall where the world does not see it (lost, or after the end).
-        falls |= {r for r in o.scenario.external_robots if (self.children[f"lola-sim-{r}"].last_json() or {}).get("fell")}
-        sim_time = world.get("sim_time_s", self.metrics.latest_time)
+        falls = {r for r in o.scenario.external_robots if (self.children[f"lola-sim-{r}"].last_json() or {}).get("fell")}
         wall = (self.ended_at or time.monotonic()) - self.started_at if self.started_at is not None else None
-        robots = {}
-        for name, role in self.roles.items():
-            status = self.metrics.status_summary(name)
-            agent = agents.get(name, {})
-            commands = world.get("commands", {}).get(name, {})
-            obstacles = world.get("obstacles", {}).get(name, {})
-            robots[name] = {
-                "role": role, "fell": name in falls,
-                "obstacle_contacts": obstacles.get("contact_ticks"),
-                "min_obstacle_clearance_m": obstacles.get("min_clearance_m"),
-                "path_length_m": round(self.metrics.path_length(name), 4),
-                "tick_ms": agent.get("tick_ms") or status["tick_ms"],
-                "mpc_solve_ms": agent.get("mpc_solve_ms") or status["mpc_solve_ms"],
-                "qp_fallbacks": max(agent.get("qp_fallbacks", 0), status["qp_fallbacks"]),
-                "late_commands": commands.get("late"), "missed_commands": commands.get("missed"),
-                "round_trip_ms": commands.get("round_trip_ms"),
-                "evading_since_s": status["evading_since_s"],
-                "agent": {key: agent.get(key) for key in ("ticks", "subscriptions", "queries", "dropped",
-                                                          "skipped_sensors", "published")},
-            }
-        min_distance = self.metrics.min_distance()
         return {
-            "scenario": o.scenario.name, "fidelity": o.fidelity, "seed": o.scenario.seed, "clock": o.clock, "topology": o.topology,
-            "session": self.session_name, "end": world.get("end") or ("failure" if self.failures else "interrupted"),
-            "sim_time_s": sim_time, "wall_time_s": None if wall is None else round(wall, 3),
-            "real_time_factor": None if not wall else round(sim_time / wall, 3),
-            "captured": capture is not None, "capture_time_s": None if capture is None else capture.time,
-            "min_distance_m": None if min_distance is None else round(min_distance, 4),
-            "pairs": [{**entry, "min_distance_m": None if entry["min_distance_m"] is None
-                       else round(entry["min_distance_m"], 4)} for entry in self.metrics.pair_distances()],
-            "limit_cycle": self.metrics.limit_cycle(),
-            "robots": robots,
-            "world": {"tick_cost_ms": world.get("tick_cost_ms"), "dropped": world.get("dropped"),
-                      "queries": world.get("queries")},
-            "events": [{"kind": e.kind, "time": e.time, "robot": e.robot, "detail": e.detail}
-                       for e in events if e.kind != "deadline_miss"][:50],
+            **episode_summary(o, o.topology, self.session_name, self.metrics, events, world, agents, wall,
+                              self.failures, falls),
             "failure": "; ".join(self.failures) or None, "exit_codes": codes,
             "pids": {**{name: child.pid for name, child in self.children.items()},
                      **{child.name: child.pid for child in self.retired}},
@@ -665,6 +624,64 @@ class Launcher:
         recorded = {key: logged.get(key, 0) - refused.get(key, 0) for key in published}
         return {"published": published, "recorded": recorded, "lossless": not missing and recorded == published,
                 "malformed": refused, "missing": missing, "files": files}
+
+
+def episode_summary(o: RunOptions, topology: str, session: str, metrics: RunMetrics, events: list[EpisodeEvent],
+                    world: dict[str, Any], agents: dict[str, dict[str, Any]], wall: float | None,
+                    failures: list[str], falls: set[str] = frozenset()) -> dict[str, Any]:
+    """What `summary.json` says of the episode, whoever ran it (the launcher's processes,
+    or deploy.inprocess): from the world's summary, the agents' summaries (by robot), the
+    events and the metrics of the world states and statuses; ``wall``: seconds from the
+    start to the end; ``falls``: robots known to have fallen beyond the world's events."""
+    capture = next((e for e in events if e.kind == "capture"), None)
+    falls = {e.robot for e in events if e.kind == "fall"} | set(falls)
+    sim_time = world.get("sim_time_s", metrics.latest_time)
+    robots = {}
+    for name, role in metrics.roles.items():
+        status = metrics.status_summary(name)
+        agent = agents.get(name, {})
+        commands = world.get("commands", {}).get(name, {})
+        obstacles = world.get("obstacles", {}).get(name, {})
+        robots[name] = {
+            "role": role, "fell": name in falls,
+            "obstacle_contacts": obstacles.get("contact_ticks"),
+            "min_obstacle_clearance_m": obstacles.get("min_clearance_m"),
+            "path_length_m": round(metrics.path_length(name), 4),
+            "tick_ms": agent.get("tick_ms") or status["tick_ms"],
+            "mpc_solve_ms": agent.get("mpc_solve_ms") or status["mpc_solve_ms"],
+            "qp_fallbacks": max(agent.get("qp_fallbacks", 0), status["qp_fallbacks"]),
+            "late_commands": commands.get("late"), "missed_commands": commands.get("missed"),
+            "round_trip_ms": commands.get("round_trip_ms"),
+            "evading_since_s": status["evading_since_s"],
+            "agent": {key: agent.get(key) for key in ("ticks", "subscriptions", "queries", "dropped",
+                                                      "skipped_sensors", "published")},
+        }
+    min_distance = metrics.min_distance()
+    return {
+        "scenario": o.scenario.name, "fidelity": o.fidelity, "seed": o.scenario.seed, "clock": o.clock,
+        "topology": topology, "session": session,
+        "end": world.get("end") or ("failure" if failures else "interrupted"),
+        "sim_time_s": sim_time, "wall_time_s": None if wall is None else round(wall, 3),
+        "real_time_factor": None if not wall else round(sim_time / wall, 3),
+        "captured": capture is not None, "capture_time_s": None if capture is None else capture.time,
+        "min_distance_m": None if min_distance is None else round(min_distance, 4),
+        "pairs": [{**entry, "min_distance_m": None if entry["min_distance_m"] is None
+                   else round(entry["min_distance_m"], 4)} for entry in metrics.pair_distances()],
+        "limit_cycle": metrics.limit_cycle(),
+        "robots": robots,
+        "world": {"tick_cost_ms": world.get("tick_cost_ms"), "dropped": world.get("dropped"),
+                  "queries": world.get("queries")},
+        "events": [{"kind": e.kind, "time": e.time, "robot": e.robot, "detail": e.detail}
+                   for e in events if e.kind != "deadline_miss"][:50],
+    }
+
+
+def save_figure_inputs(o: RunOptions, metrics: RunMetrics) -> None:
+    """What `pursuit report` draws from: the tracks, and the scenario file as run."""
+    metrics.save_tracks(o.out / "tracks.npz")
+    copy = o.out / "scenario.toml"
+    if not (copy.exists() and copy.samefile(o.scenario_path)):
+        shutil.copyfile(o.scenario_path, copy)
 
 
 def run_session(options: RunOptions) -> dict[str, Any]:

@@ -69,7 +69,7 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Callable, Protocol
 
 import numpy as np
 import zenoh
@@ -160,6 +160,47 @@ class _PlanSource:
     measured_zmp: np.ndarray | None = None  # from the foot forces, when they carry load
 
 
+QUESTION_KINDS = {"los": (LineOfSightRequest, LineOfSightReply), "obstacle": (ObstacleRequest, ObstacleReply)}
+
+
+def checked_reply(payload: bytes, reply_type: type[Message], asked_tick: int, robot: str, key: str,
+                  drops: DropCounter) -> Message | None:
+    """A reply's bytes decoded, if they are valid, for ``robot``, and about the tick asked
+    or earlier (a camera's measurement may precede the question); else None, counted."""
+    try:
+        decoded = reply_type.decode(payload)
+    except WireError as exc:
+        drops.drop("reply", key, str(exc))
+        return None
+    except Exception as exc:  # noqa: BLE001 - whatever the bytes, a counted drop
+        drops.drop("reply", key, f"unreadable: {exc!r}"[:200])
+        return None
+    if decoded.robot != robot:
+        drops.drop("reply", key, f"answers {decoded.robot!r}")
+    elif decoded.tick > asked_tick:
+        drops.drop("reply", key, f"describes tick {decoded.tick}, asked about tick {asked_tick}")
+    else:
+        return decoded
+    return None
+
+
+class Senses(Protocol):
+    """Where an agent's questions go (line of sight, closest obstacle) and their answers
+    come from: the world's sensing queryables (`ZenohSenses`), or a world in the same
+    process (deploy.inprocess)."""
+
+    def ask(self, tick: int) -> object:
+        """Send this tick's questions, every kind of `QUESTION_KINDS`, without waiting; a
+        handle for `answers`."""
+
+    def answers(self, asked: object) -> dict[str, Message | None]:
+        """Every kind's answer to the questions ``asked``, waiting for them if they are on
+        their way: the last valid reply, or None (the reason counted)."""
+
+    def drain(self, asked: object) -> None:
+        """Take in the replies already there, without waiting."""
+
+
 class _Questions:
     """One sensor tick's queries in flight. Zenoh queues each query's replies in a channel
     of its own, closed when the query is over (answered, refused or timed out); the agent
@@ -175,10 +216,90 @@ class _Questions:
         self.answers: dict[str, Message | None] = {}  # the last valid reply so far, per kind
 
 
+class ZenohSenses:
+    """The world's sensing queryables, `los/<robot>` and `obstacle/<robot>`, over Zenoh."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, robot: str, timeout_s: float, drops: DropCounter) -> None:
+        self.robot = robot
+        self.timeout_s = timeout_s
+        self.drops = drops
+        # Declared once: a querier resolves its key and route once, not per question. Not
+        # express: sent express, right after the command, the questions made a loaded
+        # machine drop some of the statuses behind them (DROP congestion) on their way to
+        # the recorder; batched with them, none.
+        keyed = {"los": keys.los_query(robot), "obstacle": keys.obstacle_query(robot)}
+        self._queriers = {kind: session.declare_querier(keyed[kind], timeout=timeout_s) for kind in QUESTION_KINDS}
+        self._keys = {kind: str(querier.key_expr) for kind, querier in self._queriers.items()}
+
+    def ask(self, tick: int) -> _Questions:
+        """Send this tick's questions without waiting: their replies wait in Zenoh's
+        channels until `answers` reads them."""
+        questions = _Questions(tick, time.monotonic())
+        for kind, (request_type, reply_type) in QUESTION_KINDS.items():
+            key = self._keys[kind]
+            try:
+                # A FIFO (a ring channel loses what it holds once the query is over); the world
+                # sends one reply, and `drain` empties a channel a flood filled.
+                replies = self._queriers[kind].get(zenoh.handlers.FifoChannel(REPLIES_HELD),
+                                                   payload=request_type(robot=self.robot, tick=tick).encode())
+            except zenoh.ZError as exc:
+                self.drops.drop("reply", key, f"query failed: {exc}")
+                replies = None
+            questions.asked[kind] = (replies, key, reply_type)
+        return questions
+
+    def _check(self, reply: zenoh.Reply, questions: _Questions, key: str, reply_type: type[Message]) -> Message | None:
+        try:
+            if reply.ok is None:
+                self.drops.drop("reply", key, f"error: {reply.err.payload.to_string()[:200]}")
+                return None
+            payload = reply.ok.payload.to_bytes()
+        except Exception as exc:  # noqa: BLE001 - whatever came, a counted drop
+            self.drops.drop("reply", key, f"unreadable: {exc!r}"[:200])
+            return None
+        return checked_reply(payload, reply_type, questions.tick, self.robot, key, self.drops)
+
+    def _read(self, questions: _Questions, wait: bool) -> None:
+        """Check and keep the replies that came (``wait``: until Zenoh closes each query's
+        channel: at once when all its replies are in, else when they come or at the query's
+        timeout, Zenoh's `query_timeout_s`)."""
+        for kind, (replies, key, reply_type) in questions.asked.items():
+            while replies is not None:
+                try:
+                    reply = replies.recv() if wait else replies.try_recv()  # type: ignore[attr-defined]
+                except zenoh.ZError:  # closed: the query is over
+                    questions.asked[kind] = (None, key, reply_type)
+                    break
+                if reply is None:  # (not waiting) nothing more yet
+                    break
+                checked = self._check(reply, questions, key, reply_type)
+                if checked is not None:
+                    questions.answers[kind] = checked  # several valid replies: the last one, as they came
+
+    def drain(self, asked: object) -> None:
+        """A reply channel holds REPLIES_HELD, and a full one holds up Zenoh's receiving
+        thread, hence the sensors too: the loop drains when no sensors came for a while."""
+        assert isinstance(asked, _Questions)
+        self._read(asked, wait=False)
+
+    def answers(self, asked: object) -> dict[str, Message | None]:
+        assert isinstance(asked, _Questions)
+        self._read(asked, wait=True)
+        waited = time.monotonic() - asked.issued_at
+        if waited > self.timeout_s + QUERY_GRACE_S:
+            log.warning("agent %s: the questions of tick %d were over only after %.2f s", self.robot,
+                        asked.tick, waited)
+        return {kind: asked.answers.get(kind) for kind in asked.asked}
+
+
 class Agent:
     """One robot's agent on an open session."""
 
-    def __init__(self, options: AgentOptions, session: zenoh.Session, stop: threading.Event) -> None:
+    def __init__(self, options: AgentOptions, session: zenoh.Session | None, stop: threading.Event,
+                 publishers: CountedPublishers | None = None) -> None:
+        """``session`` None, with ``publishers`` given (anything with `put(name, payload)`
+        and `published`): an agent without Zenoh, whose body and senses an in-process
+        runner hands to `declare` (deploy.inprocess)."""
         self.options = options
         self.session = session
         self.stop = stop
@@ -194,9 +315,8 @@ class Agent:
             self.command = VelocityCommand(float(options.velocity[0]), float(options.velocity[1]), 0.0, False)
         self.obstacle: ObstacleSighting | None = None
         self._sighted = False  # a valid line-of-sight answer has come at least once
-        self._pending: _Questions | None = None  # the last sensor tick's questions, in flight
-        self._queriers: dict[str, tuple[zenoh.Querier, type[Message], type[Message]]] = {}
-        self._query_keys: dict[str, str] = {}
+        self._pending: object | None = None  # the last sensor tick's questions, in flight (a `Senses` handle)
+        self.senses: Senses | None = None
         self.sensing_tick = -1  # the tick of the answers in use (the one-tick delay, see above)
         self.ticks = 0
         self.last_tick = -1
@@ -211,7 +331,7 @@ class Agent:
         self.episodes = 1  # the worlds this agent has served
         self._fresh = True  # no tick of this world yet: the first one asks and waits
         self.body: Body | None = None
-        self.publishers = CountedPublishers(session)
+        self.publishers = publishers if publishers is not None else CountedPublishers(session)
         self._status_evading = False  # as the last status said
         self._last_mpc_ms = 0.0
         self._token = None
@@ -237,22 +357,22 @@ class Agent:
     def allowed_subscriptions(self) -> tuple[str, ...]:
         return (self.keys.sensors(self.name), f"{self.keys.prefix}/alive/world/*")
 
-    def declare(self, body: Body | None = None) -> None:
+    def declare(self, body: Body | None = None, senses: Senses | None = None) -> None:
+        """Its body (default: the world's, over Zenoh), its senses (default: the world's
+        queryables) and its telemetry; then, on a session, the world's presence and its own
+        token. Without a session (an in-process runner) both ``body`` and ``senses`` are given."""
         s, k, name = self.session, self.keys, self.name
+        if s is None:
+            if body is None or senses is None:
+                raise ValueError(f"agent {name}: without a session, give it a body and senses")
+            self.body, self.senses = body, senses
+            return
         self.body = body or SimulatedBody(s, k, name, Kind.SENSORS.type_at(self.options.fidelity), self.subscribe,
                                          self.drops, self.options.control_period_s)
+        self.senses = senses or ZenohSenses(s, k, name, self.options.query_timeout_s, self.drops)
         telemetry = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP)
         self.publishers.declare("status", k.status(name), **telemetry)
         self.publishers.declare("plan", k.plan(name), **telemetry)
-        # Declared once: a querier resolves its key and route once, not per question. Not
-        # express: sent express, right after the command, the questions made a loaded
-        # machine drop some of the statuses behind them (DROP congestion) on their way to
-        # the recorder; batched with them, none.
-        questions = dict(timeout=self.options.query_timeout_s)
-        self._queriers["los"] = (s.declare_querier(k.los_query(name), **questions), LineOfSightRequest, LineOfSightReply)
-        self._queriers["obstacle"] = (s.declare_querier(k.obstacle_query(name), **questions), ObstacleRequest,
-                                      ObstacleReply)
-        self._query_keys = {kind: str(querier.key_expr) for kind, (querier, _, _) in self._queriers.items()}
         world_tokens = self.allowed_subscriptions()[1]  # the world's presence: a liveliness subscriber
         self.subscriptions.append(world_tokens)
         self._declared.append(s.liveliness().declare_subscriber(world_tokens, self._on_world_token, history=True))
@@ -365,86 +485,24 @@ class Agent:
 
     # --- exteroception -----------------------------------------------------------------------
 
-    def _ask(self, tick: int) -> _Questions:
-        """Send this tick's questions (line of sight, closest obstacle) without waiting:
-        their replies wait in Zenoh's channels until `_use` reads them."""
-        questions = _Questions(tick, time.monotonic())
-        for kind, (querier, request_type, reply_type) in self._queriers.items():
+    def _ask(self, tick: int) -> object:
+        """Send this tick's questions (line of sight, closest obstacle) without waiting."""
+        for kind in QUESTION_KINDS:
             self.queries[kind] += 1
-            key = self._query_keys[kind]
-            try:
-                # A FIFO (a ring channel loses what it holds once the query is over); the world
-                # sends one reply, and `drain_replies` empties a channel a flood filled.
-                replies = querier.get(zenoh.handlers.FifoChannel(REPLIES_HELD),
-                                      payload=request_type(robot=self.name, tick=tick).encode())
-            except zenoh.ZError as exc:
-                self.drops.drop("reply", key, f"query failed: {exc}")
-                replies = None
-            questions.asked[kind] = (replies, key, reply_type)
-        return questions
-
-    def _check_reply(self, reply: zenoh.Reply, questions: _Questions, key: str,
-                     reply_type: type[Message]) -> Message | None:
-        """A reply, if it is valid, for us, and about a tick we asked or earlier (a camera's
-        measurement may precede the question); else None, counted."""
-        try:
-            if reply.ok is None:
-                self.drops.drop("reply", key, f"error: {reply.err.payload.to_string()[:200]}")
-                return None
-            decoded = reply_type.decode(reply.ok.payload.to_bytes())
-        except WireError as exc:
-            self.drops.drop("reply", key, str(exc))
-            return None
-        except Exception as exc:  # noqa: BLE001 - whatever the bytes, a counted drop
-            self.drops.drop("reply", key, f"unreadable: {exc!r}"[:200])
-            return None
-        if decoded.robot != self.name:
-            self.drops.drop("reply", key, f"answers {decoded.robot!r}")
-        elif decoded.tick > questions.tick:
-            self.drops.drop("reply", key, f"describes tick {decoded.tick}, asked about tick {questions.tick}")
-        else:
-            return decoded
-        return None
-
-    def _read_replies(self, questions: _Questions, wait: bool) -> None:
-        """Check and keep the replies that came (``wait``: until Zenoh closes each query's
-        channel: at once when all its replies are in, else when they come or at the query's
-        timeout, Zenoh's `query_timeout_s`)."""
-        for kind, (replies, key, reply_type) in questions.asked.items():
-            while replies is not None:
-                try:
-                    reply = replies.recv() if wait else replies.try_recv()  # type: ignore[attr-defined]
-                except zenoh.ZError:  # closed: the query is over
-                    questions.asked[kind] = (None, key, reply_type)
-                    break
-                if reply is None:  # (not waiting) nothing more yet
-                    break
-                checked = self._check_reply(reply, questions, key, reply_type)
-                if checked is not None:
-                    questions.answers[kind] = checked  # several valid replies: the last one, as they came
+        return self.senses.ask(tick)  # type: ignore[union-attr]
 
     def drain_replies(self) -> None:
-        """Read the replies already there for the questions in flight, without waiting. The
-        loop calls it when no sensors came for a while: a reply channel holds REPLIES_HELD,
-        and a full one holds up Zenoh's receiving thread, hence the sensors too."""
+        """Read the replies already there for the questions in flight, without waiting (the
+        loop calls it when no sensors came for a while)."""
         if self._pending is not None:
-            self._read_replies(self._pending, wait=False)
+            self.senses.drain(self._pending)  # type: ignore[union-attr]
 
-    def _answers(self, questions: _Questions) -> dict[str, Message | None]:
-        """Every kind's answer: the last valid reply, or None."""
-        self._read_replies(questions, wait=True)
-        waited = time.monotonic() - questions.issued_at
-        if waited > self.options.query_timeout_s + QUERY_GRACE_S:
-            log.warning("agent %s: the questions of tick %d were over only after %.2f s", self.name,
-                        questions.tick, waited)
-        return {kind: questions.answers.get(kind) for kind in questions.asked}
-
-    def _use(self, questions: _Questions) -> None:
+    def _use(self, questions: object) -> None:
         """Take in a sensor tick's answers, waiting for them if they are still on their way
         (at most until the query timeout)."""
-        answers = self._answers(questions)
+        answers = self.senses.answers(questions)  # type: ignore[union-attr]
         self.queries["failed"] += sum(answer is None for answer in answers.values())
-        self.sensing_tick = questions.tick
+        self.sensing_tick = questions.tick  # type: ignore[attr-defined]
         los, obstacle = answers["los"], answers["obstacle"]
         if obstacle is not None:  # first: the evader's side heeds it
             assert isinstance(obstacle, ObstacleReply)

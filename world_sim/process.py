@@ -70,7 +70,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Callable, Mapping
 
 import numpy as np
 import zenoh
@@ -81,7 +81,7 @@ from messages.keys import Keys, Kind
 from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, ready, stop_on_signals
 from messages.sensing import LineOfSightRequest, ObstacleRequest
 from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry, WorldState
-from world_sim.clock import Arrival, LockstepClock, RealtimeClock
+from world_sim.clock import Arrival, LockstepClock, RealtimeClock, TickOutcome
 from world_sim.oracle import Pose
 from world_sim.templates import make_physics
 from world_sim.scenario import Scenario
@@ -168,6 +168,13 @@ def judge(scenario: Scenario, tick: int, poses: Mapping[str, Pose],
     return None
 
 
+@dataclass(frozen=True)
+class Refusal:
+    """A sensing question the world refuses to answer, and why (its error reply's text)."""
+
+    reason: str
+
+
 @dataclass
 class _ObstacleMetrics:
     min_clearance_m: float = math.inf
@@ -200,7 +207,12 @@ class _Presence:
 class World:
     """One episode on an open session."""
 
-    def __init__(self, options: WorldOptions, session: zenoh.Session, stop: threading.Event) -> None:
+    def __init__(self, options: WorldOptions, session: zenoh.Session | None, stop: threading.Event,
+                 publishers: CountedPublishers | None = None) -> None:
+        """``session`` None, with ``publishers`` given (anything with `put(name, payload)`
+        and `published`): a world without Zenoh, driven tick by tick through `play` by an
+        in-process runner (lockstep, simulated robots only), which hands it the commands
+        (`take_command`) and the questions (`answer_request`) itself."""
         self.options = options
         self.session = session
         self.stop = stop
@@ -227,6 +239,11 @@ class World:
             limits = dataclasses.replace(limits, future_s=max(limits.future_s, LOCKSTEP_FUTURE_S))
         self.tracked = TrackedRobots(self.external, limits, self.drops)
         self._lost: dict[str, str] = {}  # external robots lost at the last tick, and why
+        self._command_robots = {self.keys.command(robot): robot for robot in self.physics.robots}
+        self._external_commands = {self.keys.command(robot) for robot in self.external}  # their bodies take them
+        every_robot = [r.name for r in self.scenario.robots]
+        self._question_robots = {self.keys.los_query(robot): robot for robot in every_robot}
+        self._question_robots.update({self.keys.obstacle_query(robot): robot for robot in every_robot})
         self._held_questions: list[tuple[str, zenoh.Query, str]] = []  # lockstep: external robots' questions held
         self._ended = False  # after the last tick: held questions are answered at once
         self._wall_start: float | None = None  # monotonic, at tick 0
@@ -240,7 +257,8 @@ class World:
         self._queries_lock = threading.Lock()
         self.tick_costs: deque = deque(maxlen=100_000)
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
-        self.publishers = CountedPublishers(session)
+        self.publishers = publishers if publishers is not None else CountedPublishers(session)
+        self._questions: list[tuple[object, str]] = []  # the sensing queryables (`declare`)
         self._asked: dict[tuple[str, str], tuple[int, int]] = {}  # (kind, robot) -> last two ticks asked
         self._awaited: dict[tuple[str, str], int] = {}  # (kind, robot) -> tick of a question expected, not come
 
@@ -255,16 +273,11 @@ class World:
         # Rare and meaningful: wait for room rather than lose them.
         sure = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK,
                     reliability=zenoh.Reliability.RELIABLE)
-        self._command_robots = {k.command(robot): robot for robot in self.physics.robots}
-        self._external_commands = {k.command(robot) for robot in self.external}  # their bodies take them
         self._commands = Inbox(s, k.every(Kind.COMMAND), k.command(self.scenario.robots[0].name))
         self.tracked.declare(s, k)
         for robot in self.physics.robots:
             self.publishers.declare(f"sensors/{robot}", k.sensors(robot), **fast)
         # The sensing questions wait in Zenoh's channels for the loop (see `_serve_questions`).
-        every_robot = [r.name for r in self.scenario.robots]
-        self._question_robots = {k.los_query(robot): robot for robot in every_robot}
-        self._question_robots.update({k.obstacle_query(robot): robot for robot in every_robot})
         self._questions = [(s.declare_queryable(k.every(Kind.LOS), zenoh.handlers.FifoChannel(QUESTIONS_HELD)), "los"),
                            (s.declare_queryable(k.every(Kind.OBSTACLE), zenoh.handlers.FifoChannel(QUESTIONS_HELD)),
                             "obstacle")]
@@ -280,16 +293,22 @@ class World:
         """One sample of `command/*`: to the clock if it is a valid command of the robot
         whose key it came on; else dropped, counted."""
         key = str(sample.key_expr)
+        if sample.kind != zenoh.SampleKind.PUT:
+            if key in self._command_robots:
+                self.drops.drop("command", key, "a DELETE, not a command")
+            return
+        self.take_command(key, sample.payload.to_bytes())
+
+    def take_command(self, key: str, payload: bytes) -> None:
+        """One command's bytes, as they came on ``key``: to the clock if they decode to a
+        valid command of the robot whose key it is; else dropped, counted."""
         robot = self._command_robots.get(key)
         if robot is None:
             if key not in self._external_commands:
                 self.drops.drop("command", key, "no robot of this episode has this key")
             return
-        if sample.kind != zenoh.SampleKind.PUT:
-            self.drops.drop("command", key, "a DELETE, not a command")
-            return
         try:
-            command = self.command_type.decode(sample.payload.to_bytes())
+            command = self.command_type.decode(payload)
         except WireError as exc:
             self.drops.drop("command", key, str(exc))
             return
@@ -375,21 +394,35 @@ class World:
             time.sleep(min(STOP_POLL_S / 5, max(0.0, give_up - time.monotonic())))
 
     def _answer(self, kind: str, query: zenoh.Query, newest: bool = False) -> None:
-        request_type = LineOfSightRequest if kind == "los" else ObstacleRequest
         key = str(query.key_expr)
+        answer = self.answer_request(kind, key, None if query.payload is None else query.payload.to_bytes(), newest)
+        try:
+            if isinstance(answer, Refusal):
+                query.reply_err(answer.reason)
+            else:
+                query.reply(key, answer, encoding=MSGPACK)
+        except zenoh.ZError as exc:  # the asker gave up (timeout) or went away
+            log.info("world: could not answer on %s: %s", key, exc)
+
+    def answer_request(self, kind: str, key: str, payload: bytes | None, newest: bool = False) -> bytes | Refusal:
+        """One sensing question's bytes as they came on ``key`` (``kind``: "los" or
+        "obstacle"): the reply's bytes, from the snapshot of the tick the request names
+        (``newest``: from the newest snapshot), or a `Refusal` with the reason; counted
+        either way."""
+        request_type = LineOfSightRequest if kind == "los" else ObstacleRequest
         try:
             robot = self._question_robots.get(key)
             if robot is None:
                 raise SensingError(f"no robot of this episode is asked about on {key!r}")
-            if query.payload is None:
+            if payload is None:
                 raise WireError(request_type.__name__, "", "no payload")
-            request = request_type.decode(query.payload.to_bytes())
+            request = request_type.decode(payload)
             if request.robot != robot:
                 raise SensingError(f"{request.robot!r} asked on the key of {robot!r}: ask on your own")
             if newest:
-                _, payload = self.sensing.answer_newest(request)
+                _, answer = self.sensing.answer_newest(request)
             else:
-                _, payload = self.sensing.answer(request)
+                _, answer = self.sensing.answer(request)
                 self._note_question(kind, robot, request.tick)
         except (WireError, SensingError) as exc:
             with self._queries_lock:
@@ -397,17 +430,10 @@ class World:
                 if isinstance(exc, TickNotHeld):
                     self.queries["not_held"] += 1
             self.drops.drop(f"{request_type.__name__}", key, str(exc))
-            try:
-                query.reply_err(str(exc))
-            except zenoh.ZError as error:
-                log.info("world: could not refuse on %s: %s", key, error)
-            return
+            return Refusal(str(exc))
         with self._queries_lock:
             self.queries[kind] += 1
-        try:
-            query.reply(key, payload, encoding=MSGPACK)
-        except zenoh.ZError as exc:  # the asker gave up (timeout) or went away
-            log.info("world: could not reply on %s: %s", key, exc)
+        return answer
 
     def _note_question(self, kind: str, robot: str, tick: int) -> None:
         """The last two ticks ``robot`` asked about (``kind``), for `_prepare_answers`; an
@@ -488,6 +514,13 @@ class World:
                  self.clock.mode, ", ".join(self.physics.robots) or "none simulated",
                  f", external {', '.join(self.external)}" if self.external else "")
         self.wait_for_agents()
+        return self.play(self._advance)
+
+    def play(self, advance: Callable[[int, float], None]) -> dict[str, object]:
+        """The episode from tick 0 to its end; its summary. Per tick: `_observe` (the
+        sensing snapshot in; is it over?), then ``advance(tick, started)``, which tells
+        the bodies what they feel, collects the commands and ends with `conclude` (the
+        Zenoh loop's `_advance`, or an in-process runner's own)."""
         self.tracked.started = True  # poses count from here: the sources' clocks are anchored at the start
         self._wall_start = time.monotonic()
         self.publishers.put("episode", self.info.encode())
@@ -500,7 +533,7 @@ class World:
             if verdict is not None or self.stop.is_set():
                 self._record(tick)
                 break
-            self._advance(tick, started)
+            advance(tick, started)
         kind, detail, robot = verdict or ("end", "interrupted", None)
         if kind != "end":  # a capture or a fall: its own event, then the end
             self._event(kind, tick, detail, robot)
@@ -578,6 +611,14 @@ class World:
         self._collect_commands()
         outcome = self.clock.close()
         resumed = time.perf_counter()
+        self.conclude(tick, outcome)
+        # What the world itself spends per tick, without the waits for the agents and the poses.
+        self.tick_costs.append(busy - self._pose_wait_s + time.perf_counter() - resumed)
+        self._pose_wait_s = 0.0
+
+    def conclude(self, tick: int, outcome: TickOutcome) -> None:
+        """The end of ``tick`` once its commands are in (``outcome``, the clock's): its
+        ground truth out, the misses reported, the commands applied, one step."""
         self._record(tick)
         for robot in outcome.started_missing:
             self._event("deadline_miss", tick, f"{robot} sent no command in time for tick {tick}; holding its "
@@ -586,9 +627,6 @@ class World:
             if command is not None:
                 self.physics.apply(robot, command)
         self.physics.step()
-        # What the world itself spends per tick, without the waits for the agents and the poses.
-        self.tick_costs.append(busy - self._pose_wait_s + time.perf_counter() - resumed)
-        self._pose_wait_s = 0.0
 
     def _record(self, tick: int) -> None:
         """The ground truth of ``tick`` out (every `state_every`-th tick, and the last), and

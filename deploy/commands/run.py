@@ -7,11 +7,14 @@ its own process (see `deploy.launcher`).
     pursuit run --scenario cylinder --fidelity lip --out runs/cyl-lip --view   # watched live
     pursuit run --scenario mixed --fidelity mujoco --out runs/mixed --realtime  # red on lola-sim + nao-bridge
     pursuit run --scenario external --fidelity mujoco --out runs/ext --pose-source odometry
+    pursuit run --scenario on-path --fidelity lip --out runs/on-path --in-process   # one process, no Zenoh
 
 Writes DIR/summary.json (and prints it), DIR/controller.toml (the scenario's controller
 table, as the agents read it), DIR/session.rrd and DIR/logs/. The run's credentials live in
 DIR/credentials/ while it goes on (deploy/zenoh/README.md). `--view` also streams the
 recording into a Rerun viewer while the session runs (see deploy/recording/live.py).
+`--in-process` runs the same world and agents in this one process without Zenoh, lockstep
+and unrecorded (deploy/inprocess.py): the same tracks, several times faster, for sweeps.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import sys
 from pathlib import Path
 
 from deploy.commands.common import check_names, log_to_stderr
+from deploy.errors import UsageError
 from deploy.commands.world import find_scenario, resolve_scenario, with_overrides
 from deploy.launcher import POSE_SOURCES, SECURE_TOPOLOGY, TOPOLOGIES, RunOptions, run_session
 from deploy.recording import live  # without Rerun: a run that does not record needs none
@@ -55,6 +59,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress line, no summary on stdout")
     parser.add_argument("--no-record", dest="record", action="store_false",
                         help="no recorder, no session.rrd (the summary and tracks.npz are still written)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="the world and the agents in this one process, without Zenoh (lockstep, no recording, "
+                             "simulated robots only): the same tracks as the processes', for sweeps")
     live.add_view_option(parser)
     parser.set_defaults(run=run)
 
@@ -64,12 +71,24 @@ def run(args: argparse.Namespace) -> int:
     check_names(session=args.session)
     path = find_scenario(args.scenario)
     scenario = with_overrides(resolve_scenario(str(path)), args.seed, args.duration)
+    if args.in_process:
+        if args.clock != "lockstep" or args.view is not None:
+            raise UsageError("--in-process: lockstep only, and nothing to view (it does not record)")
+        if scenario.external_robots:
+            raise UsageError(f"--in-process: {', '.join(scenario.external_robots)} is external (a body of its own "
+                             "process); run it without --in-process")
     options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
                          clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
                          sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr,
-                         topology=args.topology, record=args.record, pose_source=args.pose_source,
-                         view=live.resolve_view(args.view, args.out / "logs" / "viewer.log"))
-    summary = run_session(options)
+                         topology=args.topology, record=args.record and not args.in_process,
+                         pose_source=args.pose_source,
+                         view=None if args.in_process else live.resolve_view(args.view, args.out / "logs" / "viewer.log"))
+    if args.in_process:
+        from deploy.inprocess import run_inprocess
+
+        summary = run_inprocess(options)
+    else:
+        summary = run_session(options)
     if not args.quiet:
         print(json.dumps(summary, indent=2))
     return 0 if summary.get("end") is not None and summary.get("failure") is None else 1

@@ -30,38 +30,27 @@ from messages.runtime import MSGPACK, CountedPublishers, DropCounter, TickWindow
 Subscribe = Callable[[str, object], object]
 
 
-class SimulatedBody:
-    def __init__(self, session: zenoh.Session, keys: Keys, robot: str, sensors_type: type[Message],
-                 subscribe: Subscribe, drops: DropCounter, control_period_s: float = 0.01) -> None:
+class CheckedSensors:
+    """What every simulated body checks of a measurement's bytes before its agent sees it."""
+
+    def __init__(self, keys: Keys, robot: str, sensors_type: type[Message], drops: DropCounter,
+                 control_period_s: float) -> None:
         self.robot = robot
         self.sensors_type = sensors_type
         self.drops = drops
         self._key = keys.sensors(robot)
         self._skipped = 0
         self.ticks = TickWindow(control_period_s)  # the sensors' clock
-        self._out = CountedPublishers(session)
-        # A command is small and the world may be waiting for it (lockstep): never drop it.
-        self._out.declare("command", keys.command(robot), encoding=MSGPACK,
-                          congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.REAL_TIME,
-                          express=True)
-        self._inbox = Inbox(session, self._key, self._key, subscribe=subscribe)
 
     @property
     def skipped(self) -> int:
         return self._skipped
 
-    @property
-    def published(self) -> dict[str, int]:
-        return self._out.published
-
-    def _accept(self, sample: zenoh.Sample) -> Message | None:
-        """The sample's measurement if it is a valid one for this robot, newer than any
-        before; else None, counted."""
-        if sample.kind != zenoh.SampleKind.PUT:
-            self.drops.drop("sensors", self._key, "a DELETE, not a measurement")
-            return None
+    def _accept_bytes(self, payload: bytes) -> Message | None:
+        """The measurement in ``payload`` if it is a valid one for this robot, newer than
+        any before; else None, counted."""
         try:
-            sensed = self.sensors_type.decode(sample.payload.to_bytes())
+            sensed = self.sensors_type.decode(payload)
         except WireError as exc:
             self.drops.drop("sensors", self._key, str(exc))
             return None
@@ -73,6 +62,33 @@ class SimulatedBody:
             self.drops.drop("sensors", self._key, refused)
             return None
         return sensed
+
+    def reset(self) -> None:
+        self.ticks.reset()
+
+
+class SimulatedBody(CheckedSensors):
+    def __init__(self, session: zenoh.Session, keys: Keys, robot: str, sensors_type: type[Message],
+                 subscribe: Subscribe, drops: DropCounter, control_period_s: float = 0.01) -> None:
+        super().__init__(keys, robot, sensors_type, drops, control_period_s)
+        self._out = CountedPublishers(session)
+        # A command is small and the world may be waiting for it (lockstep): never drop it.
+        self._out.declare("command", keys.command(robot), encoding=MSGPACK,
+                          congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.REAL_TIME,
+                          express=True)
+        self._inbox = Inbox(session, self._key, self._key, subscribe=subscribe)
+
+    @property
+    def published(self) -> dict[str, int]:
+        return self._out.published
+
+    def _accept(self, sample: zenoh.Sample) -> Message | None:
+        """The sample's measurement if it is a valid one for this robot, newer than any
+        before; else None, counted."""
+        if sample.kind != zenoh.SampleKind.PUT:
+            self.drops.drop("sensors", self._key, "a DELETE, not a measurement")
+            return None
+        return self._accept_bytes(sample.payload.to_bytes())
 
     def read(self, timeout: float) -> Message | None:
         """The newest valid measurement that came since the last read, waiting up to
@@ -94,6 +110,3 @@ class SimulatedBody:
 
     def send(self, command: Message) -> None:
         self._out.put("command", command.encode())
-
-    def reset(self) -> None:
-        self.ticks.reset()
