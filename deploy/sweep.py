@@ -3,6 +3,8 @@
 A sweep directory holds
 
     jobs.txt        one `pursuit run` command line per job, nothing shared between them
+                    (`--in-process` by default: the world and the agents in one process, the
+                    same tracks as the distributed lockstep run; `--runner processes` for that)
     scenarios/      every scenario file a job runs (random fields and given files), its method
                     of going round obstacles written in
     runs/<job>/     each job's own run directory (summary.json, tracks.npz, logs/)
@@ -50,7 +52,10 @@ from deploy.paths import REPO
 STALL_WINDOW_S = 1.0
 STALL_DISTANCE_M = 0.02  # in STALL_WINDOW_S: a fifth of v̄
 STALL_FROM_S = 1.0
-MARGIN_M = 0.5  # a run "with margin": the evader never came closer to a pursuer than this
+MARGIN_M = 0.5
+# How a job runs: `pursuit run --in-process` (one process, no Zenoh) or as the distributed
+# session's processes (router, world, agents; `--record` needs these).
+RUNNERS = ("inprocess", "processes")  # a run "with margin": the evader never came closer to a pursuer than this
 JOBS_HEADER = """\
 # One `pursuit run` per line, each independent of the others (run from the repository root,
 # in its environment: ./deploy/pursuit ... or .venv/bin/pursuit ...). Any line may run on any
@@ -68,14 +73,24 @@ class Job:
     duration_s: float | None
     record: bool = False
     deadline_ms: float = 2000.0  # lockstep: a loaded machine must not change the outcome
+    runner: str = "inprocess"  # one of RUNNERS
+
+    def __post_init__(self) -> None:
+        if self.runner not in RUNNERS:
+            raise ValueError(f"runner must be one of {', '.join(RUNNERS)}, got {self.runner!r}")
+        if self.record and self.runner == "inprocess":
+            raise ValueError("the in-process runner does not record: recording needs the processes runner")
 
     def command(self, out: Path) -> list[str]:
         words = ["pursuit", "run", "--scenario", str(self.scenario), "--fidelity", self.fidelity,
-                 "--seed", str(self.seed), "--out", str(out / "runs" / self.name), "--quiet",
-                 "--deadline-ms", repr(self.deadline_ms)]
+                 "--seed", str(self.seed), "--out", str(out / "runs" / self.name), "--quiet"]
+        if self.runner == "inprocess":
+            words.append("--in-process")
+        else:
+            words += ["--deadline-ms", repr(self.deadline_ms)]
         if self.duration_s is not None:
             words += ["--duration", repr(self.duration_s)]
-        if not self.record:
+        if not self.record and self.runner == "processes":
             words.append("--no-record")
         return words
 

@@ -222,8 +222,18 @@ def bench_soak(minutes: float, fidelity: str) -> dict:
     return run_soak(minutes, fidelity)
 
 
+def bench_inprocess(ticks: int, repeat: int = 1) -> dict:
+    """The in-process runner against the distributed lockstep run (`deploy.bench_inprocess`):
+    per run the command's wall time, its CPU time and the episode's wall time, and their
+    ratios, at lip (``ticks`` ticks) and mujoco (at most 500), on the same scenario and seed."""
+    from deploy.bench_inprocess import bench_inprocess as run_inprocess
+
+    return run_inprocess(ticks, repeat)
+
+
 BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
-              "bridge": bench_bridge, "agent": bench_agent, "mutation": bench_mutation, "soak": bench_soak}
+              "bridge": bench_bridge, "agent": bench_agent, "mutation": bench_mutation, "soak": bench_soak,
+              "inprocess": bench_inprocess}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -239,6 +249,10 @@ def run(args: argparse.Namespace) -> int:
         if not args.minutes > 0:
             raise UsageError(f"--minutes: must be positive, got {args.minutes!r}")
         result = bench_soak(args.minutes, args.fidelity)
+    elif args.target == "inprocess" and args.view is None:
+        if args.repeat < 1:
+            raise UsageError(f"--repeat: want at least 1, got {args.repeat}")
+        result = bench_inprocess(args.ticks, args.repeat)
     elif args.view is None:
         result = BENCHMARKS[args.target](args.ticks)
     elif args.target == "record":
@@ -255,6 +269,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--minutes", type=float, default=10.0, help="soak: the run's length (default 10)")
     parser.add_argument("--fidelity", choices=("unicycle", "lip", "mujoco"), default="mujoco",
                         help="soak: the robots' fidelity (default mujoco: two NAOs)")
+    parser.add_argument("--repeat", type=int, default=1, help="inprocess: runs of each runner per fidelity (default 1)")
     parser.add_argument("--json", action="store_true", help="one JSON object on one line")
     parser.add_argument("--module", action="append", default=[], metavar="PATH",
                         help="mutation: only this module (e.g. robot_agent/swing.py; repeatable)")

@@ -2,6 +2,7 @@
 
     pursuit sweep --out runs/sweep --random sparse:50 --random dense:50 --fidelity lip
     pursuit sweep --out runs/sweep --scenario on-path --scenario corridor --seeds 1,2,3 --fidelity lip,mujoco
+    pursuit sweep --out runs/sweep --scenario on-path --runner processes --record   # as separate processes
     pursuit sweep --out runs/sweep --plan-only        # jobs.txt for a batch system, nothing run
     pursuit sweep --out runs/sweep --table-only       # tabulate what the jobs left
 
@@ -19,6 +20,7 @@ import sys
 from pathlib import Path
 
 from deploy.errors import UsageError
+from deploy.sweep import RUNNERS
 
 GROUPS_FILE = "groups.json"
 
@@ -63,9 +65,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="how the robots go round obstacles: extended (the defaults), paper (the paper's rules), "
                              "or both; each scenario is run once per method")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="replace every scenario's duration")
-    parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 2) // 2), metavar="N",
-                        help="runs at a time (default: half the cores; each run is five processes)")
-    parser.add_argument("--record", action="store_true", help="keep each run's session.rrd (off: it costs a process)")
+    parser.add_argument("--runner", choices=RUNNERS, default="inprocess",
+                        help="inprocess (default): each job one process, the world and the agents without Zenoh "
+                             "(`pursuit run --in-process`, the same tracks); processes: the distributed session "
+                             "(router, world, agents as processes over Zenoh)")
+    parser.add_argument("--jobs", type=int, default=None, metavar="N",
+                        help="runs at a time (default: the cores in-process, half of them with --runner processes, "
+                             "whose every run is several busy processes)")
+    parser.add_argument("--record", action="store_true",
+                        help="keep each run's session.rrd (needs --runner processes; it costs a process)")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--plan-only", action="store_true", help="write jobs.txt (and the fields), run nothing")
     mode.add_argument("--table-only", action="store_true", help="tabulate the finished runs of DIR/jobs.txt")
@@ -106,15 +114,20 @@ def plan(args: argparse.Namespace):
             for seed in seeds:
                 tag = name if len(seeds) == 1 and group != name else f"{name}-s{seed}"
                 jobs += [Job(f"{tag}-{method}-{f}", f"{group} ({method})", path.resolve(), seed, f, args.duration,
-                             args.record) for f in args.fidelity]
+                             args.record, runner=args.runner) for f in args.fidelity]
     return jobs
 
 
 def run(args: argparse.Namespace) -> int:
     from deploy import sweep
 
+    if args.jobs is None:
+        cores = os.cpu_count() or 2
+        args.jobs = cores if args.runner == "inprocess" else max(1, cores // 2)
     if args.jobs < 1:
         raise UsageError("sweep --jobs: want at least 1")
+    if args.record and args.runner == "inprocess":
+        raise UsageError("sweep --record: the in-process runner does not record; add --runner processes")
     args.out = args.out.resolve()  # the job lines run from the checkout, wherever this was started
     args.out.mkdir(parents=True, exist_ok=True)
     jobs_file, groups_file = args.out / "jobs.txt", args.out / GROUPS_FILE

@@ -36,7 +36,7 @@ def test_a_sweep_plans_runs_resumes_and_tabulates(tmp_path):
     jobs = read_jobs(out / "jobs.txt")
     assert len(jobs) == 3 and not (out / "runs").exists()
     for words in jobs:  # every line is a command `pursuit run` accepts as it stands
-        assert words[:2] == ["pursuit", "run"]
+        assert words[:2] == ["pursuit", "run"] and "--in-process" in words  # the default runner
         build_parser(only="run").parse_args(words[1:])
     assert (out / "scenarios" / "sparse-7-extended.toml").is_file()
 
@@ -50,6 +50,7 @@ def test_a_sweep_plans_runs_resumes_and_tabulates(tmp_path):
     assert {r["group"] for r in rows} == {"open (extended)", "sparse (extended)"}
     assert all(r["end"] == "duration" and r["captured"] == "False" for r in rows)
     assert not (out / "runs" / "open-s1-extended-unicycle" / "session.rrd").exists()  # no recorder unless asked
+    assert json.loads((out / "runs" / "open-s1-extended-unicycle" / "summary.json").read_text())["topology"] == "in-process"
     with open(out / "table.csv") as f:
         table = {r["group"]: r for r in csv.DictReader(f)}
     assert table["open (extended)"]["runs"] == "2" and table["open (extended)"]["escaped_rate"] == "1.0"
@@ -65,6 +66,18 @@ def test_a_sweep_plans_runs_resumes_and_tabulates(tmp_path):
 
     table_only = sweep("--out", str(out), "--table-only")
     assert table_only.returncode == 0 and "| open (extended) | unicycle | 2 |" in table_only.stdout
+
+
+def test_the_process_runner_is_one_option_away_and_alone_records(tmp_path):
+    planned = sweep("--out", str(tmp_path / "p"), "--scenario", "open", "--fidelity", "lip", "--runner", "processes",
+                    "--record", "--plan-only")
+    assert planned.returncode == 0, planned.stderr
+    [words] = read_jobs(tmp_path / "p" / "jobs.txt")
+    assert "--in-process" not in words and "--no-record" not in words and "--deadline-ms" in words
+    build_parser(only="run").parse_args(words[1:])
+    refused = sweep("--out", str(tmp_path / "q"), "--scenario", "open", "--record", "--plan-only")
+    assert refused.returncode != 0 and "--runner processes" in refused.stderr
+    assert not (tmp_path / "q" / "jobs.txt").exists()
 
 
 def test_a_sweep_with_nothing_to_run_or_a_bad_preset_says_so(tmp_path):
