@@ -191,7 +191,7 @@ class Senses(Protocol):
 
     def ask(self, tick: int) -> object:
         """Send this tick's questions, every kind of `QUESTION_KINDS`, without waiting; a
-        handle for `answers`."""
+        handle for `answers`, whose ``tick`` is the tick asked about."""
 
     def answers(self, asked: object) -> dict[str, Message | None]:
         """Every kind's answer to the questions ``asked``, waiting for them if they are on

@@ -293,9 +293,8 @@ class World:
         """One sample of `command/*`: to the clock if it is a valid command of the robot
         whose key it came on; else dropped, counted."""
         key = str(sample.key_expr)
-        if sample.kind != zenoh.SampleKind.PUT:
-            if key in self._command_robots:
-                self.drops.drop("command", key, "a DELETE, not a command")
+        if sample.kind != zenoh.SampleKind.PUT and key in self._command_robots:
+            self.drops.drop("command", key, "a DELETE, not a command")
             return
         self.take_command(key, sample.payload.to_bytes())
 
