@@ -19,7 +19,7 @@ whenever they come), and steps once every command is in: no deadline can pass, n
 is late or missed.
 
 What it leaves out: real time, external robots (a NAO's body is a process of its own),
-the recorder (no session.rrd), liveliness and the router. It writes what the sweep reads:
+the recorder (no session.rrd), liveliness, the router and the progress line. It writes what the sweep reads:
 DIR/summary.json (the same episode fields as the launcher's, `topology` "in-process"),
 DIR/tracks.npz, DIR/scenario.toml and DIR/controller.toml.
 """
@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import threading
 import time
 from dataclasses import dataclass
@@ -128,7 +129,7 @@ class InProcessRun:
             raise ValueError("the in-process runner does not record: give record=False (`--no-record`)")
         self.options = o
         self.stop = stop or threading.Event()
-        self.session_name = o.session or f"inproc-{id(self) % 100000}"
+        self.session_name = o.session or f"inproc-{os.getpid()}-{int(time.time()) % 100000}"
         self.keys = Keys(self.session_name)
         self.metrics = RunMetrics({r.name: r.role for r in o.scenario.robots})
         self.events: list[EpisodeEvent] = []

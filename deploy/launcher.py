@@ -65,7 +65,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Iterable, TextIO
 
 import zenoh
 
@@ -628,7 +628,7 @@ class Launcher:
 
 def episode_summary(o: RunOptions, topology: str, session: str, metrics: RunMetrics, events: list[EpisodeEvent],
                     world: dict[str, Any], agents: dict[str, dict[str, Any]], wall: float | None,
-                    failures: list[str], falls: set[str] = frozenset()) -> dict[str, Any]:
+                    failures: list[str], falls: Iterable[str] = ()) -> dict[str, Any]:
     """What `summary.json` says of the episode, whoever ran it (the launcher's processes,
     or deploy.inprocess): from the world's summary, the agents' summaries (by robot), the
     events and the metrics of the world states and statuses; ``wall``: seconds from the

@@ -22,7 +22,7 @@ def run(args: argparse.Namespace) -> int:
     session = argparse.Namespace(
         scenario="cylinder", fidelity="mujoco", duration=args.duration, out=args.out, clock="lockstep",
         seed=None, session=None, deadline_ms=100.0, sensor_rate=50.0, quiet=False, topology="star", record=True,
-        pose_source="sim", view=args.view,
+        pose_source="sim", view=args.view, in_process=False,
     )
     code = run_command.run(session)
     if code == 0:
