@@ -654,7 +654,8 @@ def episode_summary(o: RunOptions, topology: str, session: str, metrics: RunMetr
             "round_trip_ms": commands.get("round_trip_ms"),
             "evading_since_s": status["evading_since_s"],
             "agent": {key: agent.get(key) for key in ("ticks", "subscriptions", "queries", "dropped",
-                                                      "skipped_sensors", "published")},
+                                                      "skipped_sensors", "published", "cpu_per_tick_ms",
+                                                      "controller_cpu_ms")},
         }
     min_distance = metrics.min_distance()
     return {
@@ -669,8 +670,8 @@ def episode_summary(o: RunOptions, topology: str, session: str, metrics: RunMetr
                    else round(entry["min_distance_m"], 4)} for entry in metrics.pair_distances()],
         "limit_cycle": metrics.limit_cycle(),
         "robots": robots,
-        "world": {"tick_cost_ms": world.get("tick_cost_ms"), "dropped": world.get("dropped"),
-                  "queries": world.get("queries")},
+        "world": {"tick_cost_ms": world.get("tick_cost_ms"), "physics_cpu_ms": world.get("physics_cpu_ms"),
+                  "dropped": world.get("dropped"), "queries": world.get("queries")},
         "events": [{"kind": e.kind, "time": e.time, "robot": e.robot, "detail": e.detail}
                    for e in events if e.kind != "deadline_miss"][:50],
     }

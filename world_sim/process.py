@@ -256,6 +256,7 @@ class World:
         self.queries = {"los": 0, "obstacle": 0, "episode": 0, "refused": 0, "not_held": 0}
         self._queries_lock = threading.Lock()
         self.tick_costs: deque = deque(maxlen=100_000)
+        self.physics_cpu_s = 0.0  # the simulator's step alone (this thread's CPU), beside tick_costs
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
         self.publishers = publishers if publishers is not None else CountedPublishers(session)
         self._questions: list[tuple[object, str]] = []  # the sensing queryables (`declare`)
@@ -625,7 +626,9 @@ class World:
         for robot, command in outcome.commands.items():
             if command is not None:
                 self.physics.apply(robot, command)
+        physics_from = time.thread_time()
         self.physics.step()
+        self.physics_cpu_s += time.thread_time() - physics_from
 
     def _record(self, tick: int) -> None:
         """The ground truth of ``tick`` out (every `state_every`-th tick, and the last), and
@@ -673,6 +676,7 @@ class World:
             "end": reason, "last_tick": tick, "sim_time_s": round(self.physics.time, 6),
             "commands": self.clock.stats(), "dropped": self.drops.counts(), "queries": queries,
             "tick_cost_ms": percentiles(self.tick_costs, scale=1e3), "obstacles": obstacles,
+            "physics_cpu_ms": round(1e3 * self.physics_cpu_s / tick, 4) if tick else None,
             "external": self.tracked.summary(self._track_time()),
             "published": dict(self.publishers.published),
         }
