@@ -40,7 +40,7 @@ from robot_agent.ismpc.constraints import (
     ZmpBalance,
 )
 from robot_agent.ismpc.layout import AXES, VariableLayout
-from robot_agent.ismpc.qp import Qp
+from robot_agent.ismpc.qp import Qp, QpDataError
 from robot_agent.ismpc.support import SupportPlan, plan_support
 from robot_agent.lip import LipState, Prediction, discrete_lip
 from robot_agent.params import MpcParams
@@ -73,6 +73,8 @@ class MpcStats:
     failures: int = 0  # ticks that needed fallback 2
     inexact: int = 0  # solves stopped by the iteration limit and used as they were
     statuses: dict[str, int] = field(default_factory=dict)
+    data_refused: int = 0  # solves not tried: the problem built had a NaN or crossed bounds
+    last_data_refusal: str | None = None
 
 
 class IsMpc:
@@ -240,7 +242,14 @@ class IsMpc:
         if tick.knots.first != self._p_phase:
             p_values = self._p_values[tick.knots.first]
             self._p_phase = tick.knots.first
-        self._solver.update(q, self._lower, self._upper, a_values=self._values[self._csc_perm], p_values=p_values)
+        try:
+            self._solver.update(q, self._lower, self._upper, a_values=self._values[self._csc_perm], p_values=p_values)
+        except QpDataError as exc:  # a NaN state, or a constraint that cannot hold: no solve, a fallback
+            self.stats.data_refused += 1
+            self.stats.last_data_refusal = str(exc)
+            if p_values is not None:
+                self._p_phase = None  # P was not updated: send it again next time
+            return None
         if self._last_x is not None:
             self._solver.warm_start(x=self._shifted_primal(tick), y=self._shifted_dual(tick.knots))
         res = self._solver.solve()

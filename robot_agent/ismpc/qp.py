@@ -19,6 +19,12 @@ import osqp
 _EXTENSION_API = ("update_data_vec", "update_data_mat", "warm_start", "solve", "info", "solution")
 
 
+class QpDataError(ValueError):
+    """Data that are not a problem (a NaN, a lower bound above its upper bound): refused
+    before OSQP sees them, which would otherwise print an error, keep its previous data and
+    let the next solve answer the last tick's problem."""
+
+
 @dataclass(frozen=True)
 class QpResult:
     x: np.ndarray | None  # primal; the solver's own buffer until the next solve
@@ -47,12 +53,24 @@ class Qp:
                a_values: np.ndarray | None = None, p_values: np.ndarray | None = None) -> None:
         """New linear cost and bounds (clipped in place to OSQP's infinity, as the wrapper
         would) and, if given, new values of A and of P's upper triangle in their CSC
-        order. One call: OSQP refactorises once per call that changes a matrix."""
+        order. One call: OSQP refactorises once per call that changes a matrix.
+
+        Raises `QpDataError`, the solver's data untouched, for a NaN anywhere or a lower
+        bound above its upper bound; or if OSQP refuses the data all the same."""
+        for name, values in (("q", q), ("l", lower), ("u", upper), ("A", a_values), ("P", p_values)):
+            if values is not None and np.isnan(values).any():
+                raise QpDataError(f"{name}[{int(np.flatnonzero(np.isnan(values))[0])}] is NaN")
+        crossed = np.flatnonzero(lower > upper)
+        if len(crossed):
+            row = int(crossed[0])
+            raise QpDataError(f"row {row}: lower bound {lower[row]:.6g} above upper bound {upper[row]:.6g}")
         np.maximum(lower, -self._infinity, out=lower)
         np.minimum(upper, self._infinity, out=upper)
-        self._solver.update_data_vec(q=q, l=lower, u=upper)
-        if a_values is not None or p_values is not None:
-            self._solver.update_data_mat(P_x=p_values, P_i=None, A_x=a_values, A_i=None)
+        code = self._solver.update_data_vec(q=q, l=lower, u=upper)
+        if code == 0 and (a_values is not None or p_values is not None):
+            code = self._solver.update_data_mat(P_x=p_values, P_i=None, A_x=a_values, A_i=None)
+        if code != 0:
+            raise QpDataError(f"OSQP refused the data (exit code {code})")
 
     def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
         self._solver.warm_start(x, y)

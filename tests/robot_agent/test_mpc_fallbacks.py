@@ -201,3 +201,41 @@ def test_an_iterate_stopped_by_the_iteration_limit_is_counted_as_inexact():
         timeline.advance(Footstep(float(x), float(y), float(theta), window.sides[0]))
     assert mpc.stats.inexact == mpc.stats.ticks == 5
     assert mpc.stats.statuses == {"maximum iterations reached": mpc.stats.ticks + mpc.stats.fallbacks}
+
+
+def test_a_nan_state_is_refused_before_osqp_sees_it_and_the_previous_plan_is_shifted(capfd):
+    """A NaN in the state (a broken estimate) makes the cost NaN: the data are refused before
+    OSQP (which would keep the last tick's data and answer that), counted with the reason,
+    and the tick falls back to the shifted plan; the next sane tick solves its own problem."""
+    mpc = IsMpc(P)
+    timeline, state, window, previous = walk_until_committed(mpc)
+    capfd.readouterr()
+    broken = dataclasses.replace(state, com=np.array([np.nan, state.com[1]]))
+    solution = mpc.solve(broken, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0)
+    assert solution.fallback == 2 and mpc.stats.data_refused == 2  # the hard and the relaxed attempt
+    assert "NaN" in mpc.stats.last_data_refusal
+    np.testing.assert_array_equal(solution.zmp[:-1], previous.zmp[1:])
+    assert capfd.readouterr().out == ""  # OSQP printed nothing: it never saw the data
+    recovered = mpc.solve(state, window, np.zeros(P.n_footsteps), 0.1, 0.0, 0.0)
+    assert recovered.fallback == 0 and mpc.stats.data_refused == 2
+    # Its own problem, not the last one kept: the same tick solved by a fresh MPC agrees.
+    fresh = IsMpc(P)
+    _, same_state, same_window, _ = walk_until_committed(fresh)
+    np.testing.assert_allclose(recovered.footsteps, fresh.solve(same_state, same_window, np.zeros(P.n_footsteps),
+                                                                0.1, 0.0, 0.0).footsteps, atol=TOL)
+
+
+def test_crossed_bounds_are_refused_with_the_row_and_the_solver_keeps_working():
+    import scipy.sparse as sp
+
+    from robot_agent.ismpc.qp import Qp, QpDataError
+
+    qp = Qp(P=sp.csc_matrix(np.eye(2)), q=np.zeros(2), A=sp.csc_matrix(np.eye(2)), l=-np.ones(2), u=np.ones(2),
+            verbose=False)
+    with pytest.raises(QpDataError, match="row 1: lower bound 2 above upper bound 1"):
+        qp.update(np.zeros(2), np.array([0.0, 2.0]), np.array([1.0, 1.0]))
+    with pytest.raises(QpDataError, match=r"A\[0\] is NaN"):
+        qp.update(np.zeros(2), -np.ones(2), np.ones(2), a_values=np.array([np.nan, 1.0]))
+    qp.update(np.array([-4.0, 4.0]), np.array([0.5, -2.0]), np.array([3.0, 3.0]))  # min ½|x|² − 4x₀ + 4x₁
+    result = qp.solve()
+    np.testing.assert_allclose(result.x, [3.0, -2.0], atol=1e-3)
