@@ -33,7 +33,7 @@ from messages.world import EpisodeEvent, EpisodeInfo, RobotState, WorldState
 
 import rerun as rr
 from loopback import RERUN, client, free_port, verify  # noqa: F401 (verify: also test_view's)
-from rrd_rows import temporal_rows
+from rrd_rows import temporal_rows, text_logs
 
 REPO = Path(__file__).resolve().parents[2]
 MSGPACK = zenoh.Encoding("application/msgpack")
@@ -96,16 +96,6 @@ class Publisher:
 
 def static_entities(path: Path) -> set[str]:
     return {c.entity_path for c in RrdReader(str(path)).stream().to_chunks() if c.is_static}
-
-
-def text_logs(path: Path, entity: str) -> list[str]:
-    texts = []
-    for chunk in RrdReader(str(path)).stream().to_chunks():
-        if chunk.entity_path == entity and not chunk.is_static:
-            batch = chunk.to_record_batch()
-            column = next(n for n in batch.schema.names if n.endswith(":text"))
-            texts += [v[0] if isinstance(v, list) else v for v in batch.column(column).to_pylist()]
-    return texts
 
 
 TICKS = 40

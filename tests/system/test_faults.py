@@ -19,6 +19,7 @@ import pytest
 
 from deploy.paths import CLIENT_CONFIG, REPO, ROUTER_CONFIG
 from loopback import free_port, verify
+from rrd_rows import temporal_rows, text_logs
 from messages.keys import Keys
 from messages.world import WorldState
 from test_run import start_pursuit_run
@@ -130,12 +131,14 @@ def _wait_for(condition, what: str, timeout: float = 60.0) -> None:
 def test_agents_that_stay_start_over_when_a_killed_world_is_replaced(tmp_path):
     """The world SIGKILLed mid-episode: the agents (``--stay``) send nothing while no world
     is there, and when a new world starts (from its scenario: the world keeps no state to
-    resume from) they start over with it and answer its every tick on time."""
+    resume from) they start over with it and answer its every tick on time. A recorder
+    that stays through it all says so: the world left, a world joined, a second episode
+    started at tick 0, and every message of both worlds is in the one file."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     session = f"again{os.getpid() % 100000}"
     client = ["--config", str(CLIENT_CONFIG), "--connect", endpoint, "--session", session]
     world_args = ["world", *client, "--scenario", "open", "--fidelity", "unicycle", "--lockstep",
-                  "--deadline-ms", "5000", "--wait-agents", "60"]
+                  "--deadline-ms", "5000", "--wait-agents", "60", "--wait-recorder"]
     processes: dict[str, subprocess.Popen] = {}
     states: list[int] = []
     observer = None
@@ -147,6 +150,9 @@ def test_agents_that_stay_start_over_when_a_killed_world_is_replaced(tmp_path):
         for robot, role in (("red", "pursuer"), ("blue", "evader")):
             processes[robot] = _spawn(tmp_path, f"agent-{robot}", "agent", *client, "--name", robot, "--role", role,
                                       "--fidelity", "unicycle", "--stay")
+        processes["recorder"] = _spawn(tmp_path, "recorder", "record", *client, "--out", str(tmp_path / "session.rrd"),
+                                       "--scenario", "open")
+        _wait_for(lambda: "recording session" in (tmp_path / "recorder.log").read_text(), "the recorder")
         processes["world"] = _spawn(tmp_path, "world", *world_args, "--duration", "60")
         _wait_for(lambda: len(states) > 300, "300 ticks of the first world")
         processes["world"].kill()
@@ -158,9 +164,10 @@ def test_agents_that_stay_start_over_when_a_killed_world_is_replaced(tmp_path):
         ticks_before = len(states)
         second = _spawn(tmp_path, "world-2", *world_args, "--duration", "5")
         assert second.wait(120) == 0, (tmp_path / "world-2.log").read_text()[-3000:]
-        for robot in ("red", "blue"):
-            processes[robot].send_signal(signal.SIGTERM)
-            assert processes[robot].wait(20) == 0
+        for name in ("red", "blue", "recorder"):
+            processes[name].send_signal(signal.SIGTERM)
+            assert processes[name].wait(30) == 0, (tmp_path / f"{name if name == 'recorder' else 'agent-' + name}.log"
+                                                   ).read_text()[-3000:]
     finally:
         if observer is not None:
             observer.close()
@@ -177,6 +184,19 @@ def test_agents_that_stay_start_over_when_a_killed_world_is_replaced(tmp_path):
         assert agent["episodes"] == 2 and agent["dropped"] == {}, agent
         assert agent["ticks"] >= ticks_before - 5 + 500, agent
     assert states[ticks_before:ticks_before + 3] == [0, 1, 2]  # the second world started from its scenario
+
+    # What the recording says: the world leaving and a world joining, in that order (and
+    # the second leaving at its end), each episode's start; nothing of the second world refused as older than the
+    # first one's ticks, and the file verifies.
+    recording = tmp_path / "session.rrd"
+    verify(recording)
+    presence = [line for line in text_logs(recording, "/log/liveliness") if line.startswith("world ")]
+    assert presence == ["world world joined", "world world left", "world world joined", "world world left"], presence
+    starts = [line for line in text_logs(recording, "/log/events") if line.startswith("start ")]
+    assert len(starts) == 2 and all(line.startswith("start at tick 0: open") for line in starts), starts
+    counts = json.loads((tmp_path / "recorder.out").read_text().strip().splitlines()[-1])
+    assert counts["malformed"] == {}, counts
+    assert temporal_rows(recording)["/plots/distance/red-blue"] == len(states)
 
 
 def test_a_router_killed_mid_run_is_named_and_the_run_ends(tmp_path):

@@ -192,10 +192,12 @@ def scenario_file(tmp: Path) -> Path:
 def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, router_ns: str | None, world_ns: str | None,
                 agent_ns: dict[str, str | None], router_listen: str | None, connect: str,
                 processes: list[subprocess.Popen], timeout_s: float = 60.0, deadline_ms: float = DEADLINE_MS,
-                while_running=None) -> dict:
+                while_running=None, record: bool = False) -> dict:
     """Router, observer, world and agents as separate processes (each in its namespace when
     given), lockstep; the world's summary, the agents' summaries and the observed poses.
-    ``while_running(out)``, if given, is called once they are all started."""
+    ``while_running(out)``, if given, is called once they are all started. ``record``: a
+    recorder on the router's host too, writing ``out/session.rrd`` (stopped once the world
+    has ended; the world waits for it before its first tick)."""
     from deploy.access.credentials import make_credentials
     from deploy.toml_writer import toml_text
     from world_sim.scenario import load_scenario
@@ -211,11 +213,17 @@ def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, 
     observer = spawn(processes, router_ns, [sys.executable, __file__, "observe", "--config",
                                             str(credentials.client("launcher")), "--session", session,
                                             "--out", str(out / "poses.json")], out / "observer")
+    recorder = None
+    if record:
+        recorder = spawn(processes, router_ns, cli("record", "--config", str(credentials.client("recorder")),
+                                                   "--session", session, "--out", str(out / "session.rrd"),
+                                                   "--scenario", str(scenario)), out / "recorder")
     world = spawn(processes, world_ns, cli("world", "--scenario", str(scenario), "--session", session,
                                            "--config", str(credentials.client("world")),
                                            "--fidelity", fidelity, "--lockstep", "--seed", str(SEED),
                                            "--duration", repr(duration_s), "--wait-agents", "30",
-                                           "--deadline-ms", repr(deadline_ms)), out / "world")
+                                           "--deadline-ms", repr(deadline_ms), *(["--wait-recorder"] if record else [])),
+                  out / "world")
     agents = {}
     for robot in spec.robots:
         agents[robot.name] = spawn(processes, agent_ns[robot.name], cli(
@@ -234,6 +242,9 @@ def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, 
             raise AssertionError(f"{name} did not finish in {timeout_s} s: {tails}") from None
         log = out / f"{name if name in ('world', 'observer') else 'agent-' + name}.log"
         assert process.returncode == 0, f"{name} exited with {process.returncode}: {log.read_text()[-2000:]}"
+    if recorder is not None:
+        os.killpg(recorder.pid, signal.SIGTERM)
+        assert recorder.wait(60) == 0, (out / "recorder.log").read_text()[-2000:]
 
     router_log = (out / "router.log").read_text()
     assert "listening on [\"tls/" in router_log and "OPEN" not in router_log, router_log[-2000:]
@@ -345,7 +356,7 @@ def test_a_two_second_partition_between_hosts_is_survived(tmp_path):
         run = session_run(tmp_path / "netns", scenario_file(tmp_path), "unicycle", duration_s, router_ns=hosts.router,
                           world_ns=world_ns, agent_ns={"red": red_ns, "blue": blue_ns}, router_listen=None,
                           connect=f"tls/{SUBNET}.1:{ROUTER_PORT}", processes=processes, timeout_s=120.0,
-                          deadline_ms=100.0, while_running=partition)
+                          deadline_ms=100.0, while_running=partition, record=True)
     finally:
         end_all(hosts, processes)
     assert cut["up"] - cut["down"] >= PARTITION_S
@@ -361,6 +372,21 @@ def test_a_two_second_partition_between_hosts_is_survived(tmp_path):
     agent = run["agents"]["red"]
     assert agent["ticks"] >= n_ticks - red["missed"] - 5, agent  # it answered again after the partition
     assert run["poses"]["end"]["tick"] == n_ticks
+    # The recording says what happened: red's missed ticks as the world reported them, and
+    # the file verifies with every message the world published in it.
+    from deploy.recording.recorder import counts_path
+    from loopback import verify
+    from messages.keys import Keys
+    from rrd_rows import text_logs
+
+    recording = tmp_path / "netns" / "session.rrd"
+    verify(recording)
+    misses = [line for line in text_logs(recording, "/log/events") if line.startswith("deadline_miss [red]")]
+    assert misses and all("red sent no command in time" in line for line in misses), misses
+    assert not any(line.startswith("deadline_miss [blue]") for line in text_logs(recording, "/log/events"))
+    counts = json.loads(counts_path(recording).read_text())
+    keys = Keys(counts["session"])
+    assert counts["received"][keys.world_events()] == world["published"][keys.world_events()], counts
     print(f"\npartition {cut['up'] - cut['down']:.2f} s: red missed {red['missed']} ticks, late {red['late']}; "
           f"agent red skipped {agent['skipped_sensors']} sensors")
 
