@@ -48,7 +48,7 @@ def finish_pursuit_run(process: subprocess.Popen, out: Path, timeout: float = 12
         pytest.fail(f"pursuit run did not finish in {timeout} s:\n{err[-3000:]}")
     assert process.returncode == 0, err[-3000:]
     summary = json.loads((out / "summary.json").read_text())
-    for name, pid in summary["pids"].items():  # no orphan: every child's process group is gone
+    for name, pid in summary.get("pids", {}).items():  # no orphan: every child's process group is gone (none in-process)
         with pytest.raises(ProcessLookupError):
             os.killpg(pid, 0)
     return summary

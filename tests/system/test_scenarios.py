@@ -5,6 +5,8 @@ sessions, judged on what the paper shows, at the fast fidelities and lengths tha
 - `cylinder`, lip: the robots settle on a cycle around the cylinder (Fig. 7);
 - `wall`, lip: the cycle is pushed away from the wall and keeps moving away (Fig. 9);
 - `clutter`, lip: the evader is never captured, no obstacle is touched (Fig. 10);
+- `on-path`, lip: a cylinder on the open-field cycle, in the evader's way: it goes round
+  and is not caught (the extended rules; the Section V files keep the paper's);
 - `two-pursuers`: three agents, pairs named in the summary;
 - frame invariance: a scenario moved rigidly gives the same motion, moved;
 - the MuJoCo acceptance: each of the four paper scenarios for its full 120 s with two
@@ -196,6 +198,22 @@ def test_clutter_evader_is_never_caught_lip(clutter_lip_run):
     print(f"\nclutter/lip: min distance {summary['min_distance_m']} m, clearances {clearances}")
     assert summary["min_distance_m"] > summary_capture_radius("clutter")
     assert min(clearances) < 0.5  # an obstacle came within half a metre of a robot's body
+
+
+def test_on_path_the_evader_goes_round_the_obstacle_in_its_way_and_is_not_caught_lip(tmp_path):
+    """`on-path`: the cylinder stands on the open-field cycle, where the evader meets it on
+    its first lap walking backwards (with the paper's rules alone it was cornered there).
+    60 s of lip, lockstep, in one process: no capture, no fall, no contact, and the evader
+    did pass the cylinder closely (the obstacle was in its way)."""
+    summary = pursuit_run(tmp_path, "--scenario", "on-path", "--fidelity", "lip", "--duration", "60", "--in-process")
+    assert summary["end"] == "duration" and not summary["captured"], summary["events"]
+    no_fall_no_contact(summary)
+    evader = summary["robots"]["blue"]
+    print(f"\non-path/lip: min distance {summary['min_distance_m']} m, evader clearance "
+          f"{evader['min_obstacle_clearance_m']} m, evading from {evader['evading_since_s']} s")
+    assert evader["evading_since_s"] is not None and evader["path_length_m"] > 3.0
+    assert evader["min_obstacle_clearance_m"] < 0.4
+    assert summary["min_distance_m"] > summary_capture_radius("on-path")
 
 
 def summary_capture_radius(name: str) -> float:
