@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from deploy.bench_bridge import ATOM_SLOWDOWN, CLIENT_CONFIG, start_job, stop_jobs
+from deploy.bench_bridge import ATOM_SLOWDOWN, CLIENT_CONFIG, finish_lola_body, start_job, start_lola_body, stop_jobs
 from deploy.launcher import free_port
 from messages.keys import Keys
 from messages.lola import CYCLE_S
@@ -76,24 +76,17 @@ def bench_agent(ticks: int) -> dict:
                               "mujoco", "--body", "lola", "--velocity", velocity, "--connect", endpoint)
             processes.append(agent)
             _wait_for_agent(agent, endpoint)
-            sim = start_job("lola-sim", "--robot", "red", "--session", SESSION, "--socket", socket_path, "--connect",
-                            endpoint, "--duration", f"{ticks * CYCLE_S:.3f}", "--exit-when-client-leaves")
-            processes.append(sim)
-            bridge = start_job("nao-bridge", "--robot", "red", "--session", SESSION, "--socket", socket_path,
-                               "--connect", endpoint, "--connect-timeout", "30")
-            processes.append(bridge)
-            out, err = bridge.communicate(timeout=ticks * CYCLE_S * 3 + 120)
-            sim_out, sim_err = sim.communicate(timeout=60)
+            body = start_lola_body(SESSION, socket_path, endpoint, ticks)
+            processes += body
+            bridge_summary, simulated = finish_lola_body(body, ticks)
             stop_jobs([agent])
             agent_out, agent_err = agent.communicate()
         finally:
             stop_jobs(processes)
     try:
-        bridge_summary = json.loads(out.strip().splitlines()[-1])
-        simulated = json.loads(sim_out.strip().splitlines()[-1])
         agent_summary = json.loads(agent_out.strip().splitlines()[-1])
     except (IndexError, json.JSONDecodeError):
-        raise RuntimeError(f"a job gave no summary:\n{err[-2000:]}\n{sim_err[-2000:]}") from None
+        raise RuntimeError(f"the agent gave no summary:\n{agent_err[-2000:]}") from None
     alone = _controller_tick(ticks)
     cpu = agent_summary["cpu_per_tick_ms"]
     return {

@@ -56,6 +56,29 @@ def stop_jobs(processes: list[subprocess.Popen]) -> None:
                 process.communicate()
 
 
+def start_lola_body(session: str, socket_path: str, endpoint: str, cycles: int) -> list[subprocess.Popen]:
+    """Robot red's body as the real robot's path has it: lola-sim serving ``socket_path`` in
+    real time for ``cycles`` LoLA cycles (it ends when its client leaves), and nao-bridge
+    on that socket; [lola-sim, bridge]."""
+    sim = start_job("lola-sim", "--robot", "red", "--session", session, "--socket", socket_path, "--connect",
+                    endpoint, "--duration", f"{cycles * CYCLE_S:.3f}", "--exit-when-client-leaves")
+    bridge = start_job("nao-bridge", "--robot", "red", "--session", session, "--socket", socket_path,
+                       "--connect", endpoint, "--connect-timeout", "30")
+    return [sim, bridge]
+
+
+def finish_lola_body(body: list[subprocess.Popen], cycles: int) -> tuple[dict, dict]:
+    """The bridge's and lola-sim's summaries once lola-sim's time is up (the bridge ends
+    when its socket closes); RuntimeError with their logs if either gave none."""
+    sim, bridge = body
+    out, err = bridge.communicate(timeout=cycles * CYCLE_S * 3 + 120)
+    sim_out, sim_err = sim.communicate(timeout=60)
+    try:
+        return json.loads(out.strip().splitlines()[-1]), json.loads(sim_out.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError):
+        raise RuntimeError(f"the bridge or lola-sim gave no summary:\n{err[-2000:]}\n{sim_err[-2000:]}") from None
+
+
 def _answer(session: zenoh.Session, robot: str, stop: threading.Event, answered: list[int]) -> None:
     """An agent that answers each measurement at once with the stand pose."""
     keys = Keys(SESSION)
@@ -128,24 +151,14 @@ def bench_bridge(ticks: int) -> dict:
             session = open_session(load_config(CLIENT_CONFIG, connect=(endpoint,)), retry_s=20.0)
             agent = threading.Thread(target=_answer, args=(session, "red", stop, answered), daemon=True)
             agent.start()
-            sim = start_job("lola-sim", "--robot", "red", "--session", SESSION, "--socket", socket_path, "--connect",
-                         endpoint, "--duration", f"{ticks * CYCLE_S:.3f}", "--exit-when-client-leaves")
-            processes.append(sim)
-            bridge = start_job("nao-bridge", "--robot", "red", "--session", SESSION, "--socket", socket_path,
-                            "--connect", endpoint, "--connect-timeout", "30")
-            processes.append(bridge)
-            out, err = bridge.communicate(timeout=ticks * CYCLE_S * 3 + 120)
-            sim_out, sim_err = sim.communicate(timeout=60)
+            body = start_lola_body(SESSION, socket_path, endpoint, ticks)
+            processes += body
+            summary, simulated = finish_lola_body(body, ticks)
             stop.set()
             agent.join(timeout=5)
             session.close()
         finally:
             stop_jobs(processes)
-    try:
-        summary = json.loads(out.strip().splitlines()[-1])
-        simulated = json.loads(sim_out.strip().splitlines()[-1])
-    except (IndexError, json.JSONDecodeError):
-        raise RuntimeError(f"the bridge or lola-sim gave no summary:\n{err[-2000:]}\n{sim_err[-2000:]}") from None
     cycle = summary["cycle_ms"]
     budget = CYCLE_S * 1e3 / ATOM_SLOWDOWN
     return {
