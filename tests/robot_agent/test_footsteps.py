@@ -2,10 +2,11 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from robot_agent.footsteps import FootstepOrientationQP, ObstacleSighting, avoidance_direction, obstacle_weight
+from messages.angles import wrap_angle
+from robot_agent.footsteps import FootstepOrientationQP, ObstacleSighting, avoidance_direction, obstacle_weight, tangent
 from robot_agent.params import FootstepParams
 
 P = FootstepParams()
@@ -194,6 +195,7 @@ def cost_gradient(steps: np.ndarray, theta0: float, omega: float, ts: float, gai
 
 
 @settings(max_examples=300, deadline=None)
+@example(m=2, ts=0.3, theta0=0.0, heading_offset=0.0, omega=0.0, role="evader", sighting=(0.5, -math.pi))  # a tie
 @given(
     m=st.integers(1, 4),
     ts=st.sampled_from([0.2, 0.3, 0.5]),
@@ -217,7 +219,9 @@ def test_the_orientations_satisfy_the_box_qps_optimality_conditions(m, ts, theta
     gain, target = 0.0, theta0
     if obstacle is not None:
         gain = P.k_obs * obstacle_weight(obstacle.bearing, role, P) / max(obstacle.distance, P.min_obstacle_distance) ** 2
-        target = theta0 + math.remainder(heading + avoidance_direction(obstacle.bearing) - theta0, 2 * math.pi)
+        # θavo: the tangent on the side the QP took (which side is for the side rules' own
+        # tests; with the obstacle right behind both tie), placed within π of θ0.
+        target = theta0 + wrap_angle(heading + tangent(obstacle.bearing, qp.side) - theta0)
     gradient = cost_gradient(steps, theta0, omega, ts, gain, target)
     scale = 1.0 + abs(omega) / ts + gain * m * (abs(target - theta0) + m * P.theta_max)
     tol = 1e-9 * scale
