@@ -13,7 +13,8 @@ FIELDS = ("torso_xy", "yaw", "com_xy")
 # What differs between two runs of one scenario and seed however exact they are: timings,
 # process ids, the session's name (also inside every key).
 TIMINGS = frozenset({"wall_time_s", "real_time_factor", "launcher_wall_time_s", "pids", "tick_ms", "mpc_solve_ms",
-                     "round_trip_ms", "tick_cost_ms", "session"})
+                     "round_trip_ms", "tick_cost_ms", "physics_cpu_ms", "controller_cpu_ms", "cpu_per_tick_ms",
+                     "session"})
 
 
 def without_timings(summary: dict[str, Any]) -> Any:
