@@ -100,6 +100,11 @@ def bench_agent(ticks: int) -> dict:
         "agent_ticks": agent_summary["ticks"],
         "controller_tick_ms": alone["controller_tick_ms"],  # in-process, as `bench walk`
         "agent_cpu_over_controller_p50": round(cpu / alone["controller_tick_ms"]["p50"], 2) if cpu else None,
+        # The controller timed on its own thread inside the agent, beside the same process's
+        # CPU: what the rest of the agent (messaging, Zenoh) costs, with the contention of
+        # the run the same on both sides.
+        "agent_controller_cpu_ms": (own := agent_summary.get("controller_cpu_ms")),
+        "agent_cpu_over_own_controller": round(cpu / own, 2) if cpu and own else None,
         "target_cpu_ms": TARGET_CPU_MS,
         "within_target": cpu is not None and cpu <= TARGET_CPU_MS,
         "atom_estimate": {"slowdown": ATOM_SLOWDOWN, "cpu_per_tick_ms_on_atom": round(cpu * ATOM_SLOWDOWN, 3) if cpu else None,
