@@ -91,14 +91,21 @@ CPU_SAMPLE_S = 0.02
 THREAD_SAMPLE_EVERY = 25  # CPU samples per sample of every thread
 
 
-def _process_cpu_s(pid: int) -> float | None:
-    """User + system CPU seconds of a live process (all its threads), from /proc."""
+def _stat_cpu_s(path: str) -> tuple[str, float] | None:
+    """A /proc `stat` file's command name and user + system CPU seconds; None once it is gone."""
     try:
-        with open(f"/proc/{pid}/stat") as stat:
-            fields = stat.read().rsplit(")", 1)[1].split()
+        with open(path) as stat:
+            text = stat.read()
     except OSError:
         return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    fields = text.rsplit(")", 1)[1].split()
+    return text[text.index("(") + 1:text.rindex(")")], (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _process_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of a live process (all its threads), from /proc."""
+    read = _stat_cpu_s(f"/proc/{pid}/stat")
+    return None if read is None else read[1]
 
 
 def _threads_cpu_s(pid: int) -> dict[str, float]:
@@ -110,14 +117,11 @@ def _threads_cpu_s(pid: int) -> dict[str, float]:
     except OSError:
         return groups
     for task in tasks:
-        try:
-            with open(f"/proc/{pid}/task/{task}/stat") as stat:
-                text = stat.read()
-        except OSError:
+        read = _stat_cpu_s(f"/proc/{pid}/task/{task}/stat")
+        if read is None:  # the thread has ended
             continue
-        name = text[text.index("(") + 1:text.rindex(")")].rstrip("0123456789") or "?"
-        fields = text.rsplit(")", 1)[1].split()
-        groups[name] = groups.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        name = read[0].rstrip("0123456789") or "?"
+        groups[name] = groups.get(name, 0.0) + read[1]
     return groups
 
 
