@@ -54,12 +54,18 @@ def finish(process: subprocess.Popen, out: Path, timeout: float = 120.0) -> tupl
     return process.returncode, summary
 
 
-def test_a_world_killed_mid_run_is_named_and_nothing_is_claimed(tmp_path):
-    run = start_pursuit_run(tmp_path, *RUN, "--duration", "60")
-    pids = wait_for_start(tmp_path, run)
+def kill_mid_run(out: Path, name: str, duration_s: str) -> tuple[int, dict, int]:
+    """A `pursuit run` of `RUN` for ``duration_s`` whose child ``name`` is SIGKILLed 1 s into
+    its episode: the run's exit code and summary, and the pid killed."""
+    run = start_pursuit_run(out, *RUN, "--duration", duration_s)
+    killed = wait_for_start(out, run)[name]
     time.sleep(1.0)
-    os.kill(pids["world"], signal.SIGKILL)
-    code, summary = finish(run, tmp_path)
+    os.kill(killed, signal.SIGKILL)
+    return (*finish(run, out), killed)
+
+
+def test_a_world_killed_mid_run_is_named_and_nothing_is_claimed(tmp_path):
+    code, summary, _ = kill_mid_run(tmp_path, "world", "60")
     assert code == 1
     assert summary["failure"] == "world killed by SIGKILL before the end of the episode", summary["failure"]
     assert summary["end"] == "failure" and summary["exit_codes"]["world"] == -signal.SIGKILL
@@ -70,11 +76,7 @@ def test_a_world_killed_mid_run_is_named_and_nothing_is_claimed(tmp_path):
 
 
 def test_a_recorder_killed_mid_run_is_replaced_and_the_run_goes_on(tmp_path):
-    run = start_pursuit_run(tmp_path, *RUN, "--duration", "40")  # time for a second recorder to start
-    pids = wait_for_start(tmp_path, run)
-    time.sleep(1.0)
-    os.kill(pids["recorder"], signal.SIGKILL)
-    code, summary = finish(run, tmp_path)
+    code, summary, killed = kill_mid_run(tmp_path, "recorder", "40")  # time for a second recorder to start
     assert code == 1  # a fault was reported
     assert summary["end"] == "duration", summary
     assert summary["failure"] == "recorder killed by SIGKILL; recording goes on in session.1.rrd", summary["failure"]
@@ -90,15 +92,11 @@ def test_a_recorder_killed_mid_run_is_replaced_and_the_run_goes_on(tmp_path):
     assert counts["episode"] == "open" and counts["malformed"] == {}, counts
     assert 0 < counts["logged"][keys.world_state()] < 4001
     assert counts["logged"][keys.world_state()] == recording["recorded"][keys.world_state()]
-    assert json.loads((tmp_path / "pids.json").read_text())["recorder"] != pids["recorder"]
+    assert json.loads((tmp_path / "pids.json").read_text())["recorder"] != killed
 
 
 def test_an_agent_killed_mid_run_is_started_again_and_rejoins_within_two_seconds(tmp_path):
-    run = start_pursuit_run(tmp_path, *RUN, "--duration", "30")
-    pids = wait_for_start(tmp_path, run)
-    time.sleep(1.0)
-    os.kill(pids["agent-red"], signal.SIGKILL)
-    code, summary = finish(run, tmp_path)
+    code, summary, _ = kill_mid_run(tmp_path, "agent-red", "30")
     assert code == 1  # a fault was reported
     assert summary["failure"] == "agent-red killed by SIGKILL; started again as agent-red.1", summary["failure"]
     assert summary["end"] == "duration" and summary["exit_codes"]["agent-red"] == -signal.SIGKILL
@@ -200,11 +198,7 @@ def test_agents_that_stay_start_over_when_a_killed_world_is_replaced(tmp_path):
 
 
 def test_a_router_killed_mid_run_is_named_and_the_run_ends(tmp_path):
-    run = start_pursuit_run(tmp_path, *RUN, "--duration", "60")
-    pids = wait_for_start(tmp_path, run)
-    time.sleep(1.0)
-    os.kill(pids["router"], signal.SIGKILL)
-    code, summary = finish(run, tmp_path)
+    code, summary, _ = kill_mid_run(tmp_path, "router", "60")
     assert code == 1
     assert summary["failure"].startswith("router killed by SIGKILL"), summary["failure"]
     assert summary["end"] is not None and summary["exit_codes"]["router"] == -signal.SIGKILL
