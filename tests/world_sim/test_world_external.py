@@ -106,8 +106,7 @@ def test_an_external_robots_pose_faults_leave_it_lost_with_the_reason_and_the_ep
     finally:
         kill_if_running(world)
         session.close()
-    assert code == 0, err[-3000:]
-    summary = json.loads(out.strip().splitlines()[-1])
+    summary = world_summary(code, out, err)
     assert summary["end"] == "duration", summary
 
     # Tracked: red's question is answered, naming its own tick; blue sees red.
@@ -141,6 +140,12 @@ def test_an_external_robots_pose_faults_leave_it_lost_with_the_reason_and_the_ep
     assert not any(e.kind == "capture" for e in events)
     assert math.isclose(summary["sim_time_s"], N_TICKS * PERIOD, abs_tol=1e-6)
 
+
+
+def world_summary(code: int, out: str, err: str) -> dict:
+    """The summary a world that ended well printed last."""
+    assert code == 0, err[-3000:]
+    return json.loads(out.strip().splitlines()[-1])
 
 
 def next_tick(sensors, world, timeout: float = 10.0) -> int:
@@ -206,8 +211,7 @@ def test_in_lockstep_the_world_waits_for_a_slow_external_robot_instead_of_losing
     finally:
         kill_if_running(world)
         session.close()
-    assert code == 0, err[-3000:]
-    summary = json.loads(out.strip().splitlines()[-1])
+    summary = world_summary(code, out, err)
     assert summary["end"] == "duration" and math.isclose(summary["sim_time_s"], 0.4, abs_tol=1e-6)
     assert not [e for e in events if e.kind == "pose_lost"], [(e.kind, e.tick, e.detail) for e in events]
     for robot in ("red", "blue"):
