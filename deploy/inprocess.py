@@ -9,7 +9,8 @@ schema encodes (messages/), decoded and checked on the other side as over the wi
     world  ──► proprioception bytes ──► DirectBody.deliver ──► Agent.tick
     Agent.tick ──► command bytes ──► World.take_command        (the clock's lockstep rules)
     Agent.tick ──► question bytes ──► World.answer_request ──► reply bytes ──► checked_reply
-    world state, events, statuses ──► bytes ──► the run's metrics (deploy.metrics)
+    events, statuses ──► bytes ──► the run's metrics (deploy.metrics)
+    the ground truth's track ──► from the world itself (world_sim.track_log), as for `pursuit run`
 
 so the run's tracks are bit-identical to the distributed lockstep run's for the same
 scenario and seed (tests/system/test_inprocess.py). Per tick the world observes, delivers
@@ -43,7 +44,7 @@ from messages.codec import Message
 from messages.keys import Keys, Kind
 from messages.runtime import DropCounter, stop_on_signals
 from messages.telemetry import Status
-from messages.world import EpisodeEvent, WorldState
+from messages.world import EpisodeEvent
 from robot_agent.bodies import DirectBody
 from robot_agent.process import QUESTION_KINDS, Agent, AgentOptions, checked_reply
 from world_sim.process import Refusal, World, WorldOptions
@@ -136,13 +137,14 @@ class InProcessRun:
         self.started_at: float | None = None
         self.ended_at: float | None = None
         world_out = _Telemetry({"state": self.keys.world_state(), "events": self.keys.world_events(),
-                                "episode": self.keys.episode()}, {"state": self._on_state, "events": self._on_event})
+                                "episode": self.keys.episode()}, {"events": self._on_event})
+        o.out.mkdir(parents=True, exist_ok=True)
         self.world = World(WorldOptions(scenario=o.scenario, session=self.session_name, clock="lockstep",
-                                        deadline_s=o.deadline_ms / 1e3, wait_agents_s=0.0, fidelity=o.fidelity),
+                                        deadline_s=o.deadline_ms / 1e3, wait_agents_s=0.0, fidelity=o.fidelity,
+                                        keep_track=True),
                            None, self.stop, publishers=world_out)
         # The agents' parameters as `pursuit agent --params DIR/controller.toml --control-period P`
         # reads them for a body the world simulates.
-        o.out.mkdir(parents=True, exist_ok=True)
         params_file = o.out / "controller.toml"
         params_file.write_text(toml_text(dict(o.scenario.controller)))
         params, period = controller_params(argparse.Namespace(body="world", params=params_file, actuation_delay=None,
@@ -162,11 +164,6 @@ class InProcessRun:
             self.agents[robot.name] = agent
 
     # --- the readers of the telemetry -------------------------------------------------------------
-
-    def _on_state(self, payload: bytes) -> None:
-        if self.started_at is None:
-            self.started_at = time.monotonic()
-        self.metrics.on_state(WorldState.decode(payload))
 
     def _on_event(self, payload: bytes) -> None:
         event = EpisodeEvent.decode(payload)
@@ -208,6 +205,8 @@ class InProcessRun:
         except Exception as exc:  # a controller or world bug: said in the summary, as a process's death is
             log.exception("inprocess: the episode failed")
             failures.append(f"in-process run failed: {exc!r}"[:300])
+        # The world's track as it kept it, however the episode ended (a failed one too).
+        self.metrics.use_world_tracks(self.world.track_log.arrays())  # type: ignore[union-attr]
         agents = {name: json.loads(json.dumps(agent.summary())) for name, agent in self.agents.items()}
         wall = None if self.started_at is None else (self.ended_at or time.monotonic()) - self.started_at
         summary = {

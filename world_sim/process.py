@@ -132,6 +132,7 @@ class WorldOptions:
     fidelity: str = "mujoco"  # or "unicycle", "lip": see world_sim.templates
     track_limits: TrackLimits = field(default_factory=TrackLimits)  # external robots' pose sources
     tracks: Path | None = None  # where to write the ground truth's track at the end (world_sim.track_log)
+    keep_track: bool = False  # keep that track in `World.track_log` even with no file to write
 
 
 def episode_info(scenario: Scenario, clock: str, link_names: tuple[str, ...], fidelity: str) -> EpisodeInfo:
@@ -258,7 +259,7 @@ class World:
         self.queries = {"los": 0, "obstacle": 0, "episode": 0, "refused": 0, "not_held": 0}
         self._queries_lock = threading.Lock()
         self.tick_costs: deque = deque(maxlen=100_000)
-        self.track_log = TrackLog() if options.tracks is not None else None
+        self.track_log = TrackLog() if options.tracks is not None or options.keep_track else None
         self.physics_cpu_s = 0.0  # the simulator's step alone (this thread's CPU), beside tick_costs
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
         self.publishers = publishers if publishers is not None else CountedPublishers(session)
@@ -543,8 +544,8 @@ class World:
             detail = kind
         self._ended = True
         self._serve_questions()
-        if self.track_log is not None:
-            self._save_tracks(self.options.tracks)  # type: ignore[arg-type]
+        if self.options.tracks is not None:
+            self._save_tracks(self.options.tracks)
         summary = self.summary(tick, detail)
         self._event("end", tick, self._end_text(summary))
         summary["published"] = dict(self.publishers.published)  # the end event included
