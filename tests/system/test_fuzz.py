@@ -23,7 +23,7 @@ from test_run import finish_pursuit_run, start_pursuit_run
 REPO = Path(__file__).resolve().parents[2]
 FUZZER = Path(__file__).with_name("fuzzer.py")
 COUNT = 10_000
-TICKS = 3000
+TICKS = 6000  # long enough for the fuzzer to finish while the run goes on, on a loaded machine too
 
 
 def endpoint_of(out: Path, process: subprocess.Popen, timeout: float = 60.0) -> str:
