@@ -23,6 +23,7 @@ raises on a bad tick and never returns non-finite numbers.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -78,9 +79,11 @@ class MpcStats:
 
 
 class IsMpc:
-    def __init__(self, params: MpcParams) -> None:
+    def __init__(self, params: MpcParams, clock: Callable[[], float] = time.perf_counter) -> None:
+        """`clock` (seconds) times each tick's update and solve, `MpcSolution.solve_ms`."""
         params.validate()
         self.p = params
+        self._clock = clock
         self.n = params.n_samples
         self.knots = ZmpKnots(self.n, params.block_samples, params.delta)
         self.lay = VariableLayout(self.knots.count, params.n_footsteps)
@@ -186,7 +189,7 @@ class IsMpc:
     ) -> MpcSolution:
         """Plan from `state` (odometry frame) given footstep orientations `thetas` (M,),
         the reference (v, ω) and the robot's heading."""
-        start = time.perf_counter()
+        start = self._clock()
         plan = self.plan_support(window, thetas, v, omega)
         committed = None
         if window.committed and self._previous is not None:
@@ -204,7 +207,7 @@ class IsMpc:
             fallback = 1
             relaxed = MpcTick(state, window, plan, knots, regions, obstacle, committed, relaxed=True)
             result = self._solve_tick(relaxed, q)
-        elapsed_ms = (time.perf_counter() - start) * 1e3
+        elapsed_ms = (self._clock() - start) * 1e3
         if result is None:
             fallback = 2
             solution = self._shifted_previous(state, thetas, elapsed_ms)

@@ -399,3 +399,15 @@ def test_the_solver_prints_nothing(capfd):
 def test_a_sparsity_pattern_with_a_duplicate_entry_is_refused():
     with pytest.raises(AssertionError, match=r"^duplicate entries in the IS-MPC sparsity pattern$"):
         _csc_pattern(np.array([0, 1, 0]), np.array([0, 1, 0]), (2, 2))
+
+
+def test_the_solve_time_is_the_clocks_reading_from_the_ticks_start_to_its_plan_in_ms():
+    """`solve_ms` is what the injected clock (seconds) reads across the tick, in ms: here a
+    clock that moves on by 0.25 s at each reading, so one tick's update and solve span it."""
+    readings = iter(0.25 * np.arange(1000))
+    mpc = IsMpc(P, clock=lambda: float(next(readings)))
+    window = standing().window(P.n_footsteps)
+    solution = mpc.solve(LipState.at_rest(np.zeros(2)), window, np.zeros(P.n_footsteps), 0.0, 0.0, 0.0)
+    assert solution.fallback == 0
+    assert solution.solve_ms == 250.0
+
