@@ -2,10 +2,11 @@
 the world has stepped on, and refuses ticks it does not hold (world_sim.sensing)."""
 
 import math
+import re
 
 import pytest
 
-from messages.sensing import LineOfSightRequest, ObstacleRequest
+from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from world_sim.oracle import Pose, SensingOracle
 from world_sim.scenario import scenario_from_mapping
 from world_sim.sensing import SensingError, SensingService, TickNotHeld
@@ -95,13 +96,17 @@ def test_answers_computed_ahead_are_the_answers_asked_for_and_are_computed_once(
     scenario = scenario_from_mapping(noisy)
     cold = stepped(SensingService(scenario), range(12))
     ahead = SensingService(scenario)
-    measured = []
+    measured, looked = [], []
     original = ahead._measure_line_of_sight
     ahead._measure_line_of_sight = lambda *args: measured.append(args[0]) or original(*args)
+    closest = ahead.oracle.closest_obstacle
+    ahead.oracle.closest_obstacle = lambda *args: looked.append(args[0]) or closest(*args)
     for tick in range(12):
         ahead.update(tick, tick * 0.01, poses_at(tick))
         if tick % 2 == 0:
+            before = len(looked)
             ahead.prepare(tick, line_of_sight=("red", "blue", "nobody"), obstacle=("red", "blue", "nobody"))
+            assert len(looked) == before + 2  # red's and blue's obstacle replies, computed here
     ahead.prepare(99, line_of_sight=("red",))  # a tick not held: nothing to do
     for tick in range(2, 12):
         for robot in ("red", "blue"):
@@ -111,8 +116,10 @@ def test_answers_computed_ahead_are_the_answers_asked_for_and_are_computed_once(
                             else cold.closest_obstacle(request))
                 assert reply == expected and payload == expected.encode()
                 assert ahead.answer(request)[1] is payload  # held, not encoded again
-    # Once per camera measurement and asker, whether prepared or asked for.
+    # Once per camera measurement and asker, whether prepared or asked for; the obstacle
+    # once per tick and asker (ticks 0 and 2..11: tick 1 was neither prepared nor asked).
     assert sorted(measured) == sorted(["red", "blue"] * 6)
+    assert len(looked) == 2 * len([0, *range(2, 12)])
     with pytest.raises(SensingError, match="no robot"):
         ahead.answer(ObstacleRequest(robot="nobody", tick=5))
 
@@ -205,3 +212,80 @@ def test_the_services_errors_say_what_is_wrong():
     lonely.update(0, 0.0, {"red": Pose(0.0, 0.0, 0.0), "green": Pose(1.0, 1.0, 0.0)})
     with pytest.raises(SensingError, match=r"^red has no opponent in this scenario$"):
         lonely.line_of_sight(LineOfSightRequest(robot="red", tick=0))
+
+
+def toward(asker: Pose, x: float, y: float) -> float:
+    """The bearing of the point (x, y) in the asker's frame, in [-π, π]."""
+    return math.remainder(math.atan2(y - asker.y, x - asker.x) - asker.yaw, 2 * math.pi)
+
+
+def test_the_newest_snapshot_answers_a_question_that_names_the_askers_own_tick():
+    """`answer_newest` (an external robot's question, whose tick is its body's): the reply
+    of the world's newest snapshot, the line of sight as the 50 Hz camera last saw it,
+    naming the asked tick; its bytes are that reply's. `newest_time` is that snapshot's."""
+    service = SensingService(scenario_from_mapping(SCENARIO))
+    assert service.newest_time() is None
+    for request in (LineOfSightRequest(robot="red", tick=7), ObstacleRequest(robot="red", tick=7)):
+        with pytest.raises(SensingError, match=r"^the episode has not begun: no measurement yet$"):
+            service.answer_newest(request)
+    stepped(service, range(6))  # newest tick 5; the camera measured at tick 4
+    assert service.newest_time() == 5 * 0.01
+    camera, now, blue = poses_at(4)["red"], poses_at(5)["red"], poses_at(4)["blue"]
+
+    sight, payload = service.answer_newest(LineOfSightRequest(robot="red", tick=1234))
+    assert isinstance(sight, LineOfSightReply) and LineOfSightReply.decode(payload) == sight
+    assert (sight.robot, sight.target, sight.tick, sight.time) == ("red", "blue", 1234, 4 * 0.01)
+    assert sight.visible and sight.range is None  # a pursuer is told no range
+    assert sight.bearing == pytest.approx(toward(camera, blue.x, blue.y), abs=1e-12)
+
+    seen, payload = service.answer_newest(LineOfSightRequest(robot="blue", tick=3))
+    assert LineOfSightReply.decode(payload) == seen
+    assert (seen.robot, seen.target, seen.tick, seen.visible) == ("blue", "red", 3, True)
+    assert seen.range == pytest.approx(math.hypot(camera.x - blue.x, camera.y - blue.y), abs=1e-12)
+    assert seen.bearing == pytest.approx(toward(blue, camera.x, camera.y), abs=1e-12)
+
+    # The obstacle as at the newest tick: the cylinder at (1, -0.6), radius 0.3, in full view.
+    obstacle, payload = service.answer_newest(ObstacleRequest(robot="red", tick=77))
+    assert isinstance(obstacle, ObstacleReply) and ObstacleReply.decode(payload) == obstacle
+    assert (obstacle.robot, obstacle.tick, obstacle.time, obstacle.found) == ("red", 77, 5 * 0.01, True)
+    assert obstacle.range == pytest.approx(math.hypot(1.0 - now.x, -0.6 - now.y) - 0.3, abs=1e-12)
+    assert obstacle.bearing == pytest.approx(toward(now, 1.0, -0.6), abs=1e-12)
+
+    stepped(service, range(6, 9))  # the world steps on: the newest is tick 8 now
+    later = poses_at(8)["red"]
+    assert service.newest_time() == 8 * 0.01
+    obstacle, _ = service.answer_newest(ObstacleRequest(robot="red", tick=78))
+    assert (obstacle.tick, obstacle.time) == (78, 8 * 0.01)
+    assert obstacle.range == pytest.approx(math.hypot(1.0 - later.x, -0.6 - later.y) - 0.3, abs=1e-12)
+    with pytest.raises(SensingError, match=r"^no robot 'nobody' in this episode$"):
+        service.answer_newest(ObstacleRequest(robot="nobody", tick=78))
+
+
+def test_a_lost_robot_is_refused_with_the_reason_and_not_seen_by_the_others():
+    """red and green pursue blue; red (the nearer) is lost at tick 1, both at tick 2. A lost
+    robot's questions are refused with the world's reason (prepared replies skip it);
+    blue looks past a lost pursuer to the one it still sees, and with every pursuer lost
+    it is told it sees nobody, naming the scenario's first pursuer."""
+    mapping = three_robots((0.0, 0.0), (1.0, 0.0), (0.0, 3.0))
+    service = SensingService(scenario_from_mapping(mapping))
+    poses = {r["name"]: Pose(r["x"], r["y"], r["yaw"]) for r in mapping["robots"]}
+    red_lost = "red is lost: no pose for 0.3 s"
+    service.update(0, 0.0, poses)
+    assert service.line_of_sight(LineOfSightRequest(robot="blue", tick=0)).target == "red"
+    service.update(1, 0.01, {"green": poses["green"], "blue": poses["blue"]}, {"red": red_lost})
+    service.prepare(1, line_of_sight=("red", "green", "blue"), obstacle=("red", "green", "blue"))
+    with pytest.raises(SensingError, match=f"^{re.escape(red_lost)}$"):
+        service.line_of_sight(LineOfSightRequest(robot="red", tick=1))
+    with pytest.raises(SensingError, match=f"^{re.escape(red_lost)}$"):
+        service.closest_obstacle(ObstacleRequest(robot="red", tick=1))
+    seen = service.line_of_sight(LineOfSightRequest(robot="blue", tick=1))
+    assert (seen.target, seen.visible) == ("green", True)
+    assert seen.range == pytest.approx(3.0, abs=1e-12) and seen.bearing == pytest.approx(math.pi / 2, abs=1e-12)
+    assert service.line_of_sight(LineOfSightRequest(robot="green", tick=1)).visible
+
+    service.update(2, 0.02, {"blue": poses["blue"]}, {"red": red_lost, "green": "green is lost: it stopped"})
+    alone = service.line_of_sight(LineOfSightRequest(robot="blue", tick=2))
+    assert alone == LineOfSightReply(robot="blue", target="red", tick=2, time=0.02,
+                                     visible=False, bearing=None, range=None)
+    with pytest.raises(SensingError, match="^green is lost: it stopped$"):
+        service.answer(ObstacleRequest(robot="green", tick=2))
