@@ -196,6 +196,9 @@ def cost_gradient(steps: np.ndarray, theta0: float, omega: float, ts: float, gai
 
 @settings(max_examples=300, deadline=None)
 @example(m=2, ts=0.3, theta0=0.0, heading_offset=0.0, omega=0.0, role="evader", sighting=(0.5, -math.pi))  # a tie
+# The obstacle term turns left while ω turns right beyond θmax: the second step rests on
+# −θmax and the first is free, so the free step must be solved with the bound itself.
+@example(m=2, ts=0.5, theta0=0.0, heading_offset=0.0, omega=-1.6, role="evader", sighting=(0.08, 2.1))
 @given(
     m=st.integers(1, 4),
     ts=st.sampled_from([0.2, 0.3, 0.5]),

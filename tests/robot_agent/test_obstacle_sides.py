@@ -40,6 +40,18 @@ def test_the_evader_keeps_the_papers_side_when_nothing_is_in_its_way(sighting):
     assert cmd.heading_error == pytest.approx(math.pi / 2)
 
 
+def test_an_obstacle_exactly_at_the_evasion_range_counts():
+    """The range is inclusive: an obstacle in the way at exactly `evasion_obstacle_range`
+    changes the side, one a millimetre beyond does not."""
+    at = VelocityParams().evasion_obstacle_range
+    law = evader()
+    law.update(AHEAD, ObstacleSighting(distance=at, bearing=-math.pi / 2))
+    assert law.side == -1.0
+    law = evader()
+    law.update(AHEAD, ObstacleSighting(distance=at + 1e-3, bearing=-math.pi / 2))
+    assert law.side == 1.0
+
+
 def test_the_papers_evader_never_changes_side():
     cmd = evader(evasion_side="paper").update(AHEAD, ObstacleSighting(distance=0.3, bearing=-math.pi / 2))
     assert cmd.heading_error == pytest.approx(math.pi / 2)
@@ -88,3 +100,22 @@ def test_the_footstep_qp_goes_round_on_the_wanted_side():
     assert first_turn("paper", desired=0.4) < -0.1  # away from the obstacle's side: right
     assert first_turn("goal", desired=0.4) > 0.1  # towards the evader: left
     assert first_turn("goal", desired=-0.4) < -0.1
+
+
+def test_the_footstep_qp_holds_its_side_while_it_sees_the_obstacle_and_chooses_afresh_after():
+    """The QP remembers the side it took (the hysteresis of `goal_side`) only while it
+    sees the obstacle."""
+    qp = FootstepOrientationQP(2, 0.3, FootstepParams(k_obs=0.5))
+    seen = ObstacleSighting(distance=0.3, bearing=0.05)
+    qp.solve(theta0=0.0, omega=0.0, heading=0.0, role="pursuer", obstacle=seen, desired=0.4)
+    assert tangent(0.05, qp.side) == pytest.approx(0.05 + math.pi / 2)  # left, towards 0.4
+    # Straight ahead is now wanted: the right tangent is nearer, by less than the margin.
+    left, right = abs(0.05 + math.pi / 2), abs(0.05 - math.pi / 2)
+    assert 0.0 < left - right < FootstepParams().avoidance_side_margin
+    qp.solve(theta0=0.0, omega=0.0, heading=0.0, role="pursuer", obstacle=seen, desired=0.0)
+    assert tangent(0.05, qp.side) == pytest.approx(0.05 + math.pi / 2)  # held
+    # Out of sight, then seen again with the same wish: chosen afresh, the nearer tangent.
+    qp.solve(theta0=0.0, omega=0.0, heading=0.0, role="pursuer", obstacle=None, desired=0.0)
+    assert qp.side is None
+    qp.solve(theta0=0.0, omega=0.0, heading=0.0, role="pursuer", obstacle=seen, desired=0.0)
+    assert tangent(0.05, qp.side) == pytest.approx(0.05 - math.pi / 2)
