@@ -136,8 +136,9 @@ class InProcessRun:
         self.events: list[EpisodeEvent] = []
         self.started_at: float | None = None
         self.ended_at: float | None = None
-        world_out = _Telemetry({"state": self.keys.world_state(), "events": self.keys.world_events(),
-                                "episode": self.keys.episode()}, {"events": self._on_event})
+        world_out = _Telemetry({"state": self.keys.world_state(), "progress": self.keys.world_progress(),
+                                "events": self.keys.world_events(), "episode": self.keys.episode()},
+                               {"events": self._on_event})
         o.out.mkdir(parents=True, exist_ok=True)
         self.world = World(WorldOptions(scenario=o.scenario, session=self.session_name, clock="lockstep",
                                         deadline_s=o.deadline_ms / 1e3, wait_agents_s=0.0, fidelity=o.fidelity,

@@ -42,16 +42,24 @@ is over. ``open-star`` (the same star with no authentication and no access contr
 ``peer`` (processes talking directly, which no router can police) are open, for a trusted
 machine and for measuring what security costs; the launcher says so in a warning.
 
-The launcher is a client of the router too. It subscribes to the world state, the events
-and the agents' status (it is not an agent) to show a progress line and to compute
+The launcher is a client of the router too. It subscribes to the world's progress, the
+events and the agents' status (it is not an agent) to show a progress line and to compute
 `DIR/summary.json` (see `deploy.metrics`); for `pursuit report` it also writes the tracks
-(`DIR/tracks.npz`) and a copy of the scenario file (`DIR/scenario.toml`). The world states
-and the statuses wait in Zenoh's channels and the launcher's loop reads them in batches
-every `DRAIN_EVERY_S`, instead of a Python callback thread waking for each; the events (a
-few per run) come on a callback. Of the world states it decodes only the newest of each
-batch, for the progress line: the track of every one the world keeps itself and writes at
-the end (`--tracks`, world_sim.track_log), so that the launcher's cost does not grow with
-the tick rate.
+(`DIR/tracks.npz`) and a copy of the scenario file (`DIR/scenario.toml`). It reads no world
+state: the world publishes its progress (`world/progress`: the tick, the sim time, the
+closest distance) every `RunOptions.progress_every` ticks and at the last, and keeps the
+track of every world state itself, written at the end (`--tracks`, world_sim.track_log),
+so that the launcher's cost does not grow with the tick rate. The progress and the
+statuses wait in Zenoh's channels and the launcher's loop reads them in batches every
+`DRAIN_EVERY_S`, instead of a Python callback thread waking for each; the events (a few
+per run) come on a callback.
+
+The progress is the launcher's clock of the session (`messages.runtime.TickWindow`): a
+status or an event for a tick beyond what the world can have reached is refused. The world
+puts the progress of tick k·N (N = `progress_every`) before the sensors of tick k·N + 1 go
+out, so whatever is true of a tick t follows a progress of at least t − N: the limit is the
+clock's own (its newest progress, the transport's slack and the catch-up allowance) plus N,
+the launcher's own setting and never anything read off the wire.
 """
 
 from __future__ import annotations
@@ -81,7 +89,8 @@ from messages.errors import WireError
 from messages.keys import Keys, Kind
 from messages.runtime import TickWindow, stop_on_signals
 from messages.telemetry import Status
-from messages.world import EpisodeEvent, WorldState
+from messages.world import EpisodeEvent, WorldProgress
+from world_sim.process import MAX_PROGRESS_EVERY, PROGRESS_EVERY
 from world_sim.scenario import Scenario
 from world_sim.track_log import load_track_arrays
 from world_sim.zenoh_session import load_config, open_session
@@ -131,6 +140,7 @@ class RunOptions:
     view: str | None = None  # the URL of a viewer the recorder also streams into, live
     lola_trace: bool = True  # external robots: lola-sim writes its ground truth to DIR/lola-<robot>.npz
     pose_source: str = "sim"  # external robots' poses: "sim" (lola-sim's ground truth) or "odometry"
+    progress_every: int = PROGRESS_EVERY  # the world's progress every N ticks: the launcher's clock
 
     def __post_init__(self) -> None:
         if self.topology not in TOPOLOGIES:
@@ -139,6 +149,8 @@ class RunOptions:
             raise ValueError("a live view needs the recorder")
         if self.pose_source not in POSE_SOURCES:
             raise ValueError(f"pose_source must be one of {', '.join(POSE_SOURCES)}, got {self.pose_source!r}")
+        if not 1 <= self.progress_every <= MAX_PROGRESS_EVERY:
+            raise ValueError(f"progress_every must be 1 to {MAX_PROGRESS_EVERY} ticks, got {self.progress_every!r}")
 
 
 class Child:
@@ -215,11 +227,13 @@ class Launcher:
         self.metrics = RunMetrics(self.roles)
         self.events: list[EpisodeEvent] = []
         self.ended = threading.Event()
-        self.started_at: float | None = None  # wall clock of the start event (or the first world state)
+        self.started_at: float | None = None  # wall clock of the start event (or the first progress)
         self.ended_at: float | None = None
         self.bad_payloads = 0
-        # The world state's ticks are the session's clock here; an event ahead of it is refused.
+        # The progress' ticks are the session's clock here; a status or an event ahead of it
+        # (by more than `progress_every`: see the module's docstring) is refused.
         self.clock = TickWindow(scenario.control_period_s)
+        self.progress_received = 0
         self.refused: dict[str, int] = {}  # well-formed telemetry refused, by reason's kind
         self._status_ticks: dict[str, int] = {}  # per robot, the tick of its last status
         self.children: dict[str, Child] = {}
@@ -263,7 +277,8 @@ class Launcher:
         world = ["world", *zenoh_config, "--scenario", str(o.scenario_path), "--session", self.session_name, "--connect", endpoint,
                  "--fidelity", o.fidelity, f"--{o.clock}", "--seed", str(o.scenario.seed),
                  "--duration", repr(o.scenario.duration_s), "--deadline-ms", repr(o.deadline_ms),
-                 "--wait-agents", repr(o.wait_agents_s), "--tracks", str(self.world_tracks)]
+                 "--wait-agents", repr(o.wait_agents_s), "--tracks", str(self.world_tracks),
+                 "--progress-every", str(o.progress_every)]
         if o.scenario.external_robots and o.clock == "lockstep":
             # An external robot's pose keeps pace with its bridge, which waits that long for its agent.
             world += ["--pose-deadline-ms", repr(self.external_deadline_ms)]
@@ -421,32 +436,31 @@ class Launcher:
 
     # --- listening ---------------------------------------------------------------------------------
 
-    def _on_state(self, sample: zenoh.Sample) -> None:
+    def _on_progress(self, sample: zenoh.Sample) -> None:
         try:
-            state = WorldState.decode(sample.payload.to_bytes())
+            progress = WorldProgress.decode(sample.payload.to_bytes())
         except WireError:
             self.bad_payloads += 1
             return
-        if self.clock.check(state.tick) is not None:
-            self._refuse("world state off the clock")
+        if self.clock.check(progress.tick) is not None:
+            self._refuse("progress off the clock")
             return
+        self.progress_received += 1
         if self.started_at is None:
             self.started_at = time.monotonic()
-        self.metrics.on_state(state)
+        self.metrics.on_progress(progress)
 
-    def _drain(self, channels: list[tuple[object, Any, bool]]) -> None:
-        """Everything the telemetry channels hold now, each to its handler; of a channel
-        marked newest-only, only its newest sample (the world states: for the progress and
-        the clock; their track comes from the world at the end, so that the launcher costs
-        a decode per drain, not per tick)."""
-        for channel, handle, newest_only in channels:
-            newest = None
+    def future_limit(self) -> int:
+        """The newest tick a status or an event may be for now: the clock's limit plus the
+        ticks between two progress messages (see the module's docstring)."""
+        return self.clock.limit() + self.options.progress_every
+
+    def _drain(self, channels: list[tuple[object, Any]]) -> None:
+        """Everything the telemetry channels hold now, each sample to its channel's handler,
+        in order (the progress first: the clock the statuses are checked by)."""
+        for channel, handle in channels:
             while (sample := channel.try_recv()) is not None:  # type: ignore[attr-defined]
-                if not newest_only:
-                    handle(sample)
-                newest = sample
-            if newest_only and newest is not None:
-                handle(newest)
+                handle(sample)
 
     def _on_event(self, sample: zenoh.Sample) -> None:
         try:
@@ -454,13 +468,13 @@ class Launcher:
         except WireError:
             self.bad_payloads += 1
             return
-        if event.tick > self.clock.limit():
+        if event.tick > self.future_limit():
             self._refuse("event from the future")
             return
         with self._lock:
             self.events.append(event)
         if event.kind == "start" and self.started_at is None:
-            self.started_at = time.monotonic()  # put just before the first world state
+            self.started_at = time.monotonic()  # put just before the first progress
         if event.kind == "end":
             self.ended_at = time.monotonic()
             self.ended.set()
@@ -480,7 +494,7 @@ class Launcher:
         if str(sample.key_expr) != self.keys.status(status.robot):
             self._refuse("status on another robot's key")
             return
-        if status.tick > self.clock.limit():  # the launcher runs simulated robots: on the world's clock
+        if status.tick > self.future_limit():  # the launcher runs simulated robots: on the world's clock
             self._refuse("status from the future")
             return
         if status.tick <= self._status_ticks.get(status.robot, -1):  # one status per tick at most
@@ -521,9 +535,8 @@ class Launcher:
             session = open_session(config, retry_s=20.0, stop=self.stop)
             k = self.keys
             channel = zenoh.handlers.FifoChannel
-            telemetry = [(session.declare_subscriber(k.world_state(), channel(TELEMETRY_CAPACITY)), self._on_state, True),
-                         (session.declare_subscriber(k.every(Kind.STATUS), channel(TELEMETRY_CAPACITY)), self._on_status,
-                          False)]
+            telemetry = [(session.declare_subscriber(k.world_progress(), channel(TELEMETRY_CAPACITY)), self._on_progress),
+                         (session.declare_subscriber(k.every(Kind.STATUS), channel(TELEMETRY_CAPACITY)), self._on_status)]
             held = [session.declare_subscriber(k.world_events(), self._on_event),  # noqa: F841 (held until close)
                     session.liveliness().declare_token(k.liveliness("launcher", "launcher"))]
             world = self.children["world"]
@@ -570,16 +583,16 @@ class Launcher:
         return summary
 
     def _take_world_tracks(self) -> None:
-        """The world's own track of every world state, in place of the states the launcher
-        sampled; a world that died wrote none, and the sampled ones are what there is."""
+        """The world's own track of every world state; a world that died wrote none, and
+        the tracks are then empty (the closest distance is the progress')."""
         path = self.world_tracks
         if not path.exists():
-            log.warning("launcher: the world wrote no track (%s); the tracks are the world states sampled", path)
+            log.warning("launcher: the world wrote no track (%s); no tracks, the distance is the progress'", path)
             return
         try:
             self.metrics.use_world_tracks(load_track_arrays(path))
         except (OSError, ValueError, KeyError) as exc:
-            log.warning("launcher: the world's track %s is unreadable (%s); the tracks are the world states sampled",
+            log.warning("launcher: the world's track %s is unreadable (%s); no tracks, the distance is the progress'",
                         path, exc)
             return
         path.unlink()
@@ -604,7 +617,7 @@ class Launcher:
             "pids": {**{name: child.pid for name, child in self.children.items()},
                      **{child.name: child.pid for child in self.retired}},
             "launcher_wall_time_s": round(total_wall_s, 3),
-            "bad_payloads": self.bad_payloads, "refused": dict(self.refused),
+            "bad_payloads": self.bad_payloads, "refused": dict(self.refused), "progress_messages": self.progress_received,
             "recording": self.recording_counts(world, agents),
             "external": self.external_summary(world),
         }

@@ -1,8 +1,13 @@
 """What a run did, from the world's ground truth and the agents' status: the numbers of
-`summary.json`. Only the launcher and the recorder read the world state; no agent does.
+`summary.json`. The ground truth is the track the world kept of every world state
+(`world_sim.track_log`, handed over at the end: `use_world_tracks`); while the run goes on,
+the world's progress (`on_progress`, every few ticks) is what the progress line shows. No
+agent reads either.
 
 Decisions:
-- Distances are torso to torso in the floor plane (the world's capture rule).
+- Distances are torso to torso in the floor plane (the world's capture rule). With no
+  track (a world that died before writing it), the closest distance is the closest the
+  progress reported.
 - Path length sums the torso's planar displacement between consecutive world states.
 - The limit cycle (Section III: both robots on one circle, at the same speed, at right
   angles) is fitted over the last third of the run to both robots' torso positions
@@ -14,9 +19,9 @@ Decisions:
   directions of motion (not their torsos: the evader walks backwards).
 - `save_tracks` writes what the figures of `pursuit report` need to `DIR/tracks.npz`
   (plain arrays, loadable with ``allow_pickle=False``): per robot NAME, `NAME/role` and from
-  the world states `NAME/time`, `NAME/torso_xy`, `NAME/yaw`, `NAME/com_xy`, `NAME/left_sole`,
+  the world's track `NAME/time`, `NAME/torso_xy`, `NAME/yaw`, `NAME/com_xy`, `NAME/left_sole`,
   `NAME/right_sole` (planar poses), from the agent's status `NAME/status_time`, `NAME/speed`,
-  `NAME/turn_rate`, `NAME/evading`. Every list stops growing at `MAX_SAMPLES`.
+  `NAME/turn_rate`, `NAME/evading` (these stop growing at `MAX_SAMPLES`).
 """
 
 from __future__ import annotations
@@ -28,10 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
-from messages.angles import yaw_of_quaternion
 from messages.runtime import percentiles
 from messages.telemetry import Status
-from messages.world import WorldState
+from messages.world import WorldProgress
 from world_sim.track_log import TRACK_ARRAYS
 
 CYCLE_MAX_RESIDUAL = 0.15
@@ -69,7 +73,8 @@ class _StatusLog:
 
 
 class RunMetrics:
-    """Fed from subscriber threads (`on_state`, `on_status`), read at the end."""
+    """Fed from subscriber threads (`on_progress`, `on_status`) and the world's track
+    (`use_world_tracks`), read at the end."""
 
     def __init__(self, roles: dict[str, str]) -> None:
         self.roles = dict(roles)
@@ -79,37 +84,25 @@ class RunMetrics:
         self._last_tick = -1
         self.latest_time = 0.0
         self.latest_distance: float | None = None
+        self.progress_min_distance: float | None = None  # the closest of every progress' distance
 
     # --- feeding --------------------------------------------------------------------------------
 
-    def on_state(self, state: WorldState) -> None:
+    def on_progress(self, progress: WorldProgress) -> None:
+        """The world's progress: the newest sim time and distance (an older tick is ignored)."""
         with self._lock:
-            if state.tick <= self._last_tick:
+            if progress.tick <= self._last_tick:
                 return
-            self._last_tick = state.tick
-            self.latest_time = state.time
-            positions = {}
-            for robot in state.robots:
-                track = self._tracks.get(robot.name)
-                if track is None or len(track.time) >= MAX_SAMPLES:
-                    continue
-                xy = (float(robot.base_pose[0]), float(robot.base_pose[1]))
-                track.time.append(state.time)
-                track.xy.append(xy)
-                track.yaw.append(yaw_of_quaternion(robot.base_pose[3:]))
-                track.com_xy.append((float(robot.com[0]), float(robot.com[1])))
-                track.left_sole.append(tuple(float(v) for v in robot.left_sole))
-                track.right_sole.append(tuple(float(v) for v in robot.right_sole))
-                positions[robot.name] = xy
-            distances = [math.dist(positions[p], positions[e]) for p, e in self.pairs()
-                         if p in positions and e in positions]
-            if distances:
-                self.latest_distance = min(distances)
+            self._last_tick = progress.tick
+            self.latest_time = progress.time
+            distance = progress.distance
+            self.latest_distance = distance
+            if distance is not None and (self.progress_min_distance is None or distance < self.progress_min_distance):
+                self.progress_min_distance = distance
 
     def use_world_tracks(self, arrays: dict[str, np.ndarray]) -> None:
-        """The tracks the world kept of every world state (`world_sim.track_log`), in place
-        of those fed by `on_state` (which, to spare the launcher a decode per tick, saw only
-        some of them)."""
+        """The tracks the world kept of every world state (`world_sim.track_log`): the
+        robots' tracks of `track_arrays`, and what the distances and the cycle come from."""
         with self._lock:
             for name, track in self._tracks.items():
                 if f"{name}/time" not in arrays:
@@ -148,9 +141,13 @@ class RunMetrics:
             return np.array(track.time), np.array(track.xy).reshape(-1, 2), np.array(track.yaw)
 
     def min_distance(self) -> float | None:
-        """The closest any pursuer came to any evader."""
+        """The closest any pursuer came to any evader: over the tracks, or with none over
+        the progress."""
         distances = [entry["min_distance_m"] for entry in self.pair_distances() if entry["min_distance_m"] is not None]
-        return min(distances) if distances else None
+        if distances:
+            return min(distances)
+        with self._lock:
+            return self.progress_min_distance
 
     def pair_distances(self) -> list[dict[str, object]]:
         """Per pursuer-evader pair (all of them: with several robots each pursuer chases the

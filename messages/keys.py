@@ -29,7 +29,7 @@ from messages.telemetry import Plan, Status
 from messages.template import TEMPLATE_FIDELITIES, BodyVelocityCommand, LipCommand, TemplateSensors
 from messages.tracking import TrackedPose
 from messages.version import SCHEMA_VERSION
-from messages.world import FIDELITIES, EpisodeEvent, EpisodeInfo, WorldState
+from messages.world import FIDELITIES, EpisodeEvent, EpisodeInfo, WorldProgress, WorldState
 
 ROOT = "pursuit"
 VERSION_CHUNK = f"@v{SCHEMA_VERSION}"
@@ -136,7 +136,10 @@ class Kind(StrEnum):
         query=Query(ObstacleRequest, ObstacleReply, askers=("agent",), answerers=("world",)))
     WORLD_STATE = "world/state", Route(
         "the ground truth of one tick; no agent may read it", per_robot=False,
-        carries=(Carried(WorldState),), publishers=("world",), readers=("recorder", "launcher"))
+        carries=(Carried(WorldState),), publishers=("world",), readers=("recorder",))
+    WORLD_PROGRESS = "world/progress", Route(
+        "how far the episode has come, every few ticks and at its last: a run's progress line",
+        per_robot=False, carries=(Carried(WorldProgress),), publishers=("world",), readers=("launcher", "recorder"))
     WORLD_EVENTS = "world/events", Route(
         "what happens in the episode (start, capture, fall, ...)", per_robot=False,
         carries=(Carried(EpisodeEvent),), publishers=("world",), readers=("recorder", "launcher"))
@@ -233,6 +236,9 @@ class Keys:
 
     def world_state(self) -> str:
         return f"{self.prefix}/{Kind.WORLD_STATE}"
+
+    def world_progress(self) -> str:
+        return f"{self.prefix}/{Kind.WORLD_PROGRESS}"
 
     def world_events(self) -> str:
         return f"{self.prefix}/{Kind.WORLD_EVENTS}"

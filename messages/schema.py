@@ -29,6 +29,7 @@ from messages.world import (
     Obstacle,
     RobotEntry,
     RobotState,
+    WorldProgress,
     WorldState,
 )
 
@@ -37,7 +38,7 @@ __all__ = [
     "SCHEMA_VERSION", "SIDES", "TEMPLATE_FIDELITIES",
     "BodyStatus", "BodyVelocityCommand", "EpisodeEvent", "EpisodeInfo", "JointCommand", "LipCommand", "LineOfSightReply", "LineOfSightRequest",
     "Message", "Obstacle", "ObstacleReply", "ObstacleRequest", "Plan", "Proprioception", "Record",
-    "RobotEntry", "RobotState", "Status", "TemplateSensors", "TrackedPose", "WireError", "WorldState",
+    "RobotEntry", "RobotState", "Status", "TemplateSensors", "TrackedPose", "WireError", "WorldProgress", "WorldState",
     "decode", "decode_as", "message_types",
 ]
 

@@ -1,4 +1,5 @@
-"""The world's ground truth and the episode around it (world → recorder, metrics).
+"""The world's ground truth and the episode around it (world → recorder, metrics), and how
+far the episode has come (world → a run's launcher, at a low rate).
 
 Only these messages hold world coordinates; no agent may use them to act. World frame:
 z up, origin and x axis as the scenario defines them. A base pose is
@@ -76,6 +77,19 @@ class WorldState(Message):
     def _check_invariants(self) -> None:
         """No two robots have the same name."""
         _reject_duplicates(self, "robots", [robot.name for robot in self.robots])
+
+
+@message
+class WorldProgress(Message):
+    """How far the episode has come, every few ticks and at its last: what a run's progress
+    line shows, so that its launcher needs no ground truth per tick."""
+
+    tick: int = wire(Int(lo=0), doc="the control tick")
+    time: float = wire(Float(lo=0.0), unit="s", doc="sim time")
+    distance: float | None = wire(
+        Optional(Float(lo=0.0)), unit="m",
+        doc="the closest any pursuer is to any evader at that tick, torso to torso in the floor plane "
+            "(the capture rule's distance); nil when no such pair is known")
 
 
 @record

@@ -4,6 +4,9 @@ Per tick k (keys from `messages.keys.Keys`):
     world/state         WorldState k        ground truth: for the recorder and metrics only.
                                             No agent may subscribe to it: an agent knows only
                                             its own sensors and the sensing replies.
+    world/progress      WorldProgress k     every `progress_every`-th tick and the last: the
+                                            sim time and the closest pursuer-evader distance,
+                                            for a run's progress line (its launcher)
     sensors/<robot>     Proprioception k    every robot's own measurements (TemplateSensors
                                             at the unicycle and lip fidelities)
     command/<robot>     JointCommand k      awaited (lockstep) or taken as it comes (real time);
@@ -19,9 +22,10 @@ Per tick k (keys from `messages.keys.Keys`):
 
 Order within a tick: the sensors first (the agents, hence the tick, wait for them), then the
 sensing answers the agents will ask for, computed while they work; the world state and the
-obstacle bookkeeping once their commands are in, just before the step. Its readers (the
-recorder, the launcher) are then woken while the world steps, when a CPU is free, instead of
-while both agents compute.
+obstacle bookkeeping once their commands are in, just before the step (and the progress, on
+its ticks: so that whatever an agent or the world says of a tick comes after the progress of
+that tick's multiple of `progress_every`). The recorder is then woken while the world steps,
+when a CPU is free, instead of while both agents compute.
 
 Before tick 0 the world waits (up to `wait_agents_s`) for every robot's agent to announce
 itself with the token `alive/agent/<robot>`: an agent declares it after its subscribers,
@@ -70,7 +74,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Callable, Iterable, Mapping
 
 import numpy as np
 import zenoh
@@ -78,9 +82,10 @@ import zenoh
 from messages.errors import WireError
 from messages.inbox import Inbox
 from messages.keys import Keys, Kind
-from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, ready, stop_on_signals
+from messages.runtime import MSGPACK, TICKS_AHEAD, CountedPublishers, DropCounter, percentiles, ready, stop_on_signals
 from messages.sensing import LineOfSightRequest, ObstacleRequest
-from messages.world import MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry, WorldState
+from messages.world import (MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry,
+                            WorldProgress, WorldState)
 from world_sim.clock import Arrival, LockstepClock, RealtimeClock, TickOutcome
 from world_sim.oracle import Pose
 from world_sim.templates import make_physics
@@ -105,6 +110,10 @@ QUESTION_POLL_FAST_S = 0.003
 QUESTION_POLL_MAX_S = 0.002
 QUESTIONS_HELD = 256  # per kind; the loop answers them at least every STOP_POLL_S
 LOCKSTEP_FUTURE_S = 3.0  # lockstep: how far ahead of the world an external robot's pose may be
+# The world's progress goes out every this many ticks (10 Hz at 100 Hz ticks), and at the last.
+# At most TICKS_AHEAD: a reader's clock (messages.runtime.TickWindow) takes each step at once.
+PROGRESS_EVERY = 10
+MAX_PROGRESS_EVERY = TICKS_AHEAD
 
 
 # The commands the clock refuses (world_sim.clock), and why, for the drop counts.
@@ -128,11 +137,16 @@ class WorldOptions:
     wait_recorder: bool = False  # also wait (as long) for a recorder, so it misses no tick
     connect_retry_s: float = 10.0
     state_every: int = 1  # publish the world state every n-th tick
+    progress_every: int = PROGRESS_EVERY  # publish the progress every n-th tick (and at the last)
     name: str = WORLD_NAME
     fidelity: str = "mujoco"  # or "unicycle", "lip": see world_sim.templates
     track_limits: TrackLimits = field(default_factory=TrackLimits)  # external robots' pose sources
     tracks: Path | None = None  # where to write the ground truth's track at the end (world_sim.track_log)
     keep_track: bool = False  # keep that track in `World.track_log` even with no file to write
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.progress_every <= MAX_PROGRESS_EVERY:
+            raise ValueError(f"progress_every must be 1 to {MAX_PROGRESS_EVERY} ticks, got {self.progress_every!r}")
 
 
 def episode_info(scenario: Scenario, clock: str, link_names: tuple[str, ...], fidelity: str) -> EpisodeInfo:
@@ -169,6 +183,21 @@ def judge(scenario: Scenario, tick: int, poses: Mapping[str, Pose],
     if tick >= scenario.n_ticks:
         return "end", "duration", None
     return None
+
+
+def chase_pairs(scenario: Scenario) -> tuple[tuple[str, str], ...]:
+    """Every (pursuer, evader) of the scenario, in its order."""
+    return tuple((p.name, e.name) for p in scenario.robots for e in scenario.robots
+                 if p.role == "pursuer" and e.role == "evader")
+
+
+def closest_distance(pairs: Iterable[tuple[str, str]], state: WorldState) -> float | None:
+    """The closest any pursuer is to its evader of ``pairs`` in ``state``, torso to torso in
+    the floor plane (`judge`'s distance); None when no pair is in it."""
+    where = {robot.name: robot.base_pose for robot in state.robots}
+    distances = [math.hypot(where[p][0] - where[e][0], where[p][1] - where[e][1])
+                 for p, e in pairs if p in where and e in where]
+    return min(distances) if distances else None
 
 
 @dataclass(frozen=True)
@@ -226,6 +255,7 @@ class World:
         self.external = self.scenario.external_robots
         self.command_type = self.physics.command_type  # what command/<robot> carries at this fidelity
         self.sensing = SensingService(self.scenario)
+        self._pairs = chase_pairs(self.scenario)  # what the progress' distance is of
         robots = self.physics.robots
         if options.clock == "lockstep":
             self.clock = LockstepClock(robots, options.deadline_s)
@@ -287,6 +317,7 @@ class World:
                            (s.declare_queryable(k.every(Kind.OBSTACLE), zenoh.handlers.FifoChannel(QUESTIONS_HELD)),
                             "obstacle")]
         self.publishers.declare("state", k.world_state(), encoding=MSGPACK, congestion_control=congestion)
+        self.publishers.declare("progress", k.world_progress(), **sure)
         self.publishers.declare("events", k.world_events(), **sure)
         self.publishers.declare("episode", k.episode(), **sure)
         s.declare_queryable(k.episode(), self._on_episode_query)
@@ -535,7 +566,7 @@ class World:
             started = time.perf_counter()
             verdict = self._observe(tick)
             if verdict is not None or self.stop.is_set():
-                self._record(tick)
+                self._record(tick, last=True)
                 break
             advance(tick, started)
         kind, detail, robot = verdict or ("end", "interrupted", None)
@@ -642,16 +673,24 @@ class World:
         self.physics.step()
         self.physics_cpu_s += time.thread_time() - physics_from
 
-    def _record(self, tick: int) -> None:
-        """The ground truth of ``tick`` out (every `state_every`-th tick, and the last), and
-        its obstacle contacts counted."""
-        if tick == self.scenario.n_ticks or tick % self.options.state_every == 0:
+    def _record(self, tick: int, last: bool = False) -> None:
+        """The ground truth of ``tick`` out (every `state_every`-th tick, and the duration's
+        last), the progress (every `progress_every`-th tick, and the ``last`` however the
+        episode ends), and its obstacle contacts counted."""
+        o = self.options
+        publish_state = tick == self.scenario.n_ticks or tick % o.state_every == 0
+        publish_progress = last or tick == self.scenario.n_ticks or tick % o.progress_every == 0
+        if publish_state or publish_progress:
             state = self.physics.world_state(tick)
             if self.external:
                 state = WorldState(tick=tick, time=state.time, robots=(*state.robots, *self.tracked.states()))
-            self.publishers.put("state", state.encode())
-            if self.track_log is not None:
-                self.track_log.add(state)
+            if publish_state:
+                self.publishers.put("state", state.encode())
+                if self.track_log is not None:
+                    self.track_log.add(state)
+            if publish_progress:
+                progress = WorldProgress(tick=tick, time=state.time, distance=closest_distance(self._pairs, state))
+                self.publishers.put("progress", progress.encode())
         self._track_obstacles()
 
     def _track_obstacles(self) -> None:

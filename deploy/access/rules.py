@@ -123,7 +123,8 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
         "world",
         "simulates the bodies of " + (", ".join(simulated) or "no robot") + "; the sensing oracle; the episode",
         _Grants(k)
-        .add(Does.PUBLISH, [*(k.sensors(r) for r in simulated), k.world_state(), k.world_events(), k.episode()])
+        .add(Does.PUBLISH, [*(k.sensors(r) for r in simulated), k.world_state(), k.world_progress(), k.world_events(),
+                             k.episode()])
         .add(Does.SUBSCRIBE, [k.command(r) for r in simulated], [k.every(Kind.COMMAND)])
         .add(Does.SUBSCRIBE, [k.pose(r) for r in nao], [k.every(Kind.POSE)])
         .add(Does.ANSWER, [k.los_query(r) for r in robots], [k.every(Kind.LOS)])
@@ -165,7 +166,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
     subjects.append(Subject(
         "launcher", "`pursuit run`'s progress line and summary",
         _Grants(k)
-        .add(Does.SUBSCRIBE, [k.world_state(), k.world_events()])
+        .add(Does.SUBSCRIBE, [k.world_progress(), k.world_events()])
         .add(Does.SUBSCRIBE, [k.status(r) for r in robots], [k.every(Kind.STATUS)])
         .add(Does.ANNOUNCE, [f"{token}/launcher/*"])
         .done()))

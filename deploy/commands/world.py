@@ -16,7 +16,7 @@ from deploy.commands.common import add_zenoh_options, check_names, log_to_stderr
 from deploy.errors import UsageError
 from deploy.paths import CLIENT_CONFIG, SCENARIO_DIR
 from robot_agent.params import ControllerParams, ParamsError
-from world_sim.process import WorldOptions, run_world
+from world_sim.process import MAX_PROGRESS_EVERY, PROGRESS_EVERY, WorldOptions, run_world
 from world_sim.scenario import Scenario, ScenarioError, load_scenario
 from world_sim.zenoh_session import SessionConfigError
 
@@ -97,6 +97,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="at the end, write the ground truth's track (every world state's robot poses) here")
     parser.add_argument("--state-every", type=int, default=1, metavar="N",
                         help="publish the ground truth every N-th tick (default 1)")
+    parser.add_argument("--progress-every", type=int, default=PROGRESS_EVERY, metavar="N",
+                        help=f"publish the progress (world/progress) every N-th tick and at the last, N from 1 to "
+                             f"{MAX_PROGRESS_EVERY} (default {PROGRESS_EVERY})")
     parser.set_defaults(run=run)
 
 
@@ -109,12 +112,15 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--pose-deadline-ms must be positive")
     if args.state_every < 1:
         raise UsageError("--state-every must be at least 1")
+    if not 1 <= args.progress_every <= MAX_PROGRESS_EVERY:
+        raise UsageError(f"--progress-every must be 1 to {MAX_PROGRESS_EVERY}")
     scenario = with_overrides(resolve_scenario(args.scenario), args.seed, args.duration)
     options = WorldOptions(
         scenario=scenario, session=args.session, config=args.config, connect=tuple(args.connect),
         listen=tuple(args.listen), clock=args.clock, deadline_s=args.deadline_ms / 1e3,
         pose_deadline_s=None if args.pose_deadline_ms is None else args.pose_deadline_ms / 1e3,
         wait_agents_s=args.wait_agents, wait_recorder=args.wait_recorder, state_every=args.state_every,
+        progress_every=args.progress_every,
         fidelity=args.fidelity, connect_retry_s=args.connect_retry, tracks=args.tracks)
     try:
         summary = run_world(options)

@@ -26,8 +26,9 @@ clock (`messages.runtime.TickWindow`). A body's sensors and the world state are 
 their own: each must be newer than its last and no further ahead than its source can have
 gone since. What answers or reports on a robot's tick (its command, plan, status, body
 status: at most one per tick each, so each newer than its key's last) must not be ahead
-of that robot's sensors' window, an event not ahead of the world state's; and no
-message's time may exceed `MAX_TICK_S` per tick. What fails is
+of that robot's sensors' window, an event or the world's progress (at most one per tick
+too) not ahead of the world state's; and no message's time may exceed `MAX_TICK_S` per
+tick. What fails is
 refused (counted with its reason, like a malformed payload), and only the clocks' own
 messages advance the time that messages without one are drawn at: one forged tick or time
 cannot push the recording's timelines beyond what Rerun can hold. When a world's token
@@ -90,8 +91,9 @@ MAX_TICK_S = 1.0
 DEFAULT_PERIOD_S = 0.01  # for a clock's window before the episode (its control period) is known
 # The kinds whose ticks are clocks of their own; what the other kinds' ticks are checked against.
 _CLOCKS = (Kind.SENSORS, Kind.WORLD_STATE)
-# The per-robot kinds a source sends at most once per tick (besides the sensors).
-_ONCE_PER_TICK = (Kind.COMMAND, Kind.PLAN, Kind.STATUS, Kind.BODY)
+# The kinds a source sends at most once per tick (besides the clocks): per robot, and the
+# world's progress (session-wide: filed under robot None).
+_ONCE_PER_TICK = (Kind.COMMAND, Kind.PLAN, Kind.STATUS, Kind.BODY, Kind.WORLD_PROGRESS)
 _STOP = object()
 
 
@@ -125,7 +127,8 @@ class SessionLog:
         self.handle_s: deque[float] = deque(maxlen=TIMING_SAMPLES)  # the newest: memory stays flat
         self._parsed: dict[str, tuple[Kind, str | None]] = {}  # a session has a few keys, each parsed once
         self._clocks: dict[str | None, TickWindow] = {}  # per robot its sensors' window; None: the world state's
-        self._last_tick: dict[Kind, dict[str, int]] = {kind: {} for kind in _ONCE_PER_TICK}  # per kind, per robot
+        # Per kind, per robot (None: session-wide), the last tick.
+        self._last_tick: dict[Kind, dict[str | None, int]] = {kind: {} for kind in _ONCE_PER_TICK}
         self._world_gone = False  # a world's token went away: the next world's clocks start afresh
 
     # --- input -------------------------------------------------------------------------
@@ -183,7 +186,7 @@ class SessionLog:
                 clock = self._clocks[robot] = TickWindow(period)
             floor = clock.floor
             refused = clock.check(tick)
-            if refused is None and tick < floor and robot is not None:  # the robot's body started again
+            if refused is None and tick < floor:  # the robot's body (None: the world) started again
                 for last in self._last_tick.values():
                     last.pop(robot, None)
             return refused
@@ -192,7 +195,7 @@ class SessionLog:
             return (f"tick {tick} is beyond any session" if clock is None else
                     f"tick {tick} is from the future: its clock is at tick {clock.floor}, at most {limit} now")
         last = self._last_tick.get(kind)
-        if last is not None and robot is not None:
+        if last is not None:
             if tick <= last.get(robot, -1):
                 return f"tick {tick} after tick {last[robot]}"
             last[robot] = tick
@@ -252,6 +255,8 @@ class SessionLog:
             return
         if kind is Kind.POSE:
             return  # a tracker's pose: counted; the world state draws the robots
+        if kind is Kind.WORLD_PROGRESS:
+            return  # counted: the world states hold all of it, at every tick
         if kind is Kind.COMMAND:
             period = self.info.control_period if self.info is not None else None
             t = m.tick * period if period is not None else self.sim_time

@@ -1,7 +1,8 @@
 """A short, realistic session as the wire would carry it, for the recorder's tests and
 benchmark: two robots walking towards and away from each other among the obstacles of an
 episode, with every message type of a real run at its real rate (one world state, and per
-robot one proprioception, command, plan and status, per tick)."""
+robot one proprioception, command, plan and status, per tick; the world's progress every
+`PROGRESS_EVERY` ticks)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ from messages.body import JointCommand, Proprioception
 from messages.keys import Keys
 from messages.robot import FSR_NAMES, N_JOINTS
 from messages.telemetry import Plan, Status
-from messages.world import EpisodeEvent, EpisodeInfo, Obstacle, RobotEntry, RobotState, WorldState
+from messages.world import EpisodeEvent, EpisodeInfo, Obstacle, RobotEntry, RobotState, WorldProgress, WorldState
+from world_sim.process import PROGRESS_EVERY, closest_distance
 
 PERIOD = 0.01
 ROBOTS = (("red", "pursuer", (-0.6, 0.1, 0.0)), ("blue", "evader", (0.9, 0.2, math.pi)))
@@ -105,7 +107,11 @@ def messages(session: str, ticks: int) -> Iterator[tuple[str, bytes]]:
                                          gyroscope=np.zeros(3), torso_angles=np.zeros(2), foot_force=force))
             commands.append(JointCommand(robot=name, tick=tick, joint_position=STAND,
                                          joint_velocity=np.zeros(N_JOINTS), stiffness=np.ones(N_JOINTS)))
-        yield keys.world_state(), WorldState(tick=tick, time=t, robots=tuple(states)).encode()
+        state = WorldState(tick=tick, time=t, robots=tuple(states))
+        yield keys.world_state(), state.encode()
+        if tick % PROGRESS_EVERY == 0 or tick == ticks - 1:
+            distance = closest_distance([("red", "blue")], state)
+            yield keys.world_progress(), WorldProgress(tick=tick, time=t, distance=distance).encode()
         for (name, _, _), p in zip(ROBOTS, sensed):
             yield keys.sensors(name), p.encode()
         for (name, _, _), c, plan, status in zip(ROBOTS, commands, plans, statuses):

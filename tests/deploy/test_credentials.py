@@ -17,10 +17,10 @@ from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from deploy.access.credentials import CredentialsError, make_credentials
-from deploy.access.rules import session_subjects
+from deploy.access.rules import Does, session_subjects
 from deploy.access.table import access_table
 from loopback import free_port
-from messages.keys import Keys
+from messages.keys import SESSION_KINDS, Keys, Kind
 from world_sim.zenoh_session import load_config, open_session
 
 REPO = Path(__file__).resolve().parents[2]
@@ -115,6 +115,23 @@ def readme_table() -> str:
     return access_table(session_subjects(keys, ["red", "blue"], nao=["blue"]), keys)
 
 
+def test_the_rules_give_each_session_wide_kind_to_exactly_its_route_s_participants():
+    """The world's kinds (the ground truth, the progress, the events, the episode): only the
+    participants their Route names publish and read them. The launcher reads the progress,
+    never the ground truth."""
+    keys = Keys("lab-1")
+    subjects = session_subjects(keys, ["red", "blue"], nao=["blue"])
+    for kind in SESSION_KINDS:
+        if not kind.route.carries:
+            continue
+        key = zenoh.KeyExpr(keys.key(kind))
+        granted = {does: {s.name for s in subjects for g in s.grants if g.does == does
+                          and any(zenoh.KeyExpr(k).includes(key) for k in g.keys)}
+                   for does in (Does.PUBLISH, Does.SUBSCRIBE)}
+        assert granted == {Does.PUBLISH: set(kind.route.publishers), Does.SUBSCRIBE: set(kind.route.readers)}, kind
+    assert "launcher" not in Kind.WORLD_STATE.route.readers and "launcher" in Kind.WORLD_PROGRESS.route.readers
+
+
 # --- what each participant may do, on a real router ----------------------------------------------
 
 # Red on a NAO (its bridge and pose source), blue simulated by the world.
@@ -122,13 +139,15 @@ PUBLISHERS = {  # key (under the prefix) -> who may publish it
     "sensors/red": {"body-red"}, "body/red": {"body-red"}, "pose/red": {"pose-red"},
     "command/red": {"agent-red"}, "plan/red": {"agent-red"}, "status/red": {"agent-red"},
     "sensors/blue": {"world"}, "command/blue": {"agent-blue"},
-    "world/state": {"world"}, "world/events": {"world"}, "episode": {"world"},
+    "world/state": {"world"}, "world/progress": {"world"}, "world/events": {"world"}, "episode": {"world"},
 }
 READERS = {  # key -> who may subscribe to it (pose-red: an odometry relay reads the plan)
     "sensors/red": {"agent-red", "recorder"}, "body/red": {"recorder"}, "pose/red": {"world", "recorder"},
     "command/red": {"body-red", "recorder"}, "plan/red": {"recorder", "pose-red"}, "status/red": {"recorder", "launcher"},
     "sensors/blue": {"agent-blue", "recorder"}, "command/blue": {"world", "recorder"},
-    "world/state": {"recorder", "launcher"}, "world/events": {"recorder", "launcher"}, "episode": {"recorder"},
+    # The launcher reads the progress, never the ground truth.
+    "world/state": {"recorder"}, "world/progress": {"recorder", "launcher"}, "world/events": {"recorder", "launcher"},
+    "episode": {"recorder"},
 }
 ASKERS = {"los/red": {"agent-red"}, "obstacle/red": {"agent-red"}, "los/blue": {"agent-blue"}, "episode": {"recorder"}}
 PARTICIPANTS = ("world", "agent-red", "agent-blue", "body-red", "pose-red", "recorder", "launcher")

@@ -30,6 +30,7 @@ from messages.sensing import LineOfSightRequest
 from messages.telemetry import Plan
 from messages.template import BodyVelocityCommand, TemplateSensors
 from messages.world import EpisodeEvent, EpisodeInfo, RobotState, WorldState
+from world_sim.process import PROGRESS_EVERY
 
 import rerun as rr
 from loopback import RERUN, client, free_port, verify  # noqa: F401 (verify: also test_view's)
@@ -325,6 +326,10 @@ def test_a_real_world_episode_is_recorded_without_loss(tmp_path, router):
     assert counts["received"][keys.world_state()] == states and not counts["malformed"]
     assert counts["received"][keys.sensors("red")] == summary["last_tick"]
     assert counts["received"][keys.episode()] == 1 and counts["received"][keys.world_events()] >= 2
+    # The progress every PROGRESS_EVERY ticks and at the last, counted and not drawn.
+    last = summary["last_tick"]
+    assert counts["received"][keys.world_progress()] == len({*range(0, last + 1, PROGRESS_EVERY), last})
+    assert counts["logged"][keys.world_progress()] == counts["received"][keys.world_progress()]
     rows = temporal_rows(out)
     for robot in ("red", "blue"):
         for shape in ("boxes", "capsules", "cylinders", "spheres"):
@@ -483,6 +488,25 @@ def test_ticks_and_times_off_the_clock_are_refused_and_the_timelines_stay_sane(t
     assert sum(book.malformed.values()) == 4
     assert book._clocks["red"].floor == 29
     book.logs.note("a text log after the forgeries")  # raised OverflowError before
+    book.flush()
+    rec.flush()
+    rec.disconnect()
+    verify(tmp_path / "unit.rrd")
+
+
+def test_the_world_s_progress_is_taken_once_per_tick_and_never_ahead_of_the_world_state(tmp_path):
+    book, rec = _book(tmp_path)
+    keys = Keys("unit")
+    messages = list(synthetic.messages("unit", 30))
+    for key, payload in messages:
+        book.sample(key, payload)
+    progress = [decode(payload) for key, payload in messages if key == keys.world_progress()]
+    assert [p.tick for p in progress] == [0, 10, 20, 29] and progress[0].distance > 0
+    assert book.malformed == {} and book.received[keys.world_progress()] == 4
+    book.sample(keys.world_progress(), progress[-1].encode())  # tick 29 again
+    book.sample(keys.world_progress(), replace(progress[-1], tick=2**40).encode())  # far ahead of the world state
+    assert book.malformed == {keys.world_progress(): 2}
+    assert book.tick == 29  # the world state's clock, untouched
     book.flush()
     rec.flush()
     rec.disconnect()

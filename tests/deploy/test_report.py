@@ -15,7 +15,7 @@ PIL_Image = pytest.importorskip("PIL.Image")
 pytest.importorskip("matplotlib")
 
 from deploy.cli import main  # noqa: E402
-from deploy.metrics import RunMetrics  # noqa: E402
+from deploy.metrics import TRACK_STATUS_ARRAYS, RunMetrics  # noqa: E402
 from deploy.report.footsteps import detect_footsteps  # noqa: E402
 from robot_agent.process import STATUS_EVERY  # noqa: E402
 from deploy.report.plotting import EVADER_COLOURS, PURSUER_COLOURS, robot_colours  # noqa: E402
@@ -23,6 +23,7 @@ from messages.telemetry import Status  # noqa: E402
 from messages.world import RobotState, WorldState  # noqa: E402
 from system.test_run import pursuit_run  # noqa: E402  (tests/ is on sys.path: see conftest.py)
 from world_sim.scenario import load_scenario  # noqa: E402
+from world_sim.track_log import TrackLog  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 OPEN_SCENARIO = REPO / "deploy" / "scenarios" / "open.toml"
@@ -65,6 +66,7 @@ def synthetic_run(out: Path, captured_at: float | None = 7.0, duration: float = 
     the pursuer walks along +x at 0.1 m/s, the evader backs away at 0.05 m/s."""
     out.mkdir(parents=True, exist_ok=True)
     metrics = RunMetrics({"red": "pursuer", "blue": "evader"})
+    track = TrackLog()
     for tick, time in enumerate(np.arange(0.0, duration, 0.05)):
         robots = []
         for name, x0, speed in (("red", -1.2, 0.1), ("blue", 0.0, 0.05)):
@@ -76,7 +78,8 @@ def synthetic_run(out: Path, captured_at: float | None = 7.0, duration: float = 
                                      evading=name == "blue" and time > 2.0, commanded_speed=speed,
                                      commanded_turn_rate=0.0, heading_error=0.0, tick_ms=1.0, mpc_solve_ms=0.0,
                                      qp_fallbacks=0, late_ticks=0, missed_ticks=0, fell=False, state="walking"))
-        metrics.on_state(WorldState(tick=tick, time=float(time), robots=tuple(robots)))
+        track.add(WorldState(tick=tick, time=float(time), robots=tuple(robots)))
+    metrics.use_world_tracks(track.arrays())  # as the launcher takes the world's track
     metrics.save_tracks(out / "tracks.npz")
     shutil.copyfile(scenario, out / "scenario.toml")
     # The made-up motion's own figures: the last state is at duration − 0.05 s, where the
@@ -144,12 +147,15 @@ def test_a_run_keeps_tracks_that_match_its_summary(lip_run):
     assert (lip_run / "scenario.toml").read_text() == (REPO / "deploy" / "scenarios" / "cylinder.toml").read_text()
 
 
-def test_the_tracks_keep_the_memory_bound_of_the_metrics(tmp_path, monkeypatch):
+def test_the_status_series_keep_the_memory_bound_of_the_metrics(tmp_path, monkeypatch):
+    """The statuses' series stop at MAX_SAMPLES; the track is the world's, whole."""
     monkeypatch.setattr("deploy.metrics.MAX_SAMPLES", 5)
     run = synthetic_run(tmp_path / "bounded", duration=1.0)  # 20 states and 20 statuses per robot
     with np.load(run / "tracks.npz", allow_pickle=False) as archive:
         lengths = {key: len(archive[key]) for key in archive.files if not key.endswith("/role")}
-    assert set(lengths.values()) == {5}, lengths
+    status = {key: n for key, n in lengths.items() if key.split("/")[1] in TRACK_STATUS_ARRAYS}
+    assert len(status) == 2 * len(TRACK_STATUS_ARRAYS) and set(status.values()) == {5}, lengths
+    assert {n for key, n in lengths.items() if key not in status} == {20}, lengths
 
 
 # --- the figures --------------------------------------------------------------------------------

@@ -33,6 +33,7 @@ from messages.schema import (
     Status,
     TrackedPose,
     WireError,
+    WorldProgress,
     WorldState,
     decode,
     decode_as,
@@ -93,6 +94,8 @@ def one_of_each() -> list[Message]:
                qp_fallbacks=0, late_ticks=1, missed_ticks=2, fell=False, state="walking"),
         WorldState(tick=7, time=0.07, robots=(robot_state("red"), robot_state("blue", links=None))),
         WorldState(tick=0, time=0.0, robots=()),
+        WorldProgress(tick=40, time=0.4, distance=1.25),
+        WorldProgress(tick=0, time=0.0, distance=None),
         EpisodeInfo(scenario="two rooms", seed=42, fidelity="mujoco", clock="lockstep",
                     control_period=0.01, capture_radius=0.3,
                     robots=(RobotEntry("red", "pursuer"), RobotEntry("blue", "evader")),
@@ -245,6 +248,7 @@ STATUS = next(m for m in SAMPLES if isinstance(m, Status))
 PLAN = SAMPLES[3]
 WORLD = next(m for m in SAMPLES if isinstance(m, WorldState))
 EPISODE = next(m for m in SAMPLES if isinstance(m, EpisodeInfo))
+PROGRESS = next(m for m in SAMPLES if isinstance(m, WorldProgress))
 COMMAND = next(m for m in SAMPLES if isinstance(m, JointCommand))
 
 BAD_PAYLOADS: list[tuple[str, Callable[[], Any], str]] = [
@@ -324,6 +328,9 @@ BAD_PAYLOADS: list[tuple[str, Callable[[], Any], str]] = [
      r"^WorldState\.robots\[0\]\.schema: unknown field"),
     ("nested unnormalised quaternion", lambda: with_changes(WORLD, robots=[robot_map(base_pose=f64(0, 0, 0, 1, 1, 0, 0))]),
      r"^WorldState\.robots\[0\]\.base_pose\[3:7\]: quaternion of norm 1\.41421"),
+    ("negative distance", lambda: with_changes(PROGRESS, distance=-0.5),
+     r"^WorldProgress\.distance: -0\.5 out of range \(must be >= 0\)"),
+    ("distance NaN", lambda: with_changes(PROGRESS, distance=math.nan), r"^WorldProgress\.distance: not finite"),
     ("duplicate robots", lambda: with_changes(WORLD, robots=[robot_map(), robot_map()]),
      r"^WorldState\.robots\[1\]: duplicate name 'red'"),
     ("few arrays NaN", lambda: with_changes(EPISODE, obstacles=[{"kind": "box", "pose": f64(0, math.nan, 0),
