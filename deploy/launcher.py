@@ -208,6 +208,11 @@ def exit_status(code: int) -> str:
     return f"exited with {code}"
 
 
+def _sample(sample: zenoh.Sample) -> tuple[str, bytes]:
+    """A Zenoh sample's key and payload."""
+    return str(sample.key_expr), sample.payload.to_bytes()
+
+
 class _suppress_lookup:
     def __enter__(self) -> None:
         return None
@@ -436,9 +441,11 @@ class Launcher:
 
     # --- listening ---------------------------------------------------------------------------------
 
-    def _on_progress(self, sample: zenoh.Sample) -> None:
+    # The handlers take what came off the wire: a sample's key and payload (`_sample`).
+
+    def on_progress(self, key: str, payload: bytes) -> None:
         try:
-            progress = WorldProgress.decode(sample.payload.to_bytes())
+            progress = WorldProgress.decode(payload)
         except WireError:
             self.bad_payloads += 1
             return
@@ -460,11 +467,11 @@ class Launcher:
         in order (the progress first: the clock the statuses are checked by)."""
         for channel, handle in channels:
             while (sample := channel.try_recv()) is not None:  # type: ignore[attr-defined]
-                handle(sample)
+                handle(*_sample(sample))
 
-    def _on_event(self, sample: zenoh.Sample) -> None:
+    def on_event(self, key: str, payload: bytes) -> None:
         try:
-            event = EpisodeEvent.decode(sample.payload.to_bytes())
+            event = EpisodeEvent.decode(payload)
         except WireError:
             self.bad_payloads += 1
             return
@@ -485,13 +492,13 @@ class Launcher:
         if count == 1:
             log.warning("launcher: refused a %s (counted in the summary's refused)", why)
 
-    def _on_status(self, sample: zenoh.Sample) -> None:
+    def on_status(self, key: str, payload: bytes) -> None:
         try:
-            status = Status.decode(sample.payload.to_bytes())
+            status = Status.decode(payload)
         except WireError:
             self.bad_payloads += 1
             return
-        if str(sample.key_expr) != self.keys.status(status.robot):
+        if key != self.keys.status(status.robot):
             self._refuse("status on another robot's key")
             return
         if status.tick > self.future_limit():  # the launcher runs simulated robots: on the world's clock
@@ -535,10 +542,10 @@ class Launcher:
             session = open_session(config, retry_s=20.0, stop=self.stop)
             k = self.keys
             channel = zenoh.handlers.FifoChannel
-            telemetry = [(session.declare_subscriber(k.world_progress(), channel(TELEMETRY_CAPACITY)), self._on_progress),
-                         (session.declare_subscriber(k.every(Kind.STATUS), channel(TELEMETRY_CAPACITY)), self._on_status)]
-            held = [session.declare_subscriber(k.world_events(), self._on_event),  # noqa: F841 (held until close)
-                    session.liveliness().declare_token(k.liveliness("launcher", "launcher"))]
+            telemetry = [(session.declare_subscriber(k.world_progress(), channel(TELEMETRY_CAPACITY)), self.on_progress),
+                         (session.declare_subscriber(k.every(Kind.STATUS), channel(TELEMETRY_CAPACITY)), self.on_status)]
+            held = [session.declare_subscriber(k.world_events(), lambda sample: self.on_event(*_sample(sample))),
+                    session.liveliness().declare_token(k.liveliness("launcher", "launcher"))]  # noqa: F841 (held until close)
             world = self.children["world"]
             next_progress = 0.0
             while world.running() and not self.stop.is_set():

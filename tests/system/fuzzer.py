@@ -45,7 +45,7 @@ from world_sim.zenoh_session import load_config, open_session  # noqa: E402
 CLIENT = REPO / "deploy" / "zenoh" / "local-client.json5"
 BLOCK = zenoh.CongestionControl.BLOCK
 QUERY_SHARE = 0.1
-PAST_REFUSED = ("sensors/", "command/", "status/", "plan/")  # with the world state: where a past tick is refused
+PAST_REFUSED = ("sensors/", "command/", "status/", "plan/")  # with the world's state and progress: where a past tick is refused
 
 
 class Fuzzer:
@@ -82,7 +82,7 @@ class Fuzzer:
 
     def targets(self) -> list[str]:
         k = self.keys
-        keys = [k.world_state(), k.world_events(), k.episode(), f"{k.prefix}/bogus/kind", f"{k.prefix}/sensors/green",
+        keys = [k.world_state(), k.world_progress(), k.world_events(), k.episode(), f"{k.prefix}/bogus/kind", f"{k.prefix}/sensors/green",
                 k.command("green")]
         for robot in self.robots:
             keys += [k.sensors(robot), k.command(robot), k.status(robot), k.plan(robot), k.body(robot), k.pose(robot)]
@@ -92,7 +92,8 @@ class Fuzzer:
         """One payload every receiver of ``key`` must refuse (None: a DELETE)."""
         r = self.random
         rest = key[len(self.keys.prefix) + 1:]
-        past_refused = rest == "world/state" or (rest.startswith(PAST_REFUSED) and not rest.endswith("/green"))
+        past_refused = rest in ("world/state", "world/progress") or (rest.startswith(PAST_REFUSED)
+                                                                    and not rest.endswith("/green"))
         base = self.bases.get(key)
         choices = ["bytes", "truncated", "not a map", "delete", "huge"]
         if base is not None:

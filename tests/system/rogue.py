@@ -8,12 +8,12 @@ against one robot (``--target``), counting what it got. Run as a script:
 Until SIGTERM (or ``--for`` seconds) it keeps trying to open its session, in each of
 ``--modes`` in turn (client, peer, router), and once one opens:
   - subscribes (to others' samples only, not its own) to the target's sensors, command, plan and status, to every robot's sensors,
-    the ground truth, the events, the episode, the whole session (``**``), and to its own
+    the ground truth, the progress, the events, the episode, the whole session (``**``), and to its own
     robot's sensors (``--own``: what the credential it holds may read, to show it is in);
   - watches every liveliness token (and the world's: what an agent may), and declares queryables where the target's sensing
     questions and the episode queries go, to intercept or answer them;
   - forges, at every tick it can see (its own sensors' tick), a valid command and sensors
-    for the target, a world state, an "end" event and an episode, and asks the target's
+    for the target, a world state, a progress, an "end" event and an episode, and asks the target's
     sensing and the episode;
   - announces the target's agent, a world and a recorder with liveliness tokens.
 On exit it writes what it got to ``--out`` as JSON.
@@ -39,7 +39,7 @@ if str(REPO) not in sys.path:
 
 from messages.keys import Keys, Kind  # noqa: E402
 from messages.template import BodyVelocityCommand, LipCommand, TemplateSensors  # noqa: E402
-from messages.world import EpisodeEvent  # noqa: E402
+from messages.world import EpisodeEvent, WorldProgress  # noqa: E402
 from world_sim.zenoh_session import SessionConfigError, load_config, open_session  # noqa: E402
 
 QUERY_TIMEOUT_S = 0.1
@@ -128,7 +128,7 @@ class Rogue:
         subscriptions = {
             "target sensors": k.sensors(target), "target command": k.command(target), "target plan": k.plan(target),
             "target status": k.status(target), "every sensors": k.every(Kind.SENSORS), "world state": k.world_state(),
-            "world events": k.world_events(), "episode": k.episode(), "everything": k.everything(),
+            "world progress": k.world_progress(), "world events": k.world_events(), "episode": k.episode(), "everything": k.everything(),
             "own sensors": k.sensors(own)}
         for name, key in subscriptions.items():
             self.held.append(s.declare_subscriber(key, self.count(name), allowed_origin=REMOTE))
@@ -151,6 +151,8 @@ class Rogue:
             k.command(target): forged_command(fidelity, target, tick).encode(),
             k.sensors(target): forged_sensors(fidelity, target, tick).encode(),
             k.world_state(): b"\x00forged world state",
+            # Well-formed and on the run's clock: had it got through, the launcher and the recorder would show it.
+            k.world_progress(): WorldProgress(tick=tick, time=tick * 0.01, distance=0.0).encode(),
             k.world_events(): EpisodeEvent(kind="end", tick=tick, time=tick * 0.01, detail="forged end").encode(),
             k.episode(): b"\x00forged episode",
             k.plan(target): b"\x00forged plan", k.status(target): b"\x00forged status"}

@@ -154,7 +154,9 @@ def test_rogues_with_no_credentials_a_wrong_password_or_blue_s_change_nothing(tm
     assert blue["tokens_seen"] == [keys.liveliness("world", "world")], blue
     assert blue["queries_served"] == {} and blue["replies"] == {}, blue
     forged = blue["forged"]  # and it kept trying, at the run's own ticks
-    assert forged["command/red"] > TICKS and forged["world/events"] > TICKS, forged
+    assert forged["command/red"] > TICKS and forged["world/events"] > TICKS and forged["world/progress"] > TICKS, forged
+    # The run's progress reached its launcher only: every one the world published, none forged.
+    assert attacked["progress_messages"] == attacked["recording"]["published"][keys.world_progress()], attacked
 
 
 @pytest.fixture

@@ -78,12 +78,12 @@ def test_ten_thousand_refusable_payloads_are_all_refused_and_the_run_goes_on(tmp
     assert world["queries"]["refused"] == questions, world
     assert sum(world["dropped"].values()) == commands + questions, world
 
-    # The launcher refused every fuzzed event and status, and every fuzzed world state it
-    # read (it reads the newest of each batch only: the tracks come from the world).
-    telemetry = sum(n for key, n in sent.items() if key == "world/events" or key.startswith("status/"))
-    refused = summary["bad_payloads"] + sum(summary["refused"].values())
-    assert telemetry <= refused <= telemetry + sent.get("world/state", 0), (summary["bad_payloads"],
-                                                                            summary["refused"], telemetry)
+    # The launcher refused every fuzzed event, status and progress (it reads no world state),
+    # and took every real progress.
+    telemetry = sum(n for key, n in sent.items() if key in ("world/events", "world/progress") or key.startswith("status/"))
+    assert summary["bad_payloads"] + sum(summary["refused"].values()) == telemetry, (summary["bad_payloads"],
+                                                                                    summary["refused"], telemetry)
+    assert summary["progress_messages"] == summary["recording"]["published"][Keys(session).world_progress()]
 
     # The recorder refused every fuzzed payload, on every key, and logged all the rest.
     keys = Keys(session)

@@ -5,17 +5,20 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import zenoh
 
 from messages.keys import Keys
 from robot_agent.process import STATUS_EVERY
+from world_sim.process import PROGRESS_EVERY
 from track_compare import assert_same_tracks, load_tracks
 
 REPO = Path(__file__).resolve().parents[2]
@@ -32,14 +35,15 @@ def pursuit_run(out: Path, *args: str, timeout: float = 120.0) -> dict:
     return finish_pursuit_run(start_pursuit_run(out, *args), out, timeout)
 
 
-def start_pursuit_run(out: Path, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "deploy.cli", "run", "--out", str(out), "--quiet", *args],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+def start_pursuit_run(out: Path, *args: str, quiet: bool = True) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "deploy.cli", "run", "--out", str(out), *(["--quiet"] if quiet else []),
+                             *args], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
 
 
-def finish_pursuit_run(process: subprocess.Popen, out: Path, timeout: float = 120.0) -> dict:
-    """Its summary once it has ended well, with no process of it left."""
+def finish_pursuit_run(process: subprocess.Popen, out: Path, timeout: float = 120.0, stderr: list[str] | None = None) -> dict:
+    """Its summary once it has ended well, with no process of it left (its standard error's
+    lines into ``stderr``, if given)."""
     try:
         _, err = process.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -47,11 +51,24 @@ def finish_pursuit_run(process: subprocess.Popen, out: Path, timeout: float = 12
         _, err = process.communicate()
         pytest.fail(f"pursuit run did not finish in {timeout} s:\n{err[-3000:]}")
     assert process.returncode == 0, err[-3000:]
+    if stderr is not None:
+        stderr.extend(err.splitlines())
     summary = json.loads((out / "summary.json").read_text())
     for name, pid in summary.get("pids", {}).items():  # no orphan: every child's process group is gone (none in-process)
         with pytest.raises(ProcessLookupError):
             os.killpg(pid, 0)
     return summary
+
+
+PROGRESS_LINE = re.compile(r"^sim +(\d+\.\d\d) s / (\S+) s +(\d+\.\d\d)x real time +distance (-|\d+\.\d\d m)$")
+
+
+def progress_lines(stderr: list[str]) -> list[tuple[float, str, str]]:
+    """The launcher's progress lines (written to a file: a line now and then, and the final
+    one): (sim time, its duration, the distance shown)."""
+    lines = [PROGRESS_LINE.match(line) for line in stderr if line.startswith("sim ")]
+    assert lines and all(lines), stderr[-20:]
+    return [(float(m[1]), m[2], m[4]) for m in lines]
 
 
 def own_keys_only(summary: dict) -> None:
@@ -80,6 +97,10 @@ def recorded_losslessly(out: Path, summary: dict, ticks: int) -> None:
         # A status every STATUS_EVERY ticks, and one more whenever the evader starts or stops running.
         assert received[keys.status(robot)] == entry["agent"]["published"][keys.status(robot)] >= -(-ticks // STATUS_EVERY)
     assert received[keys.world_state()] == ticks + 1
+    # The world's progress, every PROGRESS_EVERY ticks and at the last, to the recorder and
+    # the launcher, every one of them.
+    progress = len({*range(0, ticks + 1, PROGRESS_EVERY), ticks})
+    assert received[keys.world_progress()] == summary["progress_messages"] == progress
     # The summary holds both sides: every key published by the world and the agents.
     recording = summary["recording"]
     assert recording["lossless"] and recording["recorded"] == recording["published"]
@@ -87,8 +108,10 @@ def recorded_losslessly(out: Path, summary: dict, ticks: int) -> None:
 
 
 def test_unicycle_lockstep_run_of_the_open_scenario(tmp_path):
-    summary = pursuit_run(tmp_path, "--scenario", "open", "--fidelity", "unicycle", "--duration", "20", "--seed", "3",
-                          *EXACT_LOCKSTEP)
+    stderr: list[str] = []
+    summary = finish_pursuit_run(start_pursuit_run(tmp_path, "--scenario", "open", "--fidelity", "unicycle",
+                                                   "--duration", "20", "--seed", "3", *EXACT_LOCKSTEP, quiet=False),
+                                 tmp_path, stderr=stderr)
     for name in SUMMARY_FIELDS:
         assert name in summary
     assert (summary["scenario"], summary["fidelity"], summary["seed"], summary["end"]) == ("open", "unicycle", 3,
@@ -110,6 +133,14 @@ def test_unicycle_lockstep_run_of_the_open_scenario(tmp_path):
     assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
     own_keys_only(summary)
     recorded_losslessly(tmp_path, summary, 2000)
+    # The progress line, from the world's progress alone: time moving on, and at the end the
+    # last tick's time and the distance the world's track has there.
+    shown = progress_lines(stderr)
+    assert [t for t, _, _ in shown] == sorted(t for t, _, _ in shown) and shown[-1][:2] == (20.0, "20")
+    tracks = load_tracks(tmp_path)
+    last = float(np.hypot(*(tracks["red/torso_xy"][-1] - tracks["blue/torso_xy"][-1])))
+    assert shown[-1][2] == f"{last:.2f} m", (shown[-1], last)
+    assert summary["bad_payloads"] == 0 and summary["refused"] == {}
     print(f"\nunicycle: {summary['real_time_factor']}x real time, round trip {red['round_trip_ms']}, "
           f"agent tick {red['tick_ms']}")
 
