@@ -22,10 +22,10 @@ Per tick k (keys from `messages.keys.Keys`):
 
 Order within a tick: the sensors first (the agents, hence the tick, wait for them), then the
 sensing answers the agents will ask for, computed while they work; the world state and the
-obstacle bookkeeping once their commands are in, just before the step (and the progress, on
-its ticks: so that whatever an agent or the world says of a tick comes after the progress of
-that tick's multiple of `progress_every`). The recorder is then woken while the world steps,
-when a CPU is free, instead of while both agents compute.
+obstacle bookkeeping once their commands are in, just before the step, and the progress on
+its ticks (so whatever an agent or the world says of a tick comes after a progress at most
+`progress_every` ticks older). The recorder is then woken while the world steps, when a CPU
+is free, instead of while both agents compute.
 
 Before tick 0 the world waits (up to `wait_agents_s`) for every robot's agent to announce
 itself with the token `alive/agent/<robot>`: an agent declares it after its subscribers,
