@@ -110,7 +110,10 @@ AGENT_RESTARTS = 3  # per robot
 LONG_STOP_GRACE_S = 20.0
 BRIDGE_LOCKSTEP_DEADLINE_MS = 2000.0
 PROGRESS_EVERY_S = 0.5
-DRAIN_EVERY_S = 0.05
+# How often the loop wakes: to drain the channels, look at its children and write the
+# progress line. The end (an event) wakes it at once; a stop or a dead child is seen
+# within this. Each wake-up costs CPU whatever the tick rate, hence not more often.
+DRAIN_EVERY_S = 0.2
 # Per channel: room for many seconds of a fast lockstep run between two drains. A full
 # channel would make Zenoh wait (it does not drop), so the loop must keep draining.
 TELEMETRY_CAPACITY = 8192

@@ -126,12 +126,13 @@ def bench_record(ticks: int, view: str | None = None) -> dict:
     return {
         "benchmark": "record",
         "ticks": ticks,
-        "scenario": "2 robots (25 links, 27 geoms each) at 100 Hz: per tick 1 world state + 2 x (sensors, command, plan, status)",
+        "scenario": ("2 robots (25 links, 27 geoms each) at 100 Hz: per tick 1 world state + 2 x (sensors, command, plan, "
+                     "status), and the world's progress every 10th tick"),
         "live_view": view is not None,
         "messages": n,
         "messages_per_s": round(n / wall, 1),
-        "ticks_per_s": round(n / wall / 9, 1),
-        "realtime_factor": round(n / wall / 9 * synthetic.PERIOD, 2),
+        "ticks_per_s": round(ticks / wall, 1),  # the ticks timed: from the first timed world state on
+        "realtime_factor": round(ticks / wall * synthetic.PERIOD, 2),
         "per_message_us": percentiles(per_message, scale=1e6),
         "per_kind_us": {kind: percentiles(values, scale=1e6) for kind, values in sorted(by_kind.items())},
         "mean_message_us": round(1e6 * sum(per_message) / n, 1),
