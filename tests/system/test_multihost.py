@@ -210,8 +210,9 @@ def session_run(out: Path, scenario: Path, fidelity: str, duration_s: float, *, 
     credentials = make_credentials(out / "credentials", session, [r.name for r in spec.robots], tls_hosts=ROUTER_NAMES,
                                    listen=[router_listen] if router_listen else [], connect=[connect])
     spawn(processes, router_ns, cli("router", "--config", str(credentials.router)), out / "router")
+    # The observer reads the ground truth: with the recorder's credentials, its only reader.
     observer = spawn(processes, router_ns, [sys.executable, __file__, "observe", "--config",
-                                            str(credentials.client("launcher")), "--session", session,
+                                            str(credentials.client("recorder")), "--session", session,
                                             "--out", str(out / "poses.json")], out / "observer")
     recorder = None
     if record:
