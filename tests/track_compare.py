@@ -34,9 +34,9 @@ def load_tracks(out: Path) -> dict[str, np.ndarray]:
 
 
 def assert_same_tracks(a: dict[str, np.ndarray], b: dict[str, np.ndarray], robots: tuple[str, ...], ticks: int) -> None:
-    """Equal at every tick both runs recorded. The tracks are the launcher's view of the
-    world states, which is telemetry: under load its subscriber may miss a few, so at
-    least 95 % of the ticks must be there in both."""
+    """Equal at every tick both runs recorded, and both hold at least 95 % of `ticks`. The
+    tracks are the world's own track log (`world-tracks.npz`, a sample per tick it
+    stepped), which `pursuit run` and the in-process runner both write into `tracks.npz`."""
     assert sorted(a) == sorted(b) and len(a) == len(robots) * (1 + len(FIELDS))
     for robot in robots:
         common, in_a, in_b = np.intersect1d(a[f"{robot}/time"], b[f"{robot}/time"], return_indices=True)
