@@ -13,12 +13,20 @@ direction measured from the robot's sagittal axis:
 The side of the evasion is the paper's, θaim − π/2, unless an obstacle stands in the way
 (`VelocityParams.evasion_side = "away"`, the default): the evader then takes θaim + π/2
 while the side it has would walk it (backwards: towards θeva + π) within
-`evasion_switch_angle` of the closest obstacle point, nearer than `evasion_obstacle_range`.
-Both sides keep the pursuer abeam, which is what (1)-(2) are for; the two motions are
+`evasion_switch_angle` of the closest obstacle point, nearer than `evasion_obstacle_range`,
+and the other would not. Both sides keep the pursuer abeam, which is what (1)-(2) are for; the two motions are
 opposite, so after a switch the other side is as far from the obstacle as the first was
 near, and only a change of that much in the geometry switches back (no dithering). With no
 obstacle near it never switches: the open-field limit cycle is the paper's.
-`evasion_side = "paper"` is the paper's law exactly.
+
+With `"away"` the evader also keeps a margin from the pursuer: once the pursuer is nearer
+than `flee_distance` it turns its way from abeam towards straight away from the pursuer,
+θeva = θaim − side·(π/2 + β), β growing linearly from 0 at `flee_distance` to π/2 at
+`flee_full_distance` (where it walks straight away, backwards, still facing the pursuer).
+At the same speed as the pursuer's, walking straight away keeps the distance; abeam, as on
+the cycle, the pursuer gains on it. The open-field cycle keeps the robots 0.9 m apart, its
+start never brings them nearer than about 0.7 m, so with `flee_distance` below that the
+open field is the paper's. `evasion_side = "paper"` is the paper's law exactly.
 """
 
 from __future__ import annotations
@@ -70,15 +78,28 @@ class VelocityLaw:
         if self.role == "pursuer":
             return wrap_angle(los.bearing)
         theta_aim = los.bearing + math.pi
-        self._choose_side(theta_aim, obstacle)
-        return wrap_angle(theta_aim - self.side * math.pi / 2.0)
+        turn = math.pi / 2.0 + self.flee_angle(los.range)  # π/2 abeam, π facing the pursuer
+        self._choose_side(theta_aim, turn, obstacle)
+        return wrap_angle(theta_aim - self.side * turn)
 
-    def _choose_side(self, theta_aim: float, obstacle: ObstacleSighting | None) -> None:
+    def flee_angle(self, distance: float | None) -> float:
+        """β: how far the evader turns its way from abeam towards straight away from the
+        pursuer at this distance (0 with the paper's law, or without a range)."""
+        p = self.params
+        if p.evasion_side == "paper" or distance is None or distance >= p.flee_distance:
+            return 0.0
+        share = (p.flee_distance - distance) / (p.flee_distance - p.flee_full_distance)
+        return math.pi / 2.0 * min(1.0, share)
+
+    def _choose_side(self, theta_aim: float, turn: float, obstacle: ObstacleSighting | None) -> None:
         p = self.params
         if p.evasion_side == "paper" or obstacle is None or obstacle.distance > p.evasion_obstacle_range:
             return
-        motion = theta_aim - self.side * math.pi / 2.0 + math.pi  # walking backwards
-        if math.cos(motion - obstacle.bearing) > math.cos(p.evasion_switch_angle):
+        def blocked(side: float) -> bool:
+            motion = theta_aim - side * turn + math.pi  # walking backwards
+            return math.cos(motion - obstacle.bearing) > math.cos(p.evasion_switch_angle)
+
+        if blocked(self.side) and not blocked(-self.side):
             self.side = -self.side
 
     def update(self, los: LineOfSight | None, obstacle: ObstacleSighting | None = None) -> VelocityCommand:

@@ -40,6 +40,11 @@ class VelocityParams:
     evasion_side: EvasionSide = "away"
     evasion_obstacle_range: float = 0.8  # m
     evasion_switch_angle: float = math.pi / 3  # rad
+    # "away" only: nearer the pursuer than flee_distance the evader turns from abeam towards
+    # straight away from it, all the way at flee_full_distance (the open-field cycle keeps
+    # 0.9 m, its start about 0.7 m; capture is at 0.35 m).
+    flee_distance: float = 0.7  # m
+    flee_full_distance: float = 0.5  # m
 
     def validate(self) -> None:
         check(self.v_bar >= 0.0, "velocity.v_bar", "must be >= 0")
@@ -50,6 +55,8 @@ class VelocityParams:
         check(self.evasion_side in EVASION_SIDES, "velocity.evasion_side", f"must be one of {', '.join(EVASION_SIDES)}")
         check(self.evasion_obstacle_range > 0.0, "velocity.evasion_obstacle_range", "must be > 0")
         check(0.0 < self.evasion_switch_angle < math.pi / 2, "velocity.evasion_switch_angle", "must be in (0, π/2)")
+        check(self.flee_full_distance > 0.0, "velocity.flee_full_distance", "must be > 0")
+        check(self.flee_distance > self.flee_full_distance, "velocity.flee_distance", "must be > flee_full_distance")
 
 
 @dataclass(frozen=True)

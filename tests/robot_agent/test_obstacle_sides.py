@@ -88,3 +88,23 @@ def test_the_footstep_qp_goes_round_on_the_wanted_side():
     assert first_turn("paper", desired=0.4) < -0.1  # away from the obstacle's side: right
     assert first_turn("goal", desired=0.4) > 0.1  # towards the evader: left
     assert first_turn("goal", desired=-0.4) < -0.1
+
+
+def test_the_evader_keeps_its_side_when_the_other_is_blocked_as_much():
+    """The pursuer 0.4 m dead ahead (nearer than flee_full_distance): both sides' ways are
+    straight back (−x, bearing ±π) and an obstacle 0.4 m behind blocks both equally: no
+    switch, and so no flipping from side to side every evaluation. 0.6 m away (β = 45°)
+    the ways are 45° either side of straight back: the first side's at −135° (θdes = 45°),
+    the other's at +135° (θdes = −45°). An obstacle at −150° blocks the first (15° off it)
+    and not the other (75° off it): a switch; one at +150° blocks only the other: none."""
+    law = evader(safety_radius=10.0)
+    near = LineOfSight(bearing=0.0, range=0.4)
+    for _ in range(3):
+        law.update(near, ObstacleSighting(distance=0.4, bearing=math.pi))
+        assert law.side == 1.0
+    halfway = LineOfSight(bearing=0.0, range=0.6)
+    assert evader(safety_radius=10.0).update(halfway, ObstacleSighting(0.4, math.radians(150))).heading_error == \
+        pytest.approx(math.pi / 4)
+    switched = evader(safety_radius=10.0)
+    cmd = switched.update(halfway, ObstacleSighting(0.4, math.radians(-150)))
+    assert switched.side == -1.0 and cmd.heading_error == pytest.approx(-math.pi / 4)

@@ -106,3 +106,40 @@ def test_omega_is_clamped_to_omega_max_both_ways():
                                             (3 * math.pi / 2, -math.pi / 2), (-7.0, -7.0 + 2 * math.pi)])
 def test_wrap_angle_lands_in_minus_pi_to_pi(angle, wrapped):
     assert wrap_angle(angle) == pytest.approx(wrapped, abs=1e-12)
+
+
+def motion_from_pursuer(law: VelocityLaw, bearing: float, distance: float) -> float:
+    """The angle (rad) between the evader's way, once aligned (walking backwards along
+    θeva + π), and the direction straight away from the pursuer (θaim = bearing + π)."""
+    error = law.update(LineOfSight(bearing, range=distance)).heading_error
+    return abs(wrap_angle(error + math.pi - (bearing + math.pi)))
+
+
+@pytest.mark.parametrize("bearing", [-2.0, 0.0, 0.7, 3.0])
+def test_the_extended_evader_turns_from_abeam_to_straight_away_as_the_pursuer_nears(bearing):
+    """Defaults: flee_distance 0.7 m, flee_full_distance 0.5 m. Beyond 0.7 m the way is
+    abeam, as in the paper; at 0.5 m and nearer it is straight away from the pursuer (the
+    evader faces it: θdes is the pursuer's bearing); halfway between, 45° off abeam."""
+    params = VelocityParams(safety_radius=10.0)
+    assert (params.flee_distance, params.flee_full_distance) == (0.7, 0.5)
+    for distance, expected in ((0.9, math.pi / 2), (0.7, math.pi / 2), (0.6, math.pi / 4), (0.5, 0.0),
+                               (0.3, 0.0)):
+        assert motion_from_pursuer(VelocityLaw("evader", params), bearing, distance) == pytest.approx(expected, abs=1e-9)
+    assert VelocityLaw("evader", params).update(LineOfSight(bearing, 0.4)).heading_error == pytest.approx(
+        wrap_angle(bearing), abs=1e-9)
+
+
+def test_the_papers_evader_stays_abeam_however_near_the_pursuer():
+    law = VelocityLaw("evader", VelocityParams(safety_radius=10.0, evasion_side="paper"))
+    for distance in (0.9, 0.5, 0.36):
+        assert motion_from_pursuer(law, 0.4, distance) == pytest.approx(math.pi / 2, abs=1e-12)
+    assert law.flee_angle(0.36) == 0.0
+
+
+def test_flee_distances_are_checked():
+    from robot_agent.params.errors import ParamsError
+
+    with pytest.raises(ParamsError, match="velocity.flee_distance"):
+        VelocityParams(flee_distance=0.4, flee_full_distance=0.5).validate()
+    with pytest.raises(ParamsError, match="velocity.flee_full_distance"):
+        VelocityParams(flee_full_distance=0.0).validate()
