@@ -14,19 +14,24 @@ The side of the evasion is the paper's, θaim − π/2, unless an obstacle stand
 (`VelocityParams.evasion_side = "away"`, the default): the evader then takes θaim + π/2
 while the side it has would walk it (backwards: towards θeva + π) within
 `evasion_switch_angle` of the closest obstacle point, nearer than `evasion_obstacle_range`,
-and the other would not. Both sides keep the pursuer abeam, which is what (1)-(2) are for; the two motions are
-opposite, so after a switch the other side is as far from the obstacle as the first was
-near, and only a change of that much in the geometry switches back (no dithering). With no
-obstacle near it never switches: the open-field limit cycle is the paper's.
+and the other side would not. Both sides keep the pursuer abeam, which is what (1)-(2) are
+for; the two motions are opposite, so after a switch the other side is as far from the
+obstacle as the first was near, and only a change of that much in the geometry switches
+back (no dithering). With no obstacle near it never switches.
 
-With `"away"` the evader also keeps a margin from the pursuer: once the pursuer is nearer
-than `flee_distance` it turns its way from abeam towards straight away from the pursuer,
-θeva = θaim − side·(π/2 + β), β growing linearly from 0 at `flee_distance` to π/2 at
-`flee_full_distance` (where it walks straight away, backwards, still facing the pursuer).
-At the same speed as the pursuer's, walking straight away keeps the distance; abeam, as on
-the cycle, the pursuer gains on it. The open-field cycle keeps the robots 0.9 m apart, its
-start never brings them nearer than about 0.7 m, so with `flee_distance` below that the
-open field is the paper's. `evasion_side = "paper"` is the paper's law exactly.
+With `"away"` the evader also keeps a margin from the pursuer: nearer than `flee_distance`
+it turns its way from abeam towards straight away from the pursuer, θeva = θaim −
+side·(π/2 + β), β growing linearly from 0 at `flee_distance` to `flee_max_angle` at
+`flee_full_distance` and nearer. Abeam, as on the open-field cycle, the distance is
+neutral: whatever turns the evader's way aside (the footsteps going round an obstacle, a
+change of side) is lost to the pursuer, and the cycle gives it back only slowly; a way
+turned away from the pursuer opens the distance. β stops short of π/2: straight away the
+two robots run in a line, the pursuer right behind at a constant distance (an equilibrium
+that a 120 s run held for 60 s, the evader 4 m out of the field); with a third of abeam
+kept (π/3), the line of sight keeps turning and the robots return to the cycle. The
+open-field cycle keeps the robots 0.87 m (lip) to 0.90 m (unicycle) apart and its start no
+nearer than 0.71 m, so `flee_distance` below that leaves the open field the paper's.
+`evasion_side = "paper"` is the paper's law exactly.
 """
 
 from __future__ import annotations
@@ -89,7 +94,7 @@ class VelocityLaw:
         if p.evasion_side == "paper" or distance is None or distance >= p.flee_distance:
             return 0.0
         share = (p.flee_distance - distance) / (p.flee_distance - p.flee_full_distance)
-        return math.pi / 2.0 * min(1.0, share)
+        return p.flee_max_angle * min(1.0, share)
 
     def _choose_side(self, theta_aim: float, turn: float, obstacle: ObstacleSighting | None) -> None:
         p = self.params

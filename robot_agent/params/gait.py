@@ -40,11 +40,12 @@ class VelocityParams:
     evasion_side: EvasionSide = "away"
     evasion_obstacle_range: float = 0.8  # m
     evasion_switch_angle: float = math.pi / 3  # rad
-    # "away" only: nearer the pursuer than flee_distance the evader turns from abeam towards
-    # straight away from it, all the way at flee_full_distance (the open-field cycle keeps
-    # 0.9 m, its start about 0.7 m; capture is at 0.35 m).
+    # "away" only: nearer the pursuer than flee_distance the evader turns its way from abeam
+    # towards straight away from it, by flee_max_angle at flee_full_distance and nearer (the
+    # open-field cycle keeps 0.87-0.9 m, its start 0.71 m; capture is at 0.35 m).
     flee_distance: float = 0.7  # m
     flee_full_distance: float = 0.5  # m
+    flee_max_angle: float = math.pi / 3  # rad; < π/2 so that the pursuer is never right behind
 
     def validate(self) -> None:
         check(self.v_bar >= 0.0, "velocity.v_bar", "must be >= 0")
@@ -57,6 +58,7 @@ class VelocityParams:
         check(0.0 < self.evasion_switch_angle < math.pi / 2, "velocity.evasion_switch_angle", "must be in (0, π/2)")
         check(self.flee_full_distance > 0.0, "velocity.flee_full_distance", "must be > 0")
         check(self.flee_distance > self.flee_full_distance, "velocity.flee_distance", "must be > flee_full_distance")
+        check(0.0 <= self.flee_max_angle < math.pi / 2, "velocity.flee_max_angle", "must be in [0, π/2)")
 
 
 @dataclass(frozen=True)

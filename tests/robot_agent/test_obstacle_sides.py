@@ -91,20 +91,21 @@ def test_the_footstep_qp_goes_round_on_the_wanted_side():
 
 
 def test_the_evader_keeps_its_side_when_the_other_is_blocked_as_much():
-    """The pursuer 0.4 m dead ahead (nearer than flee_full_distance): both sides' ways are
-    straight back (−x, bearing ±π) and an obstacle 0.4 m behind blocks both equally: no
-    switch, and so no flipping from side to side every evaluation. 0.6 m away (β = 45°)
-    the ways are 45° either side of straight back: the first side's at −135° (θdes = 45°),
-    the other's at +135° (θdes = −45°). An obstacle at −150° blocks the first (15° off it)
-    and not the other (75° off it): a switch; one at +150° blocks only the other: none."""
+    """With the pursuer 0.45 m dead ahead (nearer than flee_full_distance) each side's way is
+    30° from straight back (bearing ±π): the first side's at −150° (θdes = 30°), the
+    other's at +150° (θdes = −30°). An obstacle 0.4 m straight behind is 30° off both:
+    blocked either way, so no switch (and no flipping from side to side each evaluation).
+    One at −140° blocks only the first (10° off it, 70° off the other; blocked is within
+    60°): a switch; one at +140° blocks only the other: none."""
+    near = LineOfSight(bearing=0.0, range=0.45)
     law = evader(safety_radius=10.0)
-    near = LineOfSight(bearing=0.0, range=0.4)
     for _ in range(3):
-        law.update(near, ObstacleSighting(distance=0.4, bearing=math.pi))
+        assert law.update(near, ObstacleSighting(distance=0.4, bearing=math.pi)).heading_error == \
+            pytest.approx(math.pi / 6)
         assert law.side == 1.0
-    halfway = LineOfSight(bearing=0.0, range=0.6)
-    assert evader(safety_radius=10.0).update(halfway, ObstacleSighting(0.4, math.radians(150))).heading_error == \
-        pytest.approx(math.pi / 4)
+    kept = evader(safety_radius=10.0)
+    assert kept.update(near, ObstacleSighting(0.4, math.radians(140))).heading_error == pytest.approx(math.pi / 6)
+    assert kept.side == 1.0
     switched = evader(safety_radius=10.0)
-    cmd = switched.update(halfway, ObstacleSighting(0.4, math.radians(-150)))
-    assert switched.side == -1.0 and cmd.heading_error == pytest.approx(-math.pi / 4)
+    cmd = switched.update(near, ObstacleSighting(0.4, math.radians(-140)))
+    assert switched.side == -1.0 and cmd.heading_error == pytest.approx(-math.pi / 6)

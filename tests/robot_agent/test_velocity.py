@@ -116,17 +116,26 @@ def motion_from_pursuer(law: VelocityLaw, bearing: float, distance: float) -> fl
 
 
 @pytest.mark.parametrize("bearing", [-2.0, 0.0, 0.7, 3.0])
-def test_the_extended_evader_turns_from_abeam_to_straight_away_as_the_pursuer_nears(bearing):
-    """Defaults: flee_distance 0.7 m, flee_full_distance 0.5 m. Beyond 0.7 m the way is
-    abeam, as in the paper; at 0.5 m and nearer it is straight away from the pursuer (the
-    evader faces it: θdes is the pursuer's bearing); halfway between, 45° off abeam."""
+def test_the_extended_evader_turns_from_abeam_towards_straight_away_as_the_pursuer_nears(bearing):
+    """Defaults: flee_distance 0.7 m, flee_full_distance 0.5 m, flee_max_angle π/3. Beyond
+    0.7 m the way is abeam (90° from straight away from the pursuer), as in the paper; at
+    0.5 m and nearer it is 30° from straight away; halfway between, 60°."""
     params = VelocityParams(safety_radius=10.0)
-    assert (params.flee_distance, params.flee_full_distance) == (0.7, 0.5)
-    for distance, expected in ((0.9, math.pi / 2), (0.7, math.pi / 2), (0.6, math.pi / 4), (0.5, 0.0),
-                               (0.3, 0.0)):
-        assert motion_from_pursuer(VelocityLaw("evader", params), bearing, distance) == pytest.approx(expected, abs=1e-9)
-    assert VelocityLaw("evader", params).update(LineOfSight(bearing, 0.4)).heading_error == pytest.approx(
-        wrap_angle(bearing), abs=1e-9)
+    assert (params.flee_distance, params.flee_full_distance, params.flee_max_angle) == (0.7, 0.5, math.pi / 3)
+    for distance, expected in ((0.9, 90), (0.7, 90), (0.6, 60), (0.5, 30), (0.3, 30)):
+        law = VelocityLaw("evader", params)
+        assert motion_from_pursuer(law, bearing, distance) == pytest.approx(math.radians(expected), abs=1e-9)
+
+
+def test_a_flee_angle_of_a_right_angle_is_refused_and_below_it_sets_the_way():
+    """flee_max_angle π/2 would put the pursuer right behind (a straight chase at constant
+    distance): refused. Any smaller value is the angle turned at flee_full_distance."""
+    from robot_agent.params.errors import ParamsError
+
+    with pytest.raises(ParamsError, match="velocity.flee_max_angle"):
+        VelocityParams(flee_max_angle=math.pi / 2).validate()
+    law = VelocityLaw("evader", VelocityParams(safety_radius=10.0, flee_max_angle=1.4))
+    assert motion_from_pursuer(law, 0.3, 0.4) == pytest.approx(math.pi / 2 - 1.4, abs=1e-9)
 
 
 def test_the_papers_evader_stays_abeam_however_near_the_pursuer():
@@ -143,3 +152,36 @@ def test_flee_distances_are_checked():
         VelocityParams(flee_distance=0.4, flee_full_distance=0.5).validate()
     with pytest.raises(ParamsError, match="velocity.flee_full_distance"):
         VelocityParams(flee_full_distance=0.0).validate()
+
+
+def chase(seconds: float, start: float, **settings) -> tuple[float, float]:
+    """Two unicycles under laws (1)-(2), integrated here (Euler, 10 ms): the pursuer at the
+    origin heading at the evader, ``start`` m ahead of it and facing it, evading from the
+    first tick. Returns the least and the last distance."""
+    params = VelocityParams(safety_radius=10.0, **settings)
+    pursuer, evader = VelocityLaw("pursuer", params), VelocityLaw("evader", params)
+    robots = [np.array([0.0, 0.0, 0.0]), np.array([start, 0.0, math.pi])]
+    least, dt = math.inf, 0.01
+    for _ in range(int(round(seconds / dt))):
+        (px, py, pt), (ex, ey, et) = robots
+        distance = math.hypot(ex - px, ey - py)
+        least = min(least, distance)
+        commands = (pursuer.update(LineOfSight(wrap_angle(math.atan2(ey - py, ex - px) - pt))),
+                    evader.update(LineOfSight(wrap_angle(math.atan2(py - ey, px - ex) - et), distance)))
+        for robot, command in zip(robots, commands):
+            robot += dt * np.array([command.v * math.cos(robot[2]), command.v * math.sin(robot[2]), command.omega])
+    return least, distance
+
+
+def test_from_half_a_metre_the_extended_evader_gives_up_less_and_returns_to_the_cycle():
+    """Started 0.5 m apart, the pursuer heading straight at the evader: the paper's evader,
+    abeam, lets the pursuer come to 0.46 m before the cycle (0.90 m) takes them apart; the
+    extended one, turned 60° away, to 0.495 m, and it is back on the cycle within 60 s. With
+    the way turned almost straight away (1.5 rad) the two run in a line at about the start's
+    distance instead: still under 0.6 m after 60 s."""
+    paper_least, paper_last = chase(60.0, 0.5, evasion_side="paper")
+    least, last = chase(60.0, 0.5)
+    line_least, line_last = chase(60.0, 0.5, flee_max_angle=1.5)
+    assert paper_least < 0.47 and paper_last == pytest.approx(0.90, abs=0.02)
+    assert least > 0.49 and last == pytest.approx(0.90, abs=0.02)
+    assert line_least > 0.49 and line_last < 0.6
