@@ -13,11 +13,24 @@ direction measured from the robot's sagittal axis:
 The side of the evasion is the paper's, θaim − π/2, unless an obstacle stands in the way
 (`VelocityParams.evasion_side = "away"`, the default): the evader then takes θaim + π/2
 while the side it has would walk it (backwards: towards θeva + π) within
-`evasion_switch_angle` of the closest obstacle point, nearer than `evasion_obstacle_range`.
-Both sides keep the pursuer abeam, which is what (1)-(2) are for; the two motions are
-opposite, so after a switch the other side is as far from the obstacle as the first was
-near, and only a change of that much in the geometry switches back (no dithering). With no
-obstacle near it never switches: the open-field limit cycle is the paper's.
+`evasion_switch_angle` of the closest obstacle point, nearer than `evasion_obstacle_range`,
+and the other side would not. Both sides keep the pursuer abeam, which is what (1)-(2) are
+for; the two motions are opposite, so after a switch the other side is as far from the
+obstacle as the first was near, and only a change of that much in the geometry switches
+back (no dithering). With no obstacle near it never switches.
+
+With `"away"` the evader also keeps a margin from the pursuer: nearer than `flee_distance`
+it turns its way from abeam towards straight away from the pursuer, θeva = θaim −
+side·(π/2 + β), β growing linearly from 0 at `flee_distance` to `flee_max_angle` at
+`flee_full_distance` and nearer. Abeam, as on the open-field cycle, the distance is
+neutral: whatever turns the evader's way aside (the footsteps going round an obstacle, a
+change of side) is lost to the pursuer, and the cycle gives it back only slowly; a way
+turned away from the pursuer opens the distance. β stops short of π/2: straight away the
+two robots run in a line, the pursuer right behind at a constant distance (an equilibrium
+that a 120 s run held for 60 s, the evader 4 m out of the field); with a third of abeam
+kept (π/3), the line of sight keeps turning and the robots return to the cycle. The
+open-field cycle keeps the robots 0.87 m (lip) to 0.90 m (unicycle) apart and its start no
+nearer than 0.71 m, so `flee_distance` below that leaves the open field the paper's.
 `evasion_side = "paper"` is the paper's law exactly.
 """
 
@@ -70,15 +83,28 @@ class VelocityLaw:
         if self.role == "pursuer":
             return wrap_angle(los.bearing)
         theta_aim = los.bearing + math.pi
-        self._choose_side(theta_aim, obstacle)
-        return wrap_angle(theta_aim - self.side * math.pi / 2.0)
+        turn = math.pi / 2.0 + self.flee_angle(los.range)  # π/2 abeam, π facing the pursuer
+        self._choose_side(theta_aim, turn, obstacle)
+        return wrap_angle(theta_aim - self.side * turn)
 
-    def _choose_side(self, theta_aim: float, obstacle: ObstacleSighting | None) -> None:
+    def flee_angle(self, distance: float | None) -> float:
+        """β: how far the evader turns its way from abeam towards straight away from the
+        pursuer at this distance (0 with the paper's law, or without a range)."""
+        p = self.params
+        if p.evasion_side == "paper" or distance is None or distance >= p.flee_distance:
+            return 0.0
+        share = (p.flee_distance - distance) / (p.flee_distance - p.flee_full_distance)
+        return p.flee_max_angle * min(1.0, share)
+
+    def _choose_side(self, theta_aim: float, turn: float, obstacle: ObstacleSighting | None) -> None:
         p = self.params
         if p.evasion_side == "paper" or obstacle is None or obstacle.distance > p.evasion_obstacle_range:
             return
-        motion = theta_aim - self.side * math.pi / 2.0 + math.pi  # walking backwards
-        if math.cos(motion - obstacle.bearing) > math.cos(p.evasion_switch_angle):
+        def blocked(side: float) -> bool:
+            motion = theta_aim - side * turn + math.pi  # walking backwards
+            return math.cos(motion - obstacle.bearing) > math.cos(p.evasion_switch_angle)
+
+        if blocked(self.side) and not blocked(-self.side):
             self.side = -self.side
 
     def update(self, los: LineOfSight | None, obstacle: ObstacleSighting | None = None) -> VelocityCommand:

@@ -119,3 +119,24 @@ def test_the_footstep_qp_holds_its_side_while_it_sees_the_obstacle_and_chooses_a
     assert qp.side is None
     qp.solve(theta0=0.0, omega=0.0, heading=0.0, role="pursuer", obstacle=seen, desired=0.0)
     assert tangent(0.05, qp.side) == pytest.approx(0.05 - math.pi / 2)
+
+
+def test_the_evader_keeps_its_side_when_the_other_is_blocked_as_much():
+    """With the pursuer 0.45 m dead ahead (nearer than flee_full_distance) each side's way is
+    30° from straight back (bearing ±π): the first side's at −150° (θdes = 30°), the
+    other's at +150° (θdes = −30°). An obstacle 0.4 m straight behind is 30° off both:
+    blocked either way, so no switch (and no flipping from side to side each evaluation).
+    One at −140° blocks only the first (10° off it, 70° off the other; blocked is within
+    60°): a switch; one at +140° blocks only the other: none."""
+    near = LineOfSight(bearing=0.0, range=0.45)
+    law = evader(safety_radius=10.0)
+    for _ in range(3):
+        assert law.update(near, ObstacleSighting(distance=0.4, bearing=math.pi)).heading_error == \
+            pytest.approx(math.pi / 6)
+        assert law.side == 1.0
+    kept = evader(safety_radius=10.0)
+    assert kept.update(near, ObstacleSighting(0.4, math.radians(140))).heading_error == pytest.approx(math.pi / 6)
+    assert kept.side == 1.0
+    switched = evader(safety_radius=10.0)
+    cmd = switched.update(near, ObstacleSighting(0.4, math.radians(-140)))
+    assert switched.side == -1.0 and cmd.heading_error == pytest.approx(-math.pi / 6)
