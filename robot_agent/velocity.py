@@ -26,9 +26,9 @@ side·(π/2 + β), β growing linearly from 0 at `flee_distance` to `flee_max_an
 neutral: whatever turns the evader's way aside (the footsteps going round an obstacle, a
 change of side) is lost to the pursuer, and the cycle gives it back only slowly; a way
 turned away from the pursuer opens the distance. β stops short of π/2: straight away the
-two robots run in a line, the pursuer right behind at a constant distance (an equilibrium
-that a 120 s run held for 60 s, the evader 4 m out of the field); with a third of abeam
-kept (π/3), the line of sight keeps turning and the robots return to the cycle. The
+two robots run in a line, the pursuer right behind at a constant distance, an equilibrium
+that carries the evader out of the field; with a third of abeam kept (π/3), the line of
+sight keeps turning and the robots return to the cycle. The
 open-field cycle keeps the robots 0.87 m (lip) to 0.90 m (unicycle) apart and its start no
 nearer than 0.71 m, so `flee_distance` below that leaves the open field the paper's.
 `evasion_side = "paper"` is the paper's law exactly.
