@@ -115,10 +115,14 @@ def run_dir(words: list[str]) -> Path:
 
 
 def finished(directory: Path) -> dict[str, Any] | None:
-    """The summary of a run that ended (with or without a failure), else None."""
+    """The summary of a run that ended (with or without a failure), else None: a run cut
+    off (SIGINT/SIGTERM: its summary says "interrupted") is run again on resuming, not
+    tabulated with its partial figures."""
     try:
         summary = json.loads((directory / "summary.json").read_text())
     except (OSError, ValueError):
+        return None
+    if summary.get("end") == "interrupted":
         return None
     return summary if summary.get("end") is not None or summary.get("failure") is not None else None
 

@@ -8,10 +8,11 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from deploy.cli import build_parser
 from deploy.paths import REPO
-from deploy.sweep import STALL_WINDOW_S, groups, read_jobs, stalled_s
+from deploy.sweep import STALL_WINDOW_S, finished, groups, read_jobs, stalled_s
 
 
 def sweep(*args: str) -> subprocess.CompletedProcess:
@@ -99,3 +100,15 @@ def test_a_run_ended_by_a_fall_is_no_escape():
     assert line["escaped_rate"] == 0.5  # the two that ran their whole length uncaught
     assert line["margin_rate"] == 0.5  # 0.7 and 0.6 kept 0.5 m
     assert line["min_distance_m"] == 0.35
+
+
+@pytest.mark.parametrize(("summary", "done"), [
+    ({"end": "duration", "failure": None}, True),
+    ({"end": "capture", "failure": None}, True),
+    ({"end": "failure", "failure": "the world exited 1"}, True),  # a failure is a result too
+    ({"end": "interrupted", "failure": None}, False),  # cut off by a signal: run it again
+    ({"end": None, "failure": None}, False),
+])
+def test_a_resumed_sweep_runs_again_what_was_cut_off(tmp_path, summary, done):
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    assert (finished(tmp_path) is not None) == done
