@@ -118,7 +118,7 @@ class Kind(StrEnum):
         publishers=("agent",), readers=("body", "recorder"))
     PLAN = "plan", Route(
         "the agent's plan at one tick", per_robot=True,
-        carries=(Carried(Plan),), publishers=("agent",), readers=("recorder",))
+        carries=(Carried(Plan),), publishers=("agent",), readers=("recorder", "tracker"))
     STATUS = "status", Route(
         "the agent's health and behaviour", per_robot=True,
         carries=(Carried(Status),), publishers=("agent",), readers=("recorder", "launcher"))

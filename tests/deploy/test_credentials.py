@@ -20,7 +20,7 @@ from deploy.access.credentials import CredentialsError, make_credentials
 from deploy.access.rules import Does, session_subjects
 from deploy.access.table import access_table
 from loopback import free_port
-from messages.keys import SESSION_KINDS, Keys, Kind
+from messages.keys import PER_ROBOT_KINDS, SESSION_KINDS, Keys, Kind
 from world_sim.zenoh_session import load_config, open_session
 
 REPO = Path(__file__).resolve().parents[2]
@@ -130,6 +130,36 @@ def test_the_rules_give_each_session_wide_kind_to_exactly_its_route_s_participan
                    for does in (Does.PUBLISH, Does.SUBSCRIBE)}
         assert granted == {Does.PUBLISH: set(kind.route.publishers), Does.SUBSCRIBE: set(kind.route.readers)}, kind
     assert "launcher" not in Kind.WORLD_STATE.route.readers and "launcher" in Kind.WORLD_PROGRESS.route.readers
+
+
+def test_the_rules_give_each_robots_kinds_to_exactly_its_route_s_participants():
+    """Each robot's kinds (sensors, command, plan, status, body, pose): only that robot's
+    participants of the roles its Route names, and the session-wide ones it names, publish
+    and read them; the world is the body of a robot it simulates. Blue on a NAO (its bridge
+    `body-blue` and its pose source, the role `tracker`), red simulated."""
+    keys = Keys("lab-1")
+    subjects = session_subjects(keys, ["red", "blue"], nao=["blue"])
+
+    def role(name: str, robot: str, kind: Kind) -> str:
+        if name == "world" and kind in (Kind.SENSORS, Kind.COMMAND):
+            return "body"
+        for prefix, named in (("agent", "agent"), ("body", "body"), ("pose", "tracker")):
+            if name == f"{prefix}-{robot}":
+                return named
+        assert "-" not in name, f"{name} holds a grant on {robot}'s {kind}"
+        return name
+
+    for robot in ("red", "blue"):
+        for kind in PER_ROBOT_KINDS:
+            if not kind.route.carries or (kind is Kind.BODY and robot == "red") or (kind is Kind.POSE and robot == "red"):
+                continue  # a simulated robot has no bridge and no pose source
+            key = zenoh.KeyExpr(keys.key(kind, robot))
+            granted = {does: {role(s.name, robot, kind) for s in subjects for g in s.grants if g.does == does
+                              and any(zenoh.KeyExpr(k).includes(key) for k in g.keys)}
+                       for does in (Does.PUBLISH, Does.SUBSCRIBE)}
+            absent = {"tracker"} if robot == "red" else set()  # no pose source reads a simulated robot's plan
+            assert granted == {Does.PUBLISH: set(kind.route.publishers) - absent,
+                               Does.SUBSCRIBE: set(kind.route.readers) - absent}, (robot, kind, granted)
 
 
 # --- what each participant may do, on a real router ----------------------------------------------
