@@ -90,7 +90,7 @@ from messages.keys import Keys, Kind
 from messages.runtime import TickWindow, stop_on_signals
 from messages.telemetry import Status
 from messages.world import EpisodeEvent, WorldProgress
-from world_sim.process import MAX_PROGRESS_EVERY, PROGRESS_EVERY
+from world_sim.process import PROGRESS_EVERY, check_progress_every
 from world_sim.scenario import Scenario
 from world_sim.track_log import load_track_arrays
 from world_sim.zenoh_session import load_config, open_session
@@ -152,8 +152,7 @@ class RunOptions:
             raise ValueError("a live view needs the recorder")
         if self.pose_source not in POSE_SOURCES:
             raise ValueError(f"pose_source must be one of {', '.join(POSE_SOURCES)}, got {self.pose_source!r}")
-        if not 1 <= self.progress_every <= MAX_PROGRESS_EVERY:
-            raise ValueError(f"progress_every must be 1 to {MAX_PROGRESS_EVERY} ticks, got {self.progress_every!r}")
+        check_progress_every(self.progress_every)
 
 
 class Child:

@@ -145,8 +145,13 @@ class WorldOptions:
     keep_track: bool = False  # keep that track in `World.track_log` even with no file to write
 
     def __post_init__(self) -> None:
-        if not 1 <= self.progress_every <= MAX_PROGRESS_EVERY:
-            raise ValueError(f"progress_every must be 1 to {MAX_PROGRESS_EVERY} ticks, got {self.progress_every!r}")
+        check_progress_every(self.progress_every)
+
+
+def check_progress_every(n: int) -> None:
+    """Refuse a progress interval the readers' tick windows could not follow (ValueError)."""
+    if not 1 <= n <= MAX_PROGRESS_EVERY:
+        raise ValueError(f"progress_every must be 1 to {MAX_PROGRESS_EVERY} ticks, got {n!r}")
 
 
 def episode_info(scenario: Scenario, clock: str, link_names: tuple[str, ...], fidelity: str) -> EpisodeInfo:
@@ -167,16 +172,13 @@ def judge(scenario: Scenario, tick: int, poses: Mapping[str, Pose],
     """Whether the episode ends at ``tick``: (event kind, detail, robot concerned), where
     the kind is "capture" (a pursuer within the capture radius of an evader, torso to
     torso in the floor plane), "fall", or "end" when the duration is reached; else None."""
-    for pursuer in scenario.robots:
-        for evader in scenario.robots:
-            if pursuer.role != "pursuer" or evader.role != "evader":
-                continue
-            if pursuer.name not in poses or evader.name not in poses:  # an external robot lost
-                continue
-            a, b = poses[pursuer.name], poses[evader.name]
-            distance = math.hypot(a.x - b.x, a.y - b.y)
-            if distance < scenario.capture_radius_m:
-                return "capture", f"{pursuer.name} caught {evader.name} at {distance:.2f} m", evader.name
+    for pursuer, evader in chase_pairs(scenario):
+        if pursuer not in poses or evader not in poses:  # an external robot lost
+            continue
+        a, b = poses[pursuer], poses[evader]
+        distance = math.hypot(a.x - b.x, a.y - b.y)
+        if distance < scenario.capture_radius_m:
+            return "capture", f"{pursuer} caught {evader} at {distance:.2f} m", evader
     for robot, reason in fall_reasons.items():
         if reason is not None:
             return "fall", f"{robot} fell: {reason}", robot

@@ -16,7 +16,7 @@ from deploy.commands.common import add_zenoh_options, check_names, log_to_stderr
 from deploy.errors import UsageError
 from deploy.paths import CLIENT_CONFIG, SCENARIO_DIR
 from robot_agent.params import ControllerParams, ParamsError
-from world_sim.process import MAX_PROGRESS_EVERY, PROGRESS_EVERY, WorldOptions, run_world
+from world_sim.process import MAX_PROGRESS_EVERY, PROGRESS_EVERY, WorldOptions, check_progress_every, run_world
 from world_sim.scenario import Scenario, ScenarioError, load_scenario
 from world_sim.zenoh_session import SessionConfigError
 
@@ -112,8 +112,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--pose-deadline-ms must be positive")
     if args.state_every < 1:
         raise UsageError("--state-every must be at least 1")
-    if not 1 <= args.progress_every <= MAX_PROGRESS_EVERY:
-        raise UsageError(f"--progress-every must be 1 to {MAX_PROGRESS_EVERY}")
+    try:
+        check_progress_every(args.progress_every)
+    except ValueError as exc:
+        raise UsageError(f"--progress-every: {exc}") from None
     scenario = with_overrides(resolve_scenario(args.scenario), args.seed, args.duration)
     options = WorldOptions(
         scenario=scenario, session=args.session, config=args.config, connect=tuple(args.connect),

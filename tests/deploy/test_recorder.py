@@ -349,6 +349,21 @@ def _book(tmp_path: Path) -> tuple[SessionLog, rr.RecordingStream]:
     return SessionLog(rec, Keys("unit")), rec
 
 
+def _fed_book(tmp_path: Path, ticks: int) -> tuple[SessionLog, rr.RecordingStream, list[tuple[str, bytes]]]:
+    """A book that has taken the whole synthetic session of ``ticks`` ticks, and that session."""
+    book, rec = _book(tmp_path)
+    messages = list(synthetic.messages("unit", ticks))
+    for key, payload in messages:
+        book.sample(key, payload)
+    return book, rec, messages
+
+
+def _close(book: SessionLog, rec: rr.RecordingStream) -> None:
+    book.flush()  # the drawings are buffered rows until then
+    rec.flush()
+    rec.disconnect()
+
+
 def test_a_plan_is_anchored_where_the_world_has_its_support_sole(tmp_path):
     book, rec = _book(tmp_path)
     keys = Keys("unit")
@@ -367,9 +382,7 @@ def test_a_plan_is_anchored_where_the_world_has_its_support_sole(tmp_path):
     # A plan that names another robot than its key is refused.
     book.sample(keys.plan("green"), plan.encode())
     assert book.malformed == {keys.plan("green"): 1}
-    book.flush()  # the drawings are buffered rows until then
-    rec.flush()
-    rec.disconnect()
+    _close(book, rec)
 
 
 def test_malformed_payloads_are_counted_never_fatal(tmp_path):
@@ -379,9 +392,7 @@ def test_malformed_payloads_are_counted_never_fatal(tmp_path):
                          ("pursuit/@v1/other/plan/red", b"x"), (keys.episode(), b"\xff" * 300_000)]:
         book.sample(key, payload)
     assert sum(book.malformed.values()) == 5 and sum(book.received.values()) == 5
-    book.flush()  # the drawings are buffered rows until then
-    rec.flush()
-    rec.disconnect()
+    _close(book, rec)
 
 
 def test_what_a_key_may_carry_is_the_key_layouts_at_the_episodes_fidelity(tmp_path):
@@ -401,9 +412,7 @@ def test_what_a_key_may_carry_is_the_key_layouts_at_the_episodes_fidelity(tmp_pa
     book.sample(keys.command("red"), BodyVelocityCommand(robot="red", tick=1, v=0.1, omega=0.0).encode())
     book.sample(keys.los_query("red"), LineOfSightRequest(robot="red", tick=1).encode())  # asked, never published
     assert book.malformed == {keys.sensors("red"): 1, keys.command("red"): 1, keys.los_query("red"): 1}
-    book.flush()
-    rec.flush()
-    rec.disconnect()
+    _close(book, rec)
 
 
 def test_replay_without_a_display_says_what_to_run(tmp_path, monkeypatch):
@@ -448,9 +457,7 @@ def test_without_link_poses_the_torso_is_drawn_and_early_plans_wait_for_the_worl
                    link_poses=None) for r in state.robots))
     book.sample(keys.world_state(), bare.encode())
     book.sample(keys.plan("red"), [p for k, p in messages if k == keys.plan("red")][1])  # the next tick's
-    book.flush()  # the drawings are buffered rows until then
-    rec.flush()
-    rec.disconnect()
+    _close(book, rec)
     assert book.summary()["plans_not_anchored"] == {"red": 1} and not book.malformed
     rows = temporal_rows(tmp_path / "unit.rrd")
     assert rows["/world/robots/red/base"] == 1 and "/world/robots/red/links/boxes" not in rows
@@ -488,18 +495,13 @@ def test_ticks_and_times_off_the_clock_are_refused_and_the_timelines_stay_sane(t
     assert sum(book.malformed.values()) == 4
     assert book._clocks["red"].floor == 29
     book.logs.note("a text log after the forgeries")  # raised OverflowError before
-    book.flush()
-    rec.flush()
-    rec.disconnect()
+    _close(book, rec)
     verify(tmp_path / "unit.rrd")
 
 
 def test_the_world_s_progress_is_taken_once_per_tick_and_never_ahead_of_the_world_state(tmp_path):
-    book, rec = _book(tmp_path)
+    book, rec, messages = _fed_book(tmp_path, 30)
     keys = Keys("unit")
-    messages = list(synthetic.messages("unit", 30))
-    for key, payload in messages:
-        book.sample(key, payload)
     progress = [decode(payload) for key, payload in messages if key == keys.world_progress()]
     assert [p.tick for p in progress] == [0, 10, 20, 29] and progress[0].distance > 0
     assert book.malformed == {} and book.received[keys.world_progress()] == 4
@@ -507,9 +509,7 @@ def test_the_world_s_progress_is_taken_once_per_tick_and_never_ahead_of_the_worl
     book.sample(keys.world_progress(), replace(progress[-1], tick=2**40).encode())  # far ahead of the world state
     assert book.malformed == {keys.world_progress(): 2}
     assert book.tick == 29  # the world state's clock, untouched
-    book.flush()
-    rec.flush()
-    rec.disconnect()
+    _close(book, rec)
     verify(tmp_path / "unit.rrd")
 
 
@@ -573,11 +573,8 @@ def test_sigint_and_an_error_in_the_loop_both_leave_a_verifying_file(tmp_path, r
 
 
 def test_a_new_world_after_the_last_one_went_away_starts_every_clock_afresh(tmp_path):
-    book, rec = _book(tmp_path)
+    book, rec, messages = _fed_book(tmp_path, 20)
     keys = Keys("unit")
-    messages = list(synthetic.messages("unit", 20))
-    for key, payload in messages:
-        book.sample(key, payload)
     world = keys.liveliness("world", "world")
     book.token(world, False)
     book.sample(*messages[3])  # the old world's clocks still hold while none is there
@@ -586,7 +583,5 @@ def test_a_new_world_after_the_last_one_went_away_starts_every_clock_afresh(tmp_
     for key, payload in messages[1:]:  # the new world from tick 0: nothing refused
         book.sample(key, payload)
     assert sum(book.malformed.values()) == 1 and book._clocks["red"].floor == 19
-    book.flush()
-    rec.flush()
-    rec.disconnect()
+    _close(book, rec)
     verify(tmp_path / "unit.rrd")
