@@ -380,9 +380,17 @@ class Agent:
         world_tokens = self.allowed_subscriptions()[1]  # the world's presence: a liveliness subscriber
         self.subscriptions.append(world_tokens)
         self._declared.append(s.liveliness().declare_subscriber(world_tokens, self._on_world_token, history=True))
+        self._load_controller()
         # Last: the world starts the episode when it sees this token.
         self._token = s.liveliness().declare_token(k.liveliness("agent", name))
         log.info("agent %s: %s %s, subscriptions %s", name, self.options.role, self.options.fidelity, self.subscriptions)
+
+    def _load_controller(self) -> None:
+        """Import now what the first tick would (at mujoco, the robot model's libraries, a
+        good part of a second): once the token is up the world may start, and in real time
+        every tick that a slow first one overruns is a missed command."""
+        if self.options.fidelity == "mujoco":
+            import robot_agent.joint_level  # noqa: F401
 
     def _on_world_token(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.PUT:
