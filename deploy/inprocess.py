@@ -142,13 +142,13 @@ class InProcessRun:
         o.out.mkdir(parents=True, exist_ok=True)
         self.world = World(WorldOptions(scenario=o.scenario, session=self.session_name, clock="lockstep",
                                         deadline_s=o.deadline_ms / 1e3, wait_agents_s=0.0, fidelity=o.fidelity,
-                                        keep_track=True),
+                                        actuation_delay=o.body_delay, keep_track=True),
                            None, self.stop, publishers=world_out)
         # The agents' parameters as `pursuit agent --params DIR/controller.toml --control-period P`
         # reads them for a body the world simulates.
         params_file = o.out / "controller.toml"
         params_file.write_text(toml_text(dict(o.scenario.controller)))
-        params, period = controller_params(argparse.Namespace(body="world", params=params_file, actuation_delay=None,
+        params, period = controller_params(argparse.Namespace(body="world", params=params_file, actuation_delay=o.body_delay,
                                                               control_period=o.scenario.control_period_s))
         self.agents: dict[str, Agent] = {}
         for robot in o.scenario.robots:

@@ -90,6 +90,7 @@ from messages.keys import Keys, Kind
 from messages.runtime import TickWindow, stop_on_signals
 from messages.telemetry import Status
 from messages.world import EpisodeEvent, WorldProgress
+from world_sim.clock import MAX_DELAY_TICKS
 from world_sim.process import PROGRESS_EVERY, check_progress_every
 from world_sim.scenario import Scenario
 from world_sim.track_log import load_track_arrays
@@ -144,6 +145,17 @@ class RunOptions:
     lola_trace: bool = True  # external robots: lola-sim writes its ground truth to DIR/lola-<robot>.npz
     pose_source: str = "sim"  # external robots' poses: "sim" (lola-sim's ground truth) or "odometry"
     progress_every: int = PROGRESS_EVERY  # the world's progress every N ticks: the launcher's clock
+    # Ticks the simulated NAOs apply each command late (world_sim.clock), the world and their
+    # agents told alike; None: 1 in real time at mujoco (a NAO's LoLA cycle, which gives the
+    # agents a whole period to answer), else 0.
+    actuation_delay: int | None = None
+
+    @property
+    def body_delay(self) -> int:
+        """The simulated bodies' actuation delay in ticks (see `actuation_delay`)."""
+        if self.actuation_delay is not None:
+            return self.actuation_delay
+        return 1 if self.clock == "realtime" and self.fidelity == "mujoco" else 0
 
     def __post_init__(self) -> None:
         if self.topology not in TOPOLOGIES:
@@ -153,6 +165,8 @@ class RunOptions:
         if self.pose_source not in POSE_SOURCES:
             raise ValueError(f"pose_source must be one of {', '.join(POSE_SOURCES)}, got {self.pose_source!r}")
         check_progress_every(self.progress_every)
+        if self.actuation_delay is not None and not 0 <= self.actuation_delay <= MAX_DELAY_TICKS:
+            raise ValueError(f"actuation_delay must be 0 to {MAX_DELAY_TICKS} ticks, got {self.actuation_delay!r}")
 
 
 class Child:
@@ -285,7 +299,7 @@ class Launcher:
                  "--fidelity", o.fidelity, f"--{o.clock}", "--seed", str(o.scenario.seed),
                  "--duration", repr(o.scenario.duration_s), "--deadline-ms", repr(o.deadline_ms),
                  "--wait-agents", repr(o.wait_agents_s), "--tracks", str(self.world_tracks),
-                 "--progress-every", str(o.progress_every)]
+                 "--progress-every", str(o.progress_every), "--actuation-delay", str(o.body_delay)]
         if o.scenario.external_robots and o.clock == "lockstep":
             # An external robot's pose keeps pace with its bridge, which waits that long for its agent.
             world += ["--pose-deadline-ms", repr(self.external_deadline_ms)]
@@ -301,7 +315,8 @@ class Launcher:
             # An external robot's body is a NAO: its agent runs the joint-level controller.
             fidelity = "mujoco" if robot.external else o.fidelity
             # Its period and delay are LoLA's (--body lola); a simulated one ticks with the world.
-            body = ["--body", "lola"] if robot.external else ["--control-period", repr(o.scenario.control_period_s)]
+            body = (["--body", "lola"] if robot.external else
+                    ["--control-period", repr(o.scenario.control_period_s), "--actuation-delay", str(o.body_delay)])
             agent = ["agent", "--config", str(configs[f"agent-{robot.name}"]), "--name", robot.name, "--role", robot.role, "--session", self.session_name,
                      "--connect", endpoint, "--fidelity", fidelity, "--params", str(params),
                      "--sensor-rate", repr(o.sensor_rate_hz), *body]
@@ -716,7 +731,7 @@ def episode_summary(o: RunOptions, topology: str, session: str, metrics: RunMetr
     min_distance = metrics.min_distance()
     return {
         "scenario": o.scenario.name, "fidelity": o.fidelity, "seed": o.scenario.seed, "clock": o.clock,
-        "topology": topology, "session": session,
+        "actuation_delay": o.body_delay, "topology": topology, "session": session,
         "end": world.get("end") or ("failure" if failures else "interrupted"),
         "sim_time_s": sim_time, "wall_time_s": None if wall is None else round(wall, 3),
         "real_time_factor": None if not wall else round(sim_time / wall, 3),

@@ -192,7 +192,9 @@ def _keys(schema: dict[str, Any]) -> str:
         "One control tick: the body publishes `sensors/<robot>` of tick k; the agent may ask "
         "`los/<robot>` and `obstacle/<robot>` about tick k, and answers with `command/<robot>` "
         "naming tick k (in lockstep the world steps once every robot's command of tick k is in, or "
-        "its deadline passed).",
+        "its deadline passed). A body with an actuation delay of d ticks applies that command when "
+        "it steps tick k + d: a NAO through LoLA with d = 1, and the world's simulated bodies with "
+        "the world's `--actuation-delay d` (`pursuit run` in real time at mujoco: 1).",
         "",
         "### Published",
         "",

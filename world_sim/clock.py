@@ -29,6 +29,15 @@ tick it holds is refused as a duplicate, one for a later tick than the open one 
 a robot that sent nothing
 new during a tick has missed it. When the world falls more than ``max_lag_ticks`` behind
 (a stalled machine), it re-anchors its schedule instead of rushing to catch up.
+
+An actuation delay of d ticks (``delay_ticks``, either clock) plays a body that applies
+each command d ticks after the sensors it answers, as a NAO through LoLA does (d = 1):
+tick k is stepped with the command answering tick k - d, and a robot whose answer to
+k - d has not come by then has missed tick k (it is stepped with its newest older one).
+Commands are taken as without a delay; a quicker answer waits its turn. In real time this
+is what gives the agents the body's whole cycle and more: the answer to tick k is due when
+tick k + d is stepped, (d + 1) periods after its sensors went out. The controller must be
+told the same delay (`walking.actuation_delay`): it then plans for it.
 """
 
 from __future__ import annotations
@@ -44,6 +53,7 @@ from messages.body import JointCommand
 from messages.runtime import percentiles
 
 LATENCY_SAMPLES = 10_000  # per robot, for percentiles; the counts are exact
+MAX_DELAY_TICKS = 5  # as a controller can be told (robot_agent.params.walking.MAX_ACTUATION_DELAY)
 
 
 class Arrival(StrEnum):
@@ -88,9 +98,18 @@ class _Clock:
 
     mode = ""
 
-    def __init__(self, robots: Iterable[str], clock: Callable[[], float]) -> None:
+    def __init__(self, robots: Iterable[str], clock: Callable[[], float], delay_ticks: int = 0) -> None:
+        whole = isinstance(delay_ticks, int) and not isinstance(delay_ticks, bool)
+        if not (whole and 0 <= delay_ticks <= MAX_DELAY_TICKS):
+            raise ValueError(f"delay_ticks must be a whole number of ticks in [0, {MAX_DELAY_TICKS}], got {delay_ticks!r}")
         self.robots = tuple(robots)
         self._clock = clock
+        self.delay_ticks = delay_ticks
+        # With a delay: every robot's commands taken and not applied yet, in tick order, and
+        # the one applied last; the ticks' opening times, for each command's round trip.
+        self._queued: dict[str, deque[JointCommand]] = {robot: deque() for robot in self.robots}
+        self._applied: dict[str, JointCommand | None] = dict.fromkeys(self.robots)
+        self._opened: dict[int, float] = {}
         self._lock = threading.Lock()  # `offer` may come from another thread than `open`, `close`
         self._held: dict[str, JointCommand | None] = dict.fromkeys(self.robots)
         self._stats = {robot: CommandStats() for robot in self.robots}
@@ -129,6 +148,10 @@ class _Clock:
             self._tick = tick
             self._open = True
             self._opened_at = now
+            if self.delay_ticks:
+                self._opened[tick] = now
+                for gone in [t for t in self._opened if t < tick - self.delay_ticks]:
+                    del self._opened[gone]  # no answer to it can be on time any more
             self._deadline = self._deadline_for(tick, now)
 
     def _deadline_for(self, tick: int, now: float) -> float:
@@ -145,6 +168,8 @@ class _Clock:
     def close(self) -> TickOutcome:
         with self._lock:
             self._open = False
+            if self.delay_ticks:
+                return self._close_delayed()
             missed = tuple(robot for robot in self.robots if robot not in self._fresh)
             for robot in missed:
                 self._stats[robot].missed += 1
@@ -154,6 +179,22 @@ class _Clock:
             # steps already counts for the coming tick.
             self._fresh = set()
             return TickOutcome(self._tick, dict(self._held), missed, started)
+
+    def _close_delayed(self) -> TickOutcome:
+        due = self._tick - self.delay_ticks  # the tick whose answer this step applies
+        missed = []
+        for robot in self.robots:
+            queued = self._queued[robot]
+            while queued and queued[0].tick <= due:
+                self._applied[robot] = queued.popleft()
+            applied = self._applied[robot]
+            if due >= 0 and (applied is None or applied.tick < due):
+                missed.append(robot)
+                self._stats[robot].missed += 1
+        started = tuple(robot for robot in missed if robot not in self._missing_before)
+        self._missing_before = set(missed)
+        self._fresh = set()
+        return TickOutcome(self._tick, dict(self._applied), tuple(missed), started)
 
     def offer(self, command: JointCommand, now: float | None = None) -> Arrival:
         now = self._clock() if now is None else now
@@ -165,22 +206,32 @@ class _Clock:
             stats = self._stats[robot]
             if arrival is Arrival.ON_TIME:
                 stats.on_time += 1
-                if command.tick == self._tick:
+                if self.delay_ticks:
+                    opened = self._opened.get(command.tick)
+                    if opened is not None:
+                        stats.latencies.append(now - opened)
+                elif command.tick == self._tick:
                     stats.latencies.append(now - self._opened_at)
                 self._fresh.add(robot)
-                self._held[robot] = command
+                self._take(robot, command)
             elif arrival is Arrival.DUPLICATE:
                 stats.duplicate += 1
             elif arrival is Arrival.LATE:
                 stats.late += 1
                 held = self._held[robot]
                 if held is None or command.tick > held.tick:
-                    self._held[robot] = command
+                    self._take(robot, command)
             elif arrival is Arrival.STALE:
                 stats.stale += 1
             else:
                 stats.early += 1
             return arrival
+
+    def _take(self, robot: str, command: JointCommand) -> None:
+        """``command`` is the robot's newest (held); with a delay, queued for its turn."""
+        self._held[robot] = command
+        if self.delay_ticks:
+            self._queued[robot].append(command)  # offers come in tick order: newer than the held one
 
     def _classify(self, command: JointCommand) -> Arrival:
         raise NotImplementedError
@@ -191,10 +242,11 @@ class LockstepClock(_Clock):
 
     mode = "lockstep"
 
-    def __init__(self, robots: Iterable[str], deadline_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, robots: Iterable[str], deadline_s: float, clock: Callable[[], float] = time.monotonic,
+                 delay_ticks: int = 0) -> None:
         if not deadline_s > 0:
             raise ValueError(f"deadline_s must be positive, got {deadline_s!r}")
-        super().__init__(robots, clock)
+        super().__init__(robots, clock, delay_ticks)
         self.deadline_s = deadline_s
 
     def _deadline_for(self, tick: int, now: float) -> float:
@@ -222,10 +274,10 @@ class RealtimeClock(_Clock):
     mode = "realtime"
 
     def __init__(self, robots: Iterable[str], period_s: float, max_lag_ticks: int = 5,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, delay_ticks: int = 0) -> None:
         if not period_s > 0:
             raise ValueError(f"period_s must be positive, got {period_s!r}")
-        super().__init__(robots, clock)
+        super().__init__(robots, clock, delay_ticks)
         self.period_s = period_s
         self.max_lag_ticks = max_lag_ticks
         self._anchor: float | None = None  # wall time of tick 0's opening

@@ -137,6 +137,9 @@ class WorldOptions:
     wait_recorder: bool = False  # also wait (as long) for a recorder, so it misses no tick
     connect_retry_s: float = 10.0
     state_every: int = 1  # publish the world state every n-th tick
+    # Ticks the simulated bodies apply each command late (world_sim.clock): 1 plays a NAO's
+    # LoLA and gives the agents a whole cycle in real time; their controllers must be told.
+    actuation_delay: int = 0
     progress_every: int = PROGRESS_EVERY  # publish the progress every n-th tick (and at the last)
     name: str = WORLD_NAME
     fidelity: str = "mujoco"  # or "unicycle", "lip": see world_sim.templates
@@ -260,9 +263,9 @@ class World:
         self._pairs = chase_pairs(self.scenario)  # what the progress' distance is of
         robots = self.physics.robots
         if options.clock == "lockstep":
-            self.clock = LockstepClock(robots, options.deadline_s)
+            self.clock = LockstepClock(robots, options.deadline_s, delay_ticks=options.actuation_delay)
         elif options.clock == "realtime":
-            self.clock = RealtimeClock(robots, self.scenario.control_period_s)
+            self.clock = RealtimeClock(robots, self.scenario.control_period_s, delay_ticks=options.actuation_delay)
         else:
             raise ValueError(f"clock must be lockstep or realtime, got {options.clock!r}")
         self.info = episode_info(self.scenario, self.clock.mode, self.physics.link_names, self.physics.fidelity)
@@ -728,7 +731,7 @@ class World:
                                 "contact_ticks": metrics.contact_ticks, "max_contacts": metrics.max_contacts}
         return {
             "scenario": self.scenario.name, "session": self.options.session, "clock": self.clock.mode,
-            "end": reason, "last_tick": tick, "sim_time_s": round(self.physics.time, 6),
+            "actuation_delay": self.clock.delay_ticks, "end": reason, "last_tick": tick, "sim_time_s": round(self.physics.time, 6),
             "commands": self.clock.stats(), "dropped": self.drops.counts(), "queries": queries,
             "tick_cost_ms": percentiles(self.tick_costs, scale=1e3), "obstacles": obstacles,
             "physics_cpu_ms": round(1e3 * self.physics_cpu_s / tick, 4) if tick else None,

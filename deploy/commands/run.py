@@ -47,6 +47,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--session", default=None, metavar="NAME", help="default: a fresh name")
     parser.add_argument("--deadline-ms", type=float, default=100.0, metavar="N", help="lockstep deadline per tick")
     parser.add_argument("--sensor-rate", type=float, default=50.0, metavar="HZ", help="agents' exteroception rate")
+    parser.add_argument("--actuation-delay", type=int, default=None, metavar="TICKS",
+                        help="ticks the simulated robots apply each command late, the world and their agents told "
+                             "alike (default: 1 with --realtime at mujoco, as a NAO's LoLA does, which gives the "
+                             "agents a whole period more to answer; else 0)")
     parser.add_argument("--topology", choices=TOPOLOGIES, default=SECURE_TOPOLOGY,
                         help="star (default): every process a client of the router, each with its own fresh "
                              "password, and the router lets each do only its part (access control); open-star: the "
@@ -77,12 +81,15 @@ def run(args: argparse.Namespace) -> int:
         if scenario.external_robots:
             raise UsageError(f"--in-process: {', '.join(scenario.external_robots)} is external (a body of its own "
                              "process); run it without --in-process")
-    options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
-                         clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
-                         sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr,
-                         topology=args.topology, record=args.record and not args.in_process,
-                         pose_source=args.pose_source,
-                         view=None if args.in_process else live.resolve_view(args.view, args.out / "logs" / "viewer.log"))
+    view = None if args.in_process else live.resolve_view(args.view, args.out / "logs" / "viewer.log")
+    try:
+        options = RunOptions(scenario=scenario, scenario_path=path.resolve(), fidelity=args.fidelity, out=args.out,
+                             clock=args.clock, session=args.session, deadline_ms=args.deadline_ms,
+                             sensor_rate_hz=args.sensor_rate, progress=None if args.quiet else sys.stderr,
+                             topology=args.topology, record=args.record and not args.in_process,
+                             pose_source=args.pose_source, actuation_delay=args.actuation_delay, view=view)
+    except ValueError as exc:  # the options' own checks, named as the command's
+        raise UsageError(str(exc).replace("actuation_delay", "--actuation-delay")) from None
     if args.in_process:
         from deploy.inprocess import run_inprocess
 

@@ -16,6 +16,7 @@ from deploy.commands.common import add_zenoh_options, check_names, log_to_stderr
 from deploy.errors import UsageError
 from deploy.paths import CLIENT_CONFIG, SCENARIO_DIR
 from robot_agent.params import ControllerParams, ParamsError
+from world_sim.clock import MAX_DELAY_TICKS
 from world_sim.process import MAX_PROGRESS_EVERY, PROGRESS_EVERY, WorldOptions, check_progress_every, run_world
 from world_sim.scenario import Scenario, ScenarioError, load_scenario
 from world_sim.zenoh_session import SessionConfigError
@@ -85,6 +86,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="lockstep: how long a tick waits for the commands (default 100)")
     parser.add_argument("--pose-deadline-ms", type=float, default=None, metavar="N",
                         help="lockstep: how long a tick waits for the external robots' poses (default: --deadline-ms)")
+    parser.add_argument("--actuation-delay", type=int, default=0, metavar="TICKS",
+                        help="the simulated bodies apply each command this many ticks after the sensors it answers, "
+                             "as a NAO through LoLA does (1); in real time the agents then have that many more "
+                             "periods to answer. Start the agents with the same --actuation-delay (default 0)")
     parser.add_argument("--seed", type=int, default=None, metavar="N", help="replace the scenario's seed")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="replace the scenario's duration")
     parser.add_argument("--wait-recorder", action="store_true",
@@ -116,13 +121,15 @@ def run(args: argparse.Namespace) -> int:
         check_progress_every(args.progress_every)
     except ValueError as exc:
         raise UsageError(f"--progress-every: {exc}") from None
+    if not 0 <= args.actuation_delay <= MAX_DELAY_TICKS:
+        raise UsageError(f"--actuation-delay must be 0 to {MAX_DELAY_TICKS} ticks")
     scenario = with_overrides(resolve_scenario(args.scenario), args.seed, args.duration)
     options = WorldOptions(
         scenario=scenario, session=args.session, config=args.config, connect=tuple(args.connect),
         listen=tuple(args.listen), clock=args.clock, deadline_s=args.deadline_ms / 1e3,
         pose_deadline_s=None if args.pose_deadline_ms is None else args.pose_deadline_ms / 1e3,
         wait_agents_s=args.wait_agents, wait_recorder=args.wait_recorder, state_every=args.state_every,
-        progress_every=args.progress_every,
+        progress_every=args.progress_every, actuation_delay=args.actuation_delay,
         fidelity=args.fidelity, connect_retry_s=args.connect_retry, tracks=args.tracks)
     try:
         summary = run_world(options)

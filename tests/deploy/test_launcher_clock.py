@@ -5,6 +5,7 @@ time is the test's."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -119,3 +120,17 @@ def test_a_progress_period_the_clock_could_not_follow_is_refused(tmp_path, every
     with pytest.raises(ValueError, match=f"progress_every must be 1 to {MAX_PROGRESS_EVERY} ticks"):
         options(tmp_path, every)
 
+
+
+def test_the_simulated_bodies_are_one_tick_late_in_real_time_at_mujoco_unless_told_otherwise(tmp_path):
+    """As a NAO's LoLA: the world and the agents get the same delay (the launcher passes
+    `body_delay` to both); lockstep and the template fidelities apply commands at once."""
+    def delay(**changes) -> int:
+        return dataclasses.replace(options(tmp_path, 10), **changes).body_delay
+
+    assert delay(clock="realtime", fidelity="mujoco") == 1
+    assert delay(clock="lockstep", fidelity="mujoco") == 0 and delay(clock="realtime", fidelity="lip") == 0
+    assert delay(clock="lockstep", fidelity="mujoco", actuation_delay=2) == 2
+    assert delay(clock="realtime", fidelity="mujoco", actuation_delay=0) == 0
+    with pytest.raises(ValueError, match="actuation_delay must be 0 to 5 ticks"):
+        delay(actuation_delay=6)

@@ -115,3 +115,68 @@ def test_realtime_keeps_to_the_wall_clock_and_uses_the_newest_command():
     now.now += 0.01
     clock.open(3)
     assert clock.remaining() == pytest.approx(0.01)
+
+
+def test_with_a_one_tick_delay_real_time_applies_each_answer_a_tick_later_and_gives_it_two_periods():
+    """LoLA's delay: tick k is stepped with the answer to tick k - 1, which may come as late
+    as the end of tick k's slot, two periods after its sensors went out."""
+    now = FakeTime()
+    clock = RealtimeClock(["red"], period_s=0.01, clock=now, delay_ticks=1)
+    clock.open(0)
+    assert clock.offer(command("red", 0)) is Arrival.ON_TIME
+    outcome = clock.close()
+    assert outcome.commands["red"] is None and outcome.missed == ()  # tick 0: nothing answers tick -1
+    now.now += 0.01
+    clock.open(1)
+    now.now += 0.009  # the answer to tick 1 is slow: it comes after tick 1 is stepped
+    outcome = clock.close()
+    assert outcome.commands["red"].tick == 0 and outcome.missed == ()  # tick 1 steps with tick 0's answer
+    now.now += 0.001
+    clock.open(2)
+    now.now += 0.008
+    assert clock.offer(command("red", 1)) is Arrival.ON_TIME  # 18 ms after its sensors: still in time
+    outcome = clock.close()
+    assert outcome.commands["red"].tick == 1 and outcome.missed == ()
+    assert clock.stats()["red"]["round_trip_ms"]["max"] == pytest.approx(18.0)
+    now.now += 0.002
+    clock.open(3)
+    assert clock.offer(command("red", 3)) is Arrival.ON_TIME  # quick: it waits its turn
+    outcome = clock.close()
+    assert outcome.commands["red"].tick == 1 and outcome.missed == ("red",)  # tick 2's answer never came
+    assert outcome.started_missing == ("red",)
+    now.now += 0.01
+    clock.open(4)
+    outcome = clock.close()
+    assert outcome.commands["red"].tick == 3 and outcome.missed == ()
+    assert clock.counts("red").missed == 1 and clock.counts("red").on_time == 3
+
+
+def test_with_a_delay_lockstep_still_waits_for_the_open_tick_and_steps_with_the_answer_delay_ticks_old():
+    now = FakeTime()
+    clock = LockstepClock(["red", "blue"], deadline_s=0.05, clock=now, delay_ticks=2)
+    applied = []
+    for tick in range(5):
+        clock.open(tick)
+        clock.offer(command("red", tick))
+        assert not clock.complete()  # blue has not answered the open tick
+        if tick != 3:
+            clock.offer(command("blue", tick))
+            assert clock.complete()
+        outcome = clock.close()
+        applied.append({robot: None if c is None else c.tick for robot, c in outcome.commands.items()})
+        assert outcome.missed == ()  # blue's tick 3 is not due before tick 5
+    assert applied == [{"red": None, "blue": None}, {"red": None, "blue": None}, {"red": 0, "blue": 0},
+                       {"red": 1, "blue": 1}, {"red": 2, "blue": 2}]
+    clock.open(5)
+    clock.offer(command("red", 5))
+    assert clock.close().missed == ("blue",) and clock.counts("blue").missed == 1  # its tick 3 never came
+    for bad in (-1, 6, 1.0, True):
+        with pytest.raises(ValueError, match="delay_ticks must be a whole number"):
+            RealtimeClock(["red"], period_s=0.01, delay_ticks=bad)
+
+
+def test_the_world_s_largest_delay_is_the_largest_a_controller_can_be_told():
+    from robot_agent.params.walking import MAX_ACTUATION_DELAY
+    from world_sim.clock import MAX_DELAY_TICKS
+
+    assert MAX_DELAY_TICKS == MAX_ACTUATION_DELAY

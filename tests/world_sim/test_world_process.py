@@ -323,8 +323,9 @@ def test_lockstep_episode_with_two_agents(tmp_path, router):
 
 def test_realtime_world_keeps_to_the_wall_clock_and_ends_cleanly_on_sigterm(tmp_path, router):
     """Real time never runs ahead of the wall clock: the simulated time when SIGTERM ends
-    the episode is at most the wall time since the world was started (its schedule is
-    tested tick by tick with an injected clock in test_clock). A loaded machine can only
+    the episode is at most the wall time since the world was started (its schedule, and
+    the bodies' one-tick actuation delay it runs with here, are tested tick by tick with
+    an injected clock in test_clock). A loaded machine can only
     make the world fall behind, so the bound cannot flake; the episode ends early, cleanly,
     with every tick's proprioception sent in order."""
     path = tmp_path / "long.toml"
@@ -337,7 +338,7 @@ def test_realtime_world_keeps_to_the_wall_clock_and_ends_cleanly_on_sigterm(tmp_
         agents = [StandingAgent(session, keys, r) for r in ("red", "blue")]
         tokens = [session.liveliness().declare_token(keys.liveliness("agent", r)) for r in ("red", "blue")]
         started = time.monotonic()
-        world = start_world(path, "rttest", router, "--realtime")
+        world = start_world(path, "rttest", router, "--realtime", "--actuation-delay", "1")
         assert recorder.first_state.wait(20.0)
         time.sleep(1.0)
         world.send_signal(signal.SIGTERM)
@@ -351,7 +352,7 @@ def test_realtime_world_keeps_to_the_wall_clock_and_ends_cleanly_on_sigterm(tmp_
 
     assert code == 0, err[-3000:]
     summary = json.loads(out.strip().splitlines()[-1])
-    assert summary["end"] == "interrupted" and summary["clock"] == "realtime"
+    assert summary["end"] == "interrupted" and summary["clock"] == "realtime" and summary["actuation_delay"] == 1
     assert 0.0 < summary["sim_time_s"] <= elapsed
     assert summary["sim_time_s"] == pytest.approx(summary["last_tick"] * 0.01, abs=0.011)
     assert summary["commands"]["red"]["on_time"] > 0  # the standing agents' commands were used
