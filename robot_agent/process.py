@@ -371,8 +371,9 @@ class Agent:
                 raise ValueError(f"agent {name}: without a session, give it a body and senses")
             self.body, self.senses = body, senses
             return
+        late = self.options.params.walking.actuation_delay if self.options.fidelity == "mujoco" else 0
         self.body = body or SimulatedBody(s, k, name, Kind.SENSORS.type_at(self.options.fidelity), self.subscribe,
-                                         self.drops, self.options.control_period_s)
+                                         self.drops, self.options.control_period_s, answer_behind=late)
         self.senses = senses or ZenohSenses(s, k, name, self.options.query_timeout_s, self.drops)
         telemetry = dict(encoding=MSGPACK, congestion_control=zenoh.CongestionControl.DROP)
         self.publishers.declare("status", k.status(name), **telemetry)

@@ -10,8 +10,9 @@ from messages.codec import Message
 
 class Body(Protocol):
     def read(self, timeout: float) -> Message | None:
-        """The newest sensors message not read yet, waiting up to ``timeout`` s; None if
-        none came. Older unread ones are skipped (counted as ``skipped``)."""
+        """The newest sensors message not read yet (or, for a body that applies commands
+        late, the oldest one whose answer it can still apply), waiting up to ``timeout`` s;
+        None if none came. Older unread ones are skipped (counted as ``skipped``)."""
 
     def send(self, command: Message) -> None:
         """Send one command (the fidelity's type) to the body."""

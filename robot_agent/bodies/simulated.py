@@ -15,6 +15,7 @@ the loop's thread): no Python callback thread stands between the network and the
 from __future__ import annotations
 
 import time
+from collections import deque
 from typing import Callable
 
 import zenoh
@@ -69,8 +70,15 @@ class CheckedSensors:
 
 class SimulatedBody(CheckedSensors):
     def __init__(self, session: zenoh.Session, keys: Keys, robot: str, sensors_type: type[Message],
-                 subscribe: Subscribe, drops: DropCounter, control_period_s: float = 0.01) -> None:
+                 subscribe: Subscribe, drops: DropCounter, control_period_s: float = 0.01,
+                 answer_behind: int = 0) -> None:
+        """``answer_behind``: how many ticks older than the newest measurement one may be
+        and still be answered rather than skipped: the body's actuation delay. A body that
+        applies the answer to tick k when it steps k + 1 still takes it after tick k + 1's
+        sensors are out, so an agent one tick behind answers both instead of missing one."""
         super().__init__(keys, robot, sensors_type, drops, control_period_s)
+        self.answer_behind = answer_behind
+        self._unread: deque[Message] = deque()  # valid measurements taken in, oldest first
         self._out = CountedPublishers(session)
         # A command is small and the world may be waiting for it (lockstep): never drop it.
         self._out.declare("command", keys.command(robot), encoding=MSGPACK,
@@ -91,22 +99,34 @@ class SimulatedBody(CheckedSensors):
         return self._accept_bytes(sample.payload.to_bytes())
 
     def read(self, timeout: float) -> Message | None:
-        """The newest valid measurement that came since the last read, waiting up to
-        ``timeout`` s for one; the older ones that came with it are skipped (counted)."""
+        """The oldest valid measurement not read yet that is at most `answer_behind` ticks
+        older than the newest that came, waiting up to ``timeout`` s for one; the older
+        ones are skipped (counted). With ``answer_behind`` 0: the newest."""
+        unread = self._unread
+        self._take_in(self._inbox.take_ready())
         give_up = time.monotonic() + timeout
-        newest = None
-        while newest is None:
+        while not unread:
             sample = self._inbox.take(max(0.0, give_up - time.monotonic()))
             if sample is None:
                 return None
-            while sample is not None:
-                sensed = self._accept(sample)
-                if sensed is not None:
-                    if newest is not None:
-                        self._skipped += 1
-                    newest = sensed
-                sample = self._inbox.take_ready()
-        return newest
+            self._take_in(sample)
+        newest = unread[-1].tick
+        while unread[0].tick < newest - self.answer_behind:
+            unread.popleft()
+            self._skipped += 1
+        return unread.popleft()
+
+    def _take_in(self, sample: zenoh.Sample | None) -> None:
+        """``sample`` and every one already behind it, each checked."""
+        while sample is not None:
+            sensed = self._accept(sample)
+            if sensed is not None:
+                self._unread.append(sensed)
+            sample = self._inbox.take_ready()
+
+    def reset(self) -> None:
+        super().reset()
+        self._unread.clear()  # the old world's
 
     def send(self, command: Message) -> None:
         self._out.put("command", command.encode())
