@@ -87,6 +87,16 @@ def _verifies(path: Path) -> bool | None:
     return subprocess.run([str(rerun), "rrd", "verify", str(path)], capture_output=True, timeout=600).returncode == 0
 
 
+def recording_figures(summary: dict[str, Any], out: Path) -> dict[str, Any]:
+    """A run's recording from its summary: its files, whether it is complete (every key in
+    it as many times as it was published), what is short per key, and whether it verifies."""
+    recording = summary.get("recording") or {}
+    published, recorded = recording.get("published") or {}, recording.get("recorded") or {}
+    short = {key: published[key] - recorded.get(key, 0) for key in published if recorded.get(key, 0) != published[key]}
+    return {"files": recording.get("files"), "complete": not short and not recording.get("missing"),
+            "messages_short": short, "missing": recording.get("missing"), "verifies": _verifies(out / "session.rrd")}
+
+
 def bench_soak(minutes: float, fidelity: str = "mujoco", scenario: str = "open", out: Path | None = None) -> dict[str, Any]:
     from deploy.launcher import Launcher, RunOptions
     from world_sim.scenario import load_scenario
@@ -103,9 +113,6 @@ def bench_soak(minutes: float, fidelity: str = "mujoco", scenario: str = "open",
     with _MemoryMeter(launcher) as meter:
         summary = launcher.run()
     robots = summary["robots"]
-    recording = summary.get("recording") or {}
-    published, recorded = recording.get("published") or {}, recording.get("recorded") or {}
-    short = {key: published[key] - recorded.get(key, 0) for key in published if recorded.get(key, 0) != published[key]}
     return {
         "benchmark": "soak", "minutes": minutes, "scenario": spec.name, "fidelity": fidelity, "clock": "realtime",
         "out": str(out), "end": summary.get("end"), "failure": summary.get("failure"),
@@ -115,9 +122,7 @@ def bench_soak(minutes: float, fidelity: str = "mujoco", scenario: str = "open",
                             "fell": robot.get("fell")} for name, robot in robots.items()},
         "ticks": round((summary.get("sim_time_s") or 0.0) / spec.control_period_s),
         "memory": meter.figures(),
-        "recording": {"files": recording.get("files"), "complete": not short and not recording.get("missing"),
-                      "messages_short": short, "missing": recording.get("missing"),
-                      "verifies": _verifies(out / "session.rrd")},
+        "recording": recording_figures(summary, out),
         "load_average_before": [round(x, 2) for x in load_before],
         "load_average_after": [round(x, 2) for x in os.getloadavg()],
         "machine": {"cpus": os.cpu_count()},

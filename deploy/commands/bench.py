@@ -223,6 +223,15 @@ def bench_soak(minutes: float, fidelity: str) -> dict:
     return run_soak(minutes, fidelity)
 
 
+def bench_realtime(seconds: float, pairs: int) -> dict:
+    """Two NAOs in real time with the recorder, their bodies one tick late (as LoLA) and
+    prompt in turn, ``pairs`` pairs of ``seconds`` each, then four LIP walkers
+    (`deploy.bench_realtime`): missed commands, round trips, the recording's completeness."""
+    from deploy.bench_realtime import bench_realtime as run_realtime
+
+    return run_realtime(seconds, pairs)
+
+
 def bench_inprocess(ticks: int, repeat: int = 1) -> dict:
     """The in-process runner against the distributed lockstep run (`deploy.bench_inprocess`):
     per run the command's wall time, its CPU time and the episode's wall time, and their
@@ -234,7 +243,7 @@ def bench_inprocess(ticks: int, repeat: int = 1) -> dict:
 
 BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "system": bench_system,
               "bridge": bench_bridge, "agent": bench_agent, "mutation": bench_mutation, "soak": bench_soak,
-              "inprocess": bench_inprocess}
+              "inprocess": bench_inprocess, "realtime": bench_realtime}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -247,9 +256,17 @@ def run(args: argparse.Namespace) -> int:
     elif args.target == "soak":
         if args.view is not None:
             raise UsageError("--view: only the record benchmark streams into a viewer")
-        if not args.minutes > 0:
-            raise UsageError(f"--minutes: must be positive, got {args.minutes!r}")
-        result = bench_soak(args.minutes, args.fidelity)
+        minutes = 10.0 if args.minutes is None else args.minutes
+        if not minutes > 0:
+            raise UsageError(f"--minutes: must be positive, got {minutes!r}")
+        result = bench_soak(minutes, args.fidelity)
+    elif args.target == "realtime":
+        if args.view is not None:
+            raise UsageError("--view: only the record benchmark streams into a viewer")
+        minutes = 1.0 if args.minutes is None else args.minutes
+        if not minutes > 0 or args.repeat < 1:
+            raise UsageError("--minutes must be positive and --repeat at least 1")
+        result = bench_realtime(60.0 * minutes, args.repeat)
     elif args.target == "inprocess" and args.view is None:
         if args.repeat < 1:
             raise UsageError(f"--repeat: want at least 1, got {args.repeat}")
@@ -267,10 +284,12 @@ def run(args: argparse.Namespace) -> int:
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", choices=sorted(BENCHMARKS), help="what to measure")
     parser.add_argument("--ticks", type=int, default=2000, help="control ticks to time (≥ 2000 for the README)")
-    parser.add_argument("--minutes", type=float, default=10.0, help="soak: the run's length (default 10)")
+    parser.add_argument("--minutes", type=float, default=None,
+                        help="soak: the run's length (default 10); realtime: each run's (default 1)")
     parser.add_argument("--fidelity", choices=("unicycle", "lip", "mujoco"), default="mujoco",
                         help="soak: the robots' fidelity (default mujoco: two NAOs)")
-    parser.add_argument("--repeat", type=int, default=1, help="inprocess: runs of each runner per fidelity (default 1)")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="inprocess: runs of each runner per fidelity; realtime: pairs of two-NAO runs (default 1)")
     parser.add_argument("--json", action="store_true", help="one JSON object on one line")
     parser.add_argument("--module", action="append", default=[], metavar="PATH",
                         help="mutation: only this module (e.g. robot_agent/swing.py; repeatable)")
