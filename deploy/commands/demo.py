@@ -19,11 +19,12 @@ DEMO_OUT = Path("runs") / "demo"
 def run(args: argparse.Namespace) -> int:
     print(f"demo: pursuit-evasion around a cylinder, {args.duration:g} s of two NAOs in MuJoCo, "
           f"files in {args.out}/ (replay: pursuit replay {args.out}/session.rrd)", flush=True)
-    session = argparse.Namespace(
-        scenario="cylinder", fidelity="mujoco", duration=args.duration, out=args.out, clock="lockstep",
-        seed=None, session=None, deadline_ms=100.0, sensor_rate=50.0, quiet=False, topology="star", record=True,
-        pose_source="sim", view=args.view, in_process=False,
-    )
+    # As `pursuit run` parses it, so that every option of that command has its default here too.
+    parser = argparse.ArgumentParser(prog="pursuit run")
+    run_command.configure(parser)
+    session = parser.parse_args(["--scenario", "cylinder", "--fidelity", "mujoco", "--duration", repr(args.duration),
+                                 "--out", str(args.out)])
+    session.view = args.view
     code = run_command.run(session)
     if code == 0:
         try:
