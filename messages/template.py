@@ -25,6 +25,7 @@ MAX_SPEED = 5.0  # m/s
 MAX_TURN_RATE = 20.0  # rad/s
 MAX_ZMP_SPEED = 50.0  # m/s: a ZMP jumps across a foot (0.1 m) in one 10 ms tick at 10 m/s
 TEMPLATE_FIDELITIES: tuple[str, ...] = ("unicycle", "lip")
+LIP_AHEAD = 20  # rows of a LipCommand's zmp_velocity_ahead at most: 0.2 s at 10 ms
 
 
 @message
@@ -42,7 +43,9 @@ class BodyVelocityCommand(Message):
 class LipCommand(Message):
     """`lip`: the first ZMP-velocity sample of the MPC and, on the tick a swing foot lands,
     where it lands (agent → world). The world integrates the LIP (4) with it over one
-    control period and places the foot kinematically."""
+    control period and places the foot kinematically. The plan's next samples come along,
+    so that a body that gets no new command for a few ticks plays them, as a robot's
+    walking engine plays its plan, instead of holding the ZMP where it is."""
 
     robot: str = wire(Name(), doc="the robot commanded (the robot of its key)")
     tick: int = wire(Int(lo=0), doc="the TemplateSensors tick this answers")
@@ -53,6 +56,11 @@ class LipCommand(Message):
     landing: np.ndarray | None = wire(Optional(Array(3)), unit=PLANAR_POSE_UNITS, frame="odometry",
                                       axes=(PLANAR_POSE,), doc="planar pose of the sole that lands now, if one does")
     landing_side: str | None = wire(Optional(Choice(SIDES)), doc="which foot lands now, if one does")
+    zmp_velocity_ahead: np.ndarray | None = wire(
+        Optional(Array(None, 2, lo=-MAX_ZMP_SPEED, hi=MAX_ZMP_SPEED, max_rows=LIP_AHEAD)), unit="m/s",
+        frame="odometry", axes=(None, XY),
+        doc="the MPC's next ZMP velocities, one per control period after this one: what the body plays, in "
+            "order, through the ticks that bring it no new command (then it holds the ZMP)")
 
     def _check_invariants(self) -> None:
         """landing and landing_side come together, or neither."""

@@ -2,4 +2,4 @@
 (a verbatim ``@v<N>`` chunk), so that processes of incompatible builds neither decode nor
 even receive each other's traffic."""
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2

@@ -83,7 +83,8 @@ from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentile
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from messages.telemetry import Plan, Status
 from messages.world import FIDELITIES
-from messages.template import MAX_SPEED, MAX_TURN_RATE, MAX_ZMP_SPEED, BodyVelocityCommand, LipCommand, TemplateSensors
+from messages.template import (LIP_AHEAD, MAX_SPEED, MAX_TURN_RATE, MAX_ZMP_SPEED, BodyVelocityCommand, LipCommand,
+                               TemplateSensors)
 from robot_agent.bodies import Body, SimulatedBody
 from robot_agent.footsteps import ObstacleSighting
 from robot_agent.gait import GaitGenerator
@@ -546,12 +547,11 @@ class Agent:
         self._note_gait(out)
         self.qp_fallbacks = self.gait.stats.fallbacks
         landing = out.touchdown
+        plan = np.clip(np.asarray(out.solution.zmp_velocity[:1 + LIP_AHEAD], dtype=float), -MAX_ZMP_SPEED, MAX_ZMP_SPEED)
         command = LipCommand(
-            robot=self.name, tick=sensed.tick,
-            zmp_velocity=np.clip(np.asarray(out.solution.zmp_velocity[0], dtype=float), -MAX_ZMP_SPEED, MAX_ZMP_SPEED),
-            heading=wrap_angle(self.gait.heading()),
+            robot=self.name, tick=sensed.tick, zmp_velocity=plan[0], heading=wrap_angle(self.gait.heading()),
             landing=None if landing is None else np.array([landing.x, landing.y, landing.theta]),
-            landing_side=None if landing is None else landing.side)
+            landing_side=None if landing is None else landing.side, zmp_velocity_ahead=plan[1:] if len(plan) > 1 else None)
         return command, (sensed, out) if sensed.tick % self.options.plan_every == 0 else None
 
     def _joint_command(self, sensed: Proprioception) -> tuple[Message, tuple | None]:

@@ -265,6 +265,7 @@ class LipWorld(TemplateWorld):
         self._feet = {robot: {"left": np.array([0.0, half_width, 0.0]), "right": np.array([0.0, -half_width, 0.0])}
                       for robot in self.robots}
         self._command: dict[str, LipCommand | None] = dict.fromkeys(self.robots)
+        self._landed: dict[str, int] = dict.fromkeys(self.robots, -1)  # the tick of the last command placed
 
     def odometry(self, robot: str) -> tuple[float, float, float]:
         state = self._state[robot]
@@ -274,20 +275,30 @@ class LipWorld(TemplateWorld):
         self._check(robot, command)
         self._command[robot] = command
 
+    def _zmp_velocity(self, command: LipCommand | None) -> np.ndarray:
+        """The ZMP velocity the command's plan gives for the tick being stepped: its first
+        sample for the tick it answers, then the next ones (a command held through ticks
+        that brought none, or applied late); past the plan it carried, the ZMP held."""
+        if command is None:
+            return np.zeros(2)
+        age = self.ticks - command.tick
+        if age <= 0:
+            return command.zmp_velocity
+        ahead = command.zmp_velocity_ahead
+        return ahead[age - 1] if ahead is not None and age <= len(ahead) else np.zeros(2)
+
     def _step_robot(self, robot: str) -> None:
         command = self._command[robot]
         before = self.odometry(robot)
         state = self._state[robot]
-        u = np.zeros(2) if command is None else command.zmp_velocity
+        u = self._zmp_velocity(command)
         for axis in range(2):
             state[axis] = self.a @ state[axis] + self.b * u[axis]
         if command is not None:
             self._heading[robot] = command.heading
-            if command.landing is not None:
+            if command.landing is not None and command.tick != self._landed[robot]:  # a landing happens once
                 self._feet[robot][command.landing_side] = np.array(command.landing)
-            # Held, the ZMP velocity would drift the ZMP; a landing happens once.
-            self._command[robot] = LipCommand(robot=robot, tick=command.tick, zmp_velocity=np.zeros(2),
-                                              heading=command.heading)
+                self._landed[robot] = command.tick
         after = self.odometry(robot)
         c, s = math.cos(before[2]), math.sin(before[2])
         dx, dy = after[0] - before[0], after[1] - before[1]

@@ -53,7 +53,7 @@ def test_the_world_refuses_what_it_would_refuse_on_the_wire(tmp_path):
     # A question on red's key naming blue, one about a tick not held, one on no robot's key.
     asked = [world.answer_request("los", keys.los_query("red"), LineOfSightRequest(robot="blue", tick=0).encode()),
              world.answer_request("los", keys.los_query("red"), LineOfSightRequest(robot="red", tick=7).encode()),
-             world.answer_request("los", "pursuit/@v1/x/los/green", LineOfSightRequest(robot="red", tick=0).encode())]
+             world.answer_request("los", "pursuit/@v2/x/los/green", LineOfSightRequest(robot="red", tick=0).encode())]
     assert all(isinstance(a, Refusal) for a in asked) and "ask on your own" in asked[0].reason
     assert world.queries["refused"] == 3 and world.queries["not_held"] == 1
     answer = world.answer_request("los", keys.los_query("red"), LineOfSightRequest(robot="red", tick=0).encode())

@@ -389,7 +389,7 @@ def test_malformed_payloads_are_counted_never_fatal(tmp_path):
     book, rec = _book(tmp_path)
     keys = Keys("unit")
     for key, payload in [(keys.plan("red"), b""), (keys.status("red"), None), (keys.world_state(), b"\x93\x01\x02"),
-                         ("pursuit/@v1/other/plan/red", b"x"), (keys.episode(), b"\xff" * 300_000)]:
+                         ("pursuit/@v2/other/plan/red", b"x"), (keys.episode(), b"\xff" * 300_000)]:
         book.sample(key, payload)
     assert sum(book.malformed.values()) == 5 and sum(book.received.values()) == 5
     _close(book, rec)

@@ -84,7 +84,7 @@ def test_parse_inverts_every_key() -> None:
 
 
 @pytest.mark.parametrize("key", [
-    "pursuit/@v1/other/sensors/red",  # another session
+    "pursuit/@v2/other/sensors/red",  # another session
     f"pursuit/@v{SCHEMA_VERSION + 1}/run-7/sensors/red",  # another schema version
     "elsewhere/run-7/sensors/red",
     PREFIX,

@@ -159,7 +159,7 @@ def test_the_schema_refuses_what_the_decoder_refuses() -> None:
     sample = next(m for m in one_of_each() if type(m).__name__ == "Status")
     body = msgpack.unpackb(sample.encode(), raw=False)
     for bad in ({**body, "role": "referee"}, {**body, "tick": -1}, {**body, "extra": 0},
-                {k: v for k, v in body.items() if k != "fell"}, {**body, "robot": "a/b"}, {**body, "schema": 2}):
+                {k: v for k, v in body.items() if k != "fell"}, {**body, "robot": "a/b"}, {**body, "schema": body["schema"] + 1}):
         assert not validator.is_valid(bad), bad
 
 

@@ -26,8 +26,8 @@ def agent() -> tuple[Agent, FakeSession, Keys]:
 
 
 @pytest.mark.parametrize("key", [
-    "pursuit/@v1/s1/world/state", "pursuit/@v1/s1/world/*", "pursuit/@v1/s1/**", "pursuit/@v1/**",
-    "pursuit/@v1/s1/world/events", "pursuit/@v1/s1/sensors/blue", "pursuit/@v1/s1/sensors/*",
+    "pursuit/@v2/s1/world/state", "pursuit/@v2/s1/world/*", "pursuit/@v2/s1/**", "pursuit/@v2/**",
+    "pursuit/@v2/s1/world/events", "pursuit/@v2/s1/sensors/blue", "pursuit/@v2/s1/sensors/*",
 ])
 def test_an_agent_cannot_subscribe_to_the_ground_truth_or_others_sensors(key):
     a, session, _ = agent()

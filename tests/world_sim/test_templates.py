@@ -99,6 +99,35 @@ def test_lip_integrates_the_pendulum_and_places_the_landing_foot():
     assert state.robots[0].com[2] == 0.3
 
 
+def test_a_lip_body_without_a_new_command_plays_the_plan_the_last_one_carried():
+    """The plan's next samples, one per tick of no new command (held, as the clock hands
+    the last command again), then the ZMP held; its landing placed once. Checked against
+    a body given each sample as a command of its own."""
+    plan = np.array([[0.1, 0.0], [0.2, 0.05], [0.3, -0.05]])
+    held, fed = LipWorld(scenario()), LipWorld(scenario())
+    first = LipCommand(robot="red", tick=0, zmp_velocity=np.array([0.05, 0.0]), heading=0.2, zmp_velocity_ahead=plan,
+                       landing=np.array([0.02, 0.05, 0.1]), landing_side="left")
+    for tick in range(6):
+        held.apply("red", first)  # nothing new after tick 0
+        u = first.zmp_velocity if tick == 0 else plan[tick - 1] if tick <= len(plan) else np.zeros(2)
+        fed.apply("red", LipCommand(robot="red", tick=tick, zmp_velocity=u, heading=0.2))
+        held.step()
+        fed.step()
+    a, b = held.proprioception("red", 6), fed.proprioception("red", 6)
+    np.testing.assert_allclose([a.com, a.com_velocity, a.zmp], [b.com, b.com_velocity, b.zmp], rtol=0, atol=1e-15)
+    assert a.zmp[0] == pytest.approx(0.01 * (0.05 + 0.1 + 0.2 + 0.3))  # then held for two ticks
+    np.testing.assert_allclose(a.left_foot, [0.02, 0.05, 0.1])
+    held._feet["red"]["left"] = np.zeros(3)  # moved since: the held command does not land it again
+    held.apply("red", first)
+    held.step()
+    np.testing.assert_allclose(held.proprioception("red", 7).left_foot, np.zeros(3))
+    late = LipWorld(scenario())  # a command applied a tick late (a delayed body) plays its plan's sample for now
+    late.step()
+    late.apply("red", first)
+    late.step()
+    assert late.proprioception("red", 2).zmp[0] == pytest.approx(0.01 * 0.1)
+
+
 def test_a_lip_left_to_diverge_falls():
     world = LipWorld(scenario())
     world._state["red"][0] = [0.0, 0.05, 0.0]  # pushed, and the agent never answers
