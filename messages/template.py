@@ -41,8 +41,8 @@ class BodyVelocityCommand(Message):
 
 @message
 class LipCommand(Message):
-    """`lip`: the first ZMP-velocity sample of the MPC and, on the tick a swing foot lands,
-    where it lands (agent → world). The world integrates the LIP (4) with it over one
+    """`lip`: the first ZMP-velocity sample of the MPC and where the last swing foot landed
+    (agent → world). The world integrates the LIP (4) with it over one
     control period and places the foot kinematically. The plan's next samples come along,
     so that a body that gets no new command for a few ticks plays them, as a robot's
     walking engine plays its plan, instead of holding the ZMP where it is."""
@@ -53,9 +53,11 @@ class LipCommand(Message):
                                     axes=(XY,), doc="the ZMP's velocity over the next control period")
     heading: float = wire(Float(lo=-4 * math.pi, hi=4 * math.pi), unit="rad", frame="odometry",
                           doc="the torso's yaw")
-    landing: np.ndarray | None = wire(Optional(Array(3)), unit=PLANAR_POSE_UNITS, frame="odometry",
-                                      axes=(PLANAR_POSE,), doc="planar pose of the sole that lands now, if one does")
-    landing_side: str | None = wire(Optional(Choice(SIDES)), doc="which foot lands now, if one does")
+    landing: np.ndarray | None = wire(
+        Optional(Array(3)), unit=PLANAR_POSE_UNITS, frame="odometry", axes=(PLANAR_POSE,),
+        doc="planar pose of the sole that landed last (none before the first landing): sent on every command "
+            "from the tick it lands until the next, so that a command the body never applies loses no footstep")
+    landing_side: str | None = wire(Optional(Choice(SIDES)), doc="which foot that is")
     zmp_velocity_ahead: np.ndarray | None = wire(
         Optional(Array(None, 2, lo=-MAX_ZMP_SPEED, hi=MAX_ZMP_SPEED, max_rows=LIP_AHEAD)), unit="m/s",
         frame="odometry", axes=(None, XY),

@@ -7,8 +7,8 @@ for the answer):
     line of sight, closest obstacle: the answers to the queries of the last sensor tick
                      ──► VelocityLaw (1)-(2) ──► (v, ω), held until the next measurement
     unicycle: command/<robot> ◄── BodyVelocityCommand(v, ω)
-    lip:      GaitGenerator (3)-(9) on the reported LIP state ──► LipCommand(ZMP velocity,
-              landing footstep, heading)
+    lip:      GaitGenerator (3)-(9) on the reported LIP state ──► LipCommand(ZMP velocity
+              and the plan's next ones, the footstep landed last, heading)
     mujoco:   WalkingController (robot_agent.joint_level) on the body's Proprioception, the
               same (v, ω) and closest obstacle ──► JointCommand(positions, velocities,
               stiffness 1)
@@ -310,6 +310,7 @@ class Agent:
         self.subscriptions: list[str] = []
         self.law = VelocityLaw(options.role, options.params.velocity)  # type: ignore[arg-type]
         self.gait: GaitGenerator | None = None
+        self._landed: Footstep | None = None  # lip: the footstep landed last, sent on every command
         self.joint_controller: JointLevelController | None = None
         self.command = VelocityCommand(0.0, 0.0, 0.0, False)
         if options.velocity is not None:
@@ -414,6 +415,7 @@ class Agent:
         self.episodes += 1
         self.law = VelocityLaw(self.options.role, self.options.params.velocity)  # type: ignore[arg-type]
         self.gait = None
+        self._landed = None
         self.joint_controller = None
         self.command = VelocityCommand(0.0, 0.0, 0.0, False)
         self.obstacle = None
@@ -546,7 +548,9 @@ class Agent:
         out = self.gait.tick(state, self.command, self.obstacle)
         self._note_gait(out)
         self.qp_fallbacks = self.gait.stats.fallbacks
-        landing = out.touchdown
+        if out.touchdown is not None:
+            self._landed = out.touchdown
+        landing = self._landed
         plan = np.clip(np.asarray(out.solution.zmp_velocity[:1 + LIP_AHEAD], dtype=float), -MAX_ZMP_SPEED, MAX_ZMP_SPEED)
         command = LipCommand(
             robot=self.name, tick=sensed.tick, zmp_velocity=plan[0], heading=wrap_angle(self.gait.heading()),

@@ -19,7 +19,8 @@ Decisions:
   (an arc) with the newest (v, ω) held (zero before the first command).
 - `lip`: per axis the LIP (4) with the ZMP velocity as input, integrated exactly over the
   period (the same discretisation as the agent's MPC); the foot a `LipCommand` names as
-  landing is placed there at the end of the tick; the torso takes the commanded heading
+  landed last is placed there at the end of the tick (again, unchanged, on every command
+  until the next lands); the torso takes the commanded heading
   and stands above the CoM. The LIP's CoM height and the initial stance width are the
   controller's (`[controller] mpc.com_height`, `mpc.step_width`, else the agent's
   defaults), so that the world's model is the one the agent plans with.
@@ -265,7 +266,6 @@ class LipWorld(TemplateWorld):
         self._feet = {robot: {"left": np.array([0.0, half_width, 0.0]), "right": np.array([0.0, -half_width, 0.0])}
                       for robot in self.robots}
         self._command: dict[str, LipCommand | None] = dict.fromkeys(self.robots)
-        self._landed: dict[str, int] = dict.fromkeys(self.robots, -1)  # the tick of the last command placed
 
     def odometry(self, robot: str) -> tuple[float, float, float]:
         state = self._state[robot]
@@ -296,9 +296,8 @@ class LipWorld(TemplateWorld):
             state[axis] = self.a @ state[axis] + self.b * u[axis]
         if command is not None:
             self._heading[robot] = command.heading
-            if command.landing is not None and command.tick != self._landed[robot]:  # a landing happens once
+            if command.landing is not None:
                 self._feet[robot][command.landing_side] = np.array(command.landing)
-                self._landed[robot] = command.tick
         after = self.odometry(robot)
         c, s = math.cos(before[2]), math.sin(before[2])
         dx, dy = after[0] - before[0], after[1] - before[1]

@@ -101,8 +101,8 @@ def test_lip_integrates_the_pendulum_and_places_the_landing_foot():
 
 def test_a_lip_body_without_a_new_command_plays_the_plan_the_last_one_carried():
     """The plan's next samples, one per tick of no new command (held, as the clock hands
-    the last command again), then the ZMP held; its landing placed once. Checked against
-    a body given each sample as a command of its own."""
+    the last command again), then the ZMP held. Checked against a body given each sample
+    as a command of its own."""
     plan = np.array([[0.1, 0.0], [0.2, 0.05], [0.3, -0.05]])
     held, fed = LipWorld(scenario()), LipWorld(scenario())
     first = LipCommand(robot="red", tick=0, zmp_velocity=np.array([0.05, 0.0]), heading=0.2, zmp_velocity_ahead=plan,
@@ -117,10 +117,13 @@ def test_a_lip_body_without_a_new_command_plays_the_plan_the_last_one_carried():
     np.testing.assert_allclose([a.com, a.com_velocity, a.zmp], [b.com, b.com_velocity, b.zmp], rtol=0, atol=1e-15)
     assert a.zmp[0] == pytest.approx(0.01 * (0.05 + 0.1 + 0.2 + 0.3))  # then held for two ticks
     np.testing.assert_allclose(a.left_foot, [0.02, 0.05, 0.1])
-    held._feet["red"]["left"] = np.zeros(3)  # moved since: the held command does not land it again
-    held.apply("red", first)
-    held.step()
-    np.testing.assert_allclose(held.proprioception("red", 7).left_foot, np.zeros(3))
+    # The next command answers tick 1 (the one of tick 0 never reached the body): it names
+    # the same foot landed last, so the footstep is not lost.
+    skipped = LipWorld(scenario())
+    skipped.apply("red", LipCommand(robot="red", tick=1, zmp_velocity=np.zeros(2), heading=0.2,
+                                    landing=first.landing, landing_side="left"))
+    skipped.step()
+    np.testing.assert_allclose(skipped.proprioception("red", 1).left_foot, [0.02, 0.05, 0.1])
     late = LipWorld(scenario())  # a command applied a tick late (a delayed body) plays its plan's sample for now
     late.step()
     late.apply("red", first)
