@@ -48,7 +48,7 @@ def _run(scenario_path: Path, fidelity: str, seconds: float, delay: int, out: Pa
             "end": summary.get("end"), "failure": summary.get("failure"), "ticks": ticks,
             "real_time_factor": summary.get("real_time_factor"), "robots": robots,
             "recording": recording_figures(summary, out),
-            "load_average": [round(os.getloadavg()[0], 2), round(load_before[0], 2)][::-1]}
+            "load_average": [round(load_before[0], 2), round(os.getloadavg()[0], 2)]}
 
 
 def _worst_share(run: dict[str, Any]) -> float | None:
