@@ -25,6 +25,14 @@ log = logging.getLogger(__name__)
 
 MODES = ("client", "peer", "router")
 RETRY_INTERVAL_S = 0.2
+# Batches each priority's transmission queue holds, in every process, where the config file
+# does not say (Zenoh's default is 2, its maximum 16). A message sent with DROP congestion
+# control (sensors and telemetry in real time) is dropped once its queue has been full for
+# a millisecond, and express messages take a batch each: with two, a reader whose link lags
+# a few milliseconds on a loaded machine (the recorder) lost some of every robot's sensors
+# in each real-time minute; with sixteen, none. The batches are allocated only when used.
+TX_QUEUE_BATCHES = 16
+TX_QUEUE_KEY = "transport/link/tx/queue/size"
 
 
 class SessionConfigError(ValueError):
@@ -43,6 +51,7 @@ def load_config(path: str | Path | None, *, mode: str | None = None, connect: Se
         if mode not in MODES:
             raise SessionConfigError(f"zenoh mode {mode!r} is not one of {', '.join(MODES)}")
         config.insert_json5("mode", json.dumps(mode))
+    _deepen_tx_queues(config)
     for key, endpoints in (("connect/endpoints", connect), ("listen/endpoints", listen)):
         if endpoints:
             try:
@@ -50,6 +59,15 @@ def load_config(path: str | Path | None, *, mode: str | None = None, connect: Se
             except zenoh.ZError as exc:
                 raise SessionConfigError(f"zenoh {key.split('/')[0]} {list(endpoints)}: {_first_line(exc)}") from None
     return config
+
+
+def _deepen_tx_queues(config: zenoh.Config) -> None:
+    """`TX_QUEUE_BATCHES` for every priority whose queue size the file left at Zenoh's default."""
+    default = json.loads(zenoh.Config().get_json(TX_QUEUE_KEY))
+    sizes = json.loads(config.get_json(TX_QUEUE_KEY))
+    deeper = {priority: TX_QUEUE_BATCHES if size == default.get(priority) else size for priority, size in sizes.items()}
+    if deeper != sizes:
+        config.insert_json5(TX_QUEUE_KEY, json.dumps(deeper))
 
 
 def open_session(config: zenoh.Config, retry_s: float = 0.0, stop: threading.Event | None = None) -> zenoh.Session:

@@ -407,6 +407,28 @@ def test_zenoh_config_overrides_and_errors():
                                  connect=[f"tcp/127.0.0.1:{free_port()}"]))
 
 
+def test_every_session_gets_deep_transmission_queues_unless_its_file_sets_them(tmp_path):
+    """Two batches per priority (Zenoh's default) lost sensors on their way to a lagging
+    recorder in real time: every shipped config, and a session's credentials, get
+    TX_QUEUE_BATCHES; a size the file sets itself is kept."""
+    from deploy.access.credentials import make_credentials
+    from world_sim.zenoh_session import TX_QUEUE_BATCHES, TX_QUEUE_KEY
+
+    made = make_credentials(tmp_path / "creds", "s1", robots=("red", "blue"))
+    paths = [*sorted((REPO / "deploy" / "zenoh").glob("*.json5")), made.router, *made.clients.values()]
+    for path in paths:
+        sizes = json.loads(load_config(path).get_json(TX_QUEUE_KEY))
+        assert set(sizes.values()) == {TX_QUEUE_BATCHES}, path
+    assert set(json.loads(load_config(None).get_json(TX_QUEUE_KEY)).values()) == {TX_QUEUE_BATCHES}
+    own = tmp_path / "own.json5"
+    own.write_text('{mode: "client", transport: {link: {tx: {queue: {size: {real_time: 4}}}}}}')
+    sizes = json.loads(load_config(own).get_json(TX_QUEUE_KEY))
+    assert sizes.pop("real_time") == 4 and set(sizes.values()) == {TX_QUEUE_BATCHES}
+    config = load_config(None, mode="peer")
+    config.insert_json5("scouting/multicast/enabled", "false")
+    open_session(config).close()  # Zenoh takes the deepened queues
+
+
 def test_scenarios_are_found_by_name_or_path(tmp_path):
     assert find_scenario("cylinder") == REPO / "deploy" / "scenarios" / "cylinder.toml"
     mine = tmp_path / "mine.toml"
