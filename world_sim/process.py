@@ -294,7 +294,10 @@ class World:
         self.queries = {"los": 0, "obstacle": 0, "episode": 0, "refused": 0, "not_held": 0}
         self._queries_lock = threading.Lock()
         self.tick_costs: deque = deque(maxlen=100_000)
-        self.track_log = TrackLog() if options.tracks is not None or options.keep_track else None
+        # A track written to a file spools its rows beside it as they come: the world's memory
+        # stays flat however long the run.
+        spool = options.tracks.with_name(options.tracks.name + ".rows") if options.tracks is not None else None
+        self.track_log = TrackLog(spool) if options.tracks is not None or options.keep_track else None
         self.physics_cpu_s = 0.0  # the simulator's step alone (this thread's CPU), beside tick_costs
         self.obstacle_metrics = {robot: _ObstacleMetrics() for robot in robots}
         self.publishers = publishers if publishers is not None else CountedPublishers(session)
@@ -592,6 +595,7 @@ class World:
         partial = path.with_name(path.name + ".partial")
         self.track_log.save(partial)  # type: ignore[union-attr]
         partial.replace(path)
+        self.track_log.remove_spool()  # type: ignore[union-attr]
 
     def _observe(self, tick: int) -> tuple[str, str, str | None] | None:
         """The world at ``tick``: sensing snapshot in, is it over? (Its ground truth goes
