@@ -11,9 +11,13 @@ nanosecond as `set_time` rounds it; log_time the wall clock when the row was mad
 is costly to draw: it buffers a message's raw values and computes the rows of every
 buffered tick at once when they are sent (one numpy pass instead of one per tick).
 
-Sent once rows of `FLUSH_TICKS` ticks (or `MAX_BUFFERED` values) are buffered, when the
-recorder's queue is idle, and at the stop before the counts are written, so a SIGINT or
-SIGTERM loses nothing (a SIGKILL loses at most the buffered rows, besides the footer).
+Sent once rows of `FLUSH_TICKS` ticks (`LIVE_FLUSH_TICKS` while a viewer watches live, or
+`MAX_BUFFERED` rows) are buffered, when the recorder's queue is idle, and at the stop before
+the counts are written, so a SIGINT or SIGTERM loses nothing (a SIGKILL loses at most the
+buffered rows, besides the footer). Each send makes one chunk per entity, and Rerun's file
+sink keeps a few kilobytes of every chunk in memory until it writes the file's footer (its
+chunk index) at the close: the longer the flush period, the fewer chunks, the slower the
+recorder's memory grows and the less each tick costs.
 
 What is rare or not a time series goes straight to the stream: `log` (text logs, a plan's
 anchor) stamps the current time on the stream first, after sending that path's buffered
@@ -36,10 +40,12 @@ from rerun.components import LineStrip3DBatch
 
 log = logging.getLogger("recorder")
 
-# 1 s of simulation: each send has a fixed cost per entity (about fifty entities for two
-# robots) that this spreads thin, and a SIGKILL loses at most this much.
-FLUSH_TICKS = 100
-MAX_BUFFERED = 5000  # values, whatever the ticks say (a stuck or wild tick)
+# 10 s of simulation (1 s for a live viewer, which shows what is sent): each send has a
+# fixed cost per entity (about fifty for two robots), and makes a chunk of each, which this
+# spreads thin; a SIGKILL loses at most this much.
+FLUSH_TICKS = 1000
+LIVE_FLUSH_TICKS = 100
+MAX_BUFFERED = 100_000  # rows, whatever the ticks say (a stuck or wild tick); two NAOs make about 55 a tick
 
 _STRIPS_TYPE = LineStrip3DBatch._ARROW_DATATYPE  # list<fixed_size_list<float32, 3>>
 _TEXT_FIELDS = frozenset({"labels", "text"})

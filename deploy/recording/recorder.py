@@ -52,7 +52,7 @@ import zenoh
 
 from deploy.paths import counts_path
 from deploy.recording import live
-from deploy.recording.columns import Sink
+from deploy.recording.columns import FLUSH_TICKS, LIVE_FLUSH_TICKS, Sink
 from deploy.recording.logs import LogsView
 from deploy.recording.plans import PlansView
 from deploy.recording.robots import RobotsView, Sensing
@@ -106,12 +106,12 @@ class SessionLog:
     the layout again (active and default), its camera on the robots where they stand."""
 
     def __init__(self, rec: rr.RecordingStream, keys: Keys, sensing: Sensing = Sensing(),
-                 descriptions: Mapping[str, str] | None = None) -> None:
+                 descriptions: Mapping[str, str] | None = None, live: bool = False) -> None:
         self.rec = rec
         self.keys = keys
         self.descriptions = dict(descriptions or {})
         self.framed = False  # the layout's camera is on the robots
-        self.sink = Sink(rec)
+        self.sink = Sink(rec, LIVE_FLUSH_TICKS if live else FLUSH_TICKS)  # live: a viewer shows what is sent
         self.robots = RobotsView(self.sink, sensing)
         self.plans = PlansView(self.sink)
         self.series = SeriesView(self.sink)
@@ -373,7 +373,7 @@ class Recorder:
             rec = rr.RecordingStream(APP_ID, recording_id=f"{o.session}-{int(time.time())}")
             live.open_sinks(rec, o.out, o.view, blueprint())
             rec.send_recording_name(f"pursuit session {o.session}")
-            book = SessionLog(rec, self.keys, o.sensing, o.descriptions)
+            book = SessionLog(rec, self.keys, o.sensing, o.descriptions, live=o.view is not None)
             self._declare(session)
             threading.Thread(target=self._fetch_episode, args=(session, book), daemon=True,
                              name="episode-query").start()

@@ -22,6 +22,7 @@ from rerun.chunk import RrdReader
 from deploy.commands.replay import run as replay_run
 from deploy.errors import UsageError
 from deploy.recording import synthetic
+from deploy.recording.columns import FLUSH_TICKS, LIVE_FLUSH_TICKS
 from deploy.recording.geometry import Planar
 from deploy.recording.recorder import SessionLog, counts_path
 from messages.keys import Keys
@@ -362,6 +363,30 @@ def _close(book: SessionLog, rec: rr.RecordingStream) -> None:
     book.flush()  # the drawings are buffered rows until then
     rec.flush()
     rec.disconnect()
+
+
+@pytest.mark.parametrize("live", [False, True])
+def test_rows_go_to_the_file_in_one_chunk_per_entity_and_flush_period(tmp_path, live):
+    """Rerun's file sink keeps every chunk's metadata in memory until the close: a robot's
+    drawings go in one chunk per flush period, 10 s of simulation for a file (1 s while a
+    live viewer watches), not one per tick or per message."""
+    ticks = 2 * FLUSH_TICKS + 150
+    rec = rr.RecordingStream("recorder-test")
+    rec.save(tmp_path / "unit.rrd")
+    book = SessionLog(rec, Keys("unit"), live=live)
+    flush_ticks = LIVE_FLUSH_TICKS if live else FLUSH_TICKS
+    for key, payload in synthetic.messages("unit", ticks):
+        book.sample(key, payload)
+    _close(book, rec)
+    chunks: collections.Counter = collections.Counter()
+    for chunk in RrdReader(str(tmp_path / "unit.rrd")).stream().to_chunks():
+        if not chunk.is_static:
+            chunks[chunk.entity_path] += 1
+    links = "/world/robots/red/links/boxes"
+    assert chunks[links] == math.ceil(ticks / flush_ticks)
+    assert temporal_rows(tmp_path / "unit.rrd")[links] == ticks  # one row per world state all the same
+    drawn = [path for path in chunks if path.startswith("/world/robots/")]
+    assert len(drawn) > 10 and max(chunks[path] for path in drawn) <= math.ceil(ticks / flush_ticks)
 
 
 def test_a_plan_is_anchored_where_the_world_has_its_support_sole(tmp_path):
