@@ -95,7 +95,7 @@ def bench_record(ticks: int, view: str | None = None) -> dict:
         out = Path(tmp) / "bench.rrd"
         rec = rr.RecordingStream(APP_ID)
         live.open_sinks(rec, out, view, blueprint())
-        book = SessionLog(rec, keys)
+        book = SessionLog(rec, keys, live=view is not None)
         per_message = []
         states = [i for i, (key, _) in enumerate(messages) if key == keys.world_state()]
         first_timed = states[warmup]  # after the episode, the styles and the first ticks
@@ -249,34 +249,28 @@ BENCHMARKS = {"gait": bench_gait, "record": bench_record, "walk": bench_walk, "s
 def run(args: argparse.Namespace) -> int:
     if args.target != "mutation" and (args.module or args.results_only or args.jobs != 1):
         raise UsageError("--module, --results-only and --jobs belong to `bench mutation`")
+    if args.view is not None and args.target != "record":
+        raise UsageError("--view: only the record benchmark streams into a viewer")
     if args.target == "mutation":
-        if args.view is not None:
-            raise UsageError("--view: only the record benchmark streams into a viewer")
         result = bench_mutation(tuple(args.module) or None, not args.results_only, args.jobs)
     elif args.target == "soak":
-        if args.view is not None:
-            raise UsageError("--view: only the record benchmark streams into a viewer")
         minutes = 10.0 if args.minutes is None else args.minutes
         if not minutes > 0:
             raise UsageError(f"--minutes: must be positive, got {minutes!r}")
         result = bench_soak(minutes, args.fidelity)
     elif args.target == "realtime":
-        if args.view is not None:
-            raise UsageError("--view: only the record benchmark streams into a viewer")
         minutes = 1.0 if args.minutes is None else args.minutes
         if not minutes > 0 or args.repeat < 1:
             raise UsageError("--minutes must be positive and --repeat at least 1")
         result = bench_realtime(60.0 * minutes, args.repeat)
-    elif args.target == "inprocess" and args.view is None:
+    elif args.target == "inprocess":
         if args.repeat < 1:
             raise UsageError(f"--repeat: want at least 1, got {args.repeat}")
         result = bench_inprocess(args.ticks, args.repeat)
-    elif args.view is None:
-        result = BENCHMARKS[args.target](args.ticks)
-    elif args.target == "record":
+    elif args.target == "record" and args.view is not None:
         result = bench_record(args.ticks, live.resolve_view(args.view, Path(tempfile.gettempdir()) / "bench.viewer.log"))
     else:
-        raise UsageError("--view: only the record benchmark streams into a viewer")
+        result = BENCHMARKS[args.target](args.ticks)
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
     return 0
 

@@ -23,3 +23,11 @@ def test_a_short_realtime_benchmark_runs_the_pair_and_the_four_walkers(tmp_path)
     assert set(late["robots"]) == {"red", "blue"} and set(result["four_lip"]["robots"]) == {"p0", "e1", "p2", "e3"}
     assert result["four_lip"]["actuation_delay"] == 0 and result["four_lip"]["fidelity"] == "lip"
     assert len(result["missed_share_ratio_late_over_prompt"]) == 1
+
+
+def test_only_the_record_benchmark_takes_a_viewer_and_the_others_say_so(capsys):
+    from deploy.cli import main
+
+    for target in ("realtime", "soak", "mutation", "inprocess", "gait", "system"):
+        assert main(["bench", target, "--view", "9876"]) == 2, target
+        assert "--view: only the record benchmark streams into a viewer" in capsys.readouterr().err, target
