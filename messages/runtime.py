@@ -1,6 +1,6 @@
 """What every process of a session does the same way at run time: the payloads' encoding,
 publishing with a count per key, counting what it refused from the wire, checking a
-stream's ticks against its clock, stopping on SIGINT/SIGTERM, and summarising timings. Shared by `world_sim`, `robot_agent` and
+stream's ticks against its clock, stopping on SIGINT/SIGTERM, and keeping and summarising timings. Shared by `world_sim`, `robot_agent` and
 `deploy`, which must not import each other's, so it lives with the wire schema.
 """
 
@@ -39,11 +39,41 @@ def ready(channel) -> Iterator:
         yield item
 
 
+class Samples:
+    """The newest ``capacity`` timing samples of a long run, in a float64 ring allocated
+    (and written) whole at the start: a process's memory does not grow as they come, where
+    a list or deque of Python floats takes 32 bytes a sample until it is full."""
+
+    def __init__(self, capacity: int) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be at least 1, got {capacity}")
+        self._ring = np.full(capacity, np.nan)
+        self._count = 0  # appended in all
+
+    def append(self, value: float) -> None:
+        self._ring[self._count % len(self._ring)] = value
+        self._count += 1
+
+    def __len__(self) -> int:
+        return min(self._count, len(self._ring))
+
+    def values(self) -> np.ndarray:
+        """The samples kept, oldest first (a copy)."""
+        capacity = len(self._ring)
+        if self._count <= capacity:
+            return self._ring[:self._count].copy()
+        start = self._count % capacity
+        return np.concatenate((self._ring[start:], self._ring[:start]))
+
+    def __iter__(self) -> Iterator[float]:
+        return iter(self.values().tolist())
+
+
 def percentiles(samples: Iterable[float], scale: float = 1.0) -> dict[str, float] | None:
     """``{"p50", "p99", "max"}`` of the samples times ``scale`` (s → ms: 1e3), rounded to
     4 decimals, the percentiles interpolated linearly between order statistics; None when
     there are no samples (a summary then says so instead of showing a made-up number)."""
-    values = np.fromiter(samples, dtype=float)
+    values = samples.values() if isinstance(samples, Samples) else np.fromiter(samples, dtype=float)
     if values.size == 0:
         return None
     p50, p99 = np.percentile(values, (50, 99))

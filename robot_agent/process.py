@@ -79,7 +79,7 @@ from messages.codec import Message
 from messages.errors import WireError
 from messages.angles import wrap_angle
 from messages.keys import Keys, Kind
-from messages.runtime import MSGPACK, CountedPublishers, DropCounter, percentiles, stop_on_signals
+from messages.runtime import MSGPACK, CountedPublishers, DropCounter, Samples, percentiles, stop_on_signals
 from messages.sensing import LineOfSightReply, LineOfSightRequest, ObstacleReply, ObstacleRequest
 from messages.telemetry import Plan, Status
 from messages.world import FIDELITIES
@@ -103,11 +103,11 @@ log = logging.getLogger("agent")
 READ_TIMEOUT_S = 0.2
 QUERY_GRACE_S = 0.1  # beyond the query timeout, for Zenoh to deliver its time-out reply
 REPLIES_HELD = 64  # per query
-# 10 Hz at the 100 Hz control rate: for plots and monitoring; the agent's summary keeps every
+# 10 Hz at the 100 Hz control rate: for plots and monitoring; the agent's summary has every
 # tick's timing, and every status costs each of its subscribers (recorder, launcher) a message.
 STATUS_EVERY = 10
 FLUSH_GRACE_S = 0.1
-TIMING_SAMPLES = 100_000
+TIMING_SAMPLES = 100_000  # the newest, per timing (a float64 ring: 0.8 MB from the start)
 
 
 @dataclass(frozen=True)
@@ -324,12 +324,12 @@ class Agent:
         self.last_tick = -1
         self._cpu_from: float | None = None  # the process's CPU time at the first tick
         self.queries = {"los": 0, "obstacle": 0, "failed": 0}
-        self.tick_ms: list[float] = []
+        self.tick_ms = Samples(TIMING_SAMPLES)
         # The control law's own CPU (this thread's, from the sensors decoded to the command
         # built), beside `cpu_per_tick_ms`, the whole process's: what the rest costs.
         self.controller_cpu_s = 0.0
         self.controller_ticks = 0
-        self.mpc_ms: list[float] = []
+        self.mpc_ms = Samples(TIMING_SAMPLES)
         self.qp_fallbacks = 0
         self.world_seen = threading.Event()
         self.world_gone = threading.Event()
@@ -492,8 +492,7 @@ class Agent:
             self._pending = self._ask(tick)
         self.ticks += 1
         self.last_tick = tick
-        if len(self.tick_ms) < TIMING_SAMPLES:
-            self.tick_ms.append(elapsed_ms)
+        self.tick_ms.append(elapsed_ms)
         if not first:  # the first tick's imports and factorisations are not the controller's running cost
             self.controller_cpu_s += controller_cpu
             self.controller_ticks += 1
@@ -584,8 +583,7 @@ class Agent:
 
     def _note_gait(self, out) -> None:
         self._last_mpc_ms = out.mpc_ms
-        if len(self.mpc_ms) < TIMING_SAMPLES:
-            self.mpc_ms.append(out.mpc_ms)
+        self.mpc_ms.append(out.mpc_ms)
 
     # --- telemetry -----------------------------------------------------------------------------
 

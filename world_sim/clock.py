@@ -50,7 +50,7 @@ from enum import StrEnum
 from typing import Callable, Iterable
 
 from messages.body import JointCommand
-from messages.runtime import percentiles
+from messages.runtime import Samples, percentiles
 
 LATENCY_SAMPLES = 10_000  # per robot, for percentiles; the counts are exact
 MAX_DELAY_TICKS = 5  # as a controller can be told (robot_agent.params.walking.MAX_ACTUATION_DELAY)
@@ -76,7 +76,7 @@ class CommandStats:
     stale: int = 0
     early: int = 0
     # Seconds from a tick's opening to its on-time answer: the lockstep round trip.
-    latencies: deque = field(default_factory=lambda: deque(maxlen=LATENCY_SAMPLES))
+    latencies: Samples = field(default_factory=lambda: Samples(LATENCY_SAMPLES))
 
     def summary(self) -> dict[str, object]:
         counts: dict[str, object] = {name: getattr(self, name)

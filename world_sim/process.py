@@ -71,7 +71,6 @@ import math
 import queue
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Mapping
@@ -82,7 +81,7 @@ import zenoh
 from messages.errors import WireError
 from messages.inbox import Inbox
 from messages.keys import Keys, Kind
-from messages.runtime import MSGPACK, TICKS_AHEAD, CountedPublishers, DropCounter, percentiles, ready, stop_on_signals
+from messages.runtime import MSGPACK, TICKS_AHEAD, CountedPublishers, DropCounter, Samples, percentiles, ready, stop_on_signals
 from messages.sensing import LineOfSightRequest, ObstacleRequest
 from messages.world import (MAX_DETAIL_TEXT, EpisodeEvent, EpisodeInfo, Obstacle as WireObstacle, RobotEntry,
                             WorldProgress, WorldState)
@@ -293,7 +292,7 @@ class World:
         # a tick outside the sensing history (an agent far behind, or ahead of, the world).
         self.queries = {"los": 0, "obstacle": 0, "episode": 0, "refused": 0, "not_held": 0}
         self._queries_lock = threading.Lock()
-        self.tick_costs: deque = deque(maxlen=100_000)
+        self.tick_costs = Samples(100_000)
         # A track written to a file spools its rows beside it as they come: the world's memory
         # stays flat however long the run.
         spool = options.tracks.with_name(options.tracks.name + ".rows") if options.tracks is not None else None

@@ -42,7 +42,6 @@ import logging
 import queue
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -62,7 +61,7 @@ from deploy.recording.style import robot_colors
 from messages.body import Proprioception
 from messages.errors import WireError
 from messages.keys import Keys, Kind
-from messages.runtime import MAX_SESSION_TICKS, DropCounter, TickWindow, percentiles, stop_on_signals
+from messages.runtime import MAX_SESSION_TICKS, DropCounter, Samples, TickWindow, percentiles, stop_on_signals
 from messages.schema import decode
 from messages.world import EpisodeInfo, WorldState
 from world_sim.zenoh_session import load_config, open_session
@@ -124,7 +123,7 @@ class SessionLog:
         self.sim_time = 0.0
         self.tick = 0
         self.liveliness = {"joined": 0, "left": 0}
-        self.handle_s: deque[float] = deque(maxlen=TIMING_SAMPLES)  # the newest: memory stays flat
+        self.handle_s = Samples(TIMING_SAMPLES)  # the newest: memory stays flat
         self._parsed: dict[str, tuple[Kind, str | None]] = {}  # a session has a few keys, each parsed once
         self._clocks: dict[str | None, TickWindow] = {}  # per robot its sensors' window; None: the world state's
         # Per kind, per robot (None: session-wide), the last tick.

@@ -16,8 +16,8 @@ import zenoh
 
 from loopback import client, router  # noqa: F401 (a fixture)
 from messages.angles import wrap_angle
-from messages.runtime import (MSGPACK, RESYNC_QUIET_S, RESYNC_RUN, TICKS_AHEAD, CountedPublishers, DropCounter, TickWindow,
-                              percentiles, stop_on_signals)
+from messages.runtime import (MSGPACK, RESYNC_QUIET_S, RESYNC_RUN, TICKS_AHEAD, CountedPublishers, DropCounter, Samples,
+                              TickWindow, percentiles, stop_on_signals)
 
 
 def test_percentiles_of_samples_and_of_none():
@@ -25,12 +25,31 @@ def test_percentiles_of_samples_and_of_none():
     assert percentiles(iter(())) is None
     # Linear between order statistics: p99 of 1, 2, 3 lies 98 % of the way from 1 to 3.
     assert percentiles([3.0, 1.0, 2.0]) == {"p50": 2.0, "p99": pytest.approx(2.98), "max": 3.0}
-    # Any iterable (the world keeps a deque), in the caller's unit.
+    # Any iterable, in the caller's unit.
     from collections import deque
     assert percentiles(deque([0.001, 0.002, 0.004]), scale=1e3) == {"p50": 2.0, "p99": pytest.approx(3.96),
                                                                      "max": 4.0}
     one = percentiles([0.123456789])
     assert one == {"p50": 0.1235, "p99": 0.1235, "max": 0.1235}  # rounded to 4 decimals
+
+
+def test_samples_keep_the_newest_in_order_in_memory_fixed_from_the_start():
+    samples = Samples(5)
+    assert len(samples) == 0 and percentiles(samples) is None
+    held = samples._ring
+    for value in (3.0, 1.0, 2.0):
+        samples.append(value)
+    assert len(samples) == 3 and list(samples) == [3.0, 1.0, 2.0]
+    assert percentiles(samples) == percentiles([3.0, 1.0, 2.0])
+    for value in range(10, 17):  # 10 values in all: the first five are gone
+        samples.append(float(value))
+    assert len(samples) == 5 and samples.values().tolist() == [12.0, 13.0, 14.0, 15.0, 16.0]
+    assert percentiles(samples, scale=2.0) == percentiles([24.0, 26.0, 28.0, 30.0, 32.0])
+    assert samples._ring is held and held.nbytes == 5 * 8  # the one buffer, allocated at the start
+    samples.values()[0] = -1.0
+    assert samples.values()[0] == 12.0  # a copy
+    with pytest.raises(ValueError, match="at least 1"):
+        Samples(0)
 
 
 def test_drops_are_counted_per_kind_and_logged_first_then_every_hundredth(caplog):
