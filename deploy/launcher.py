@@ -109,6 +109,7 @@ STOP_GRACE_S = 5.0
 RECORDER_RESTARTS = 5
 AGENT_RESTARTS = 3  # per robot
 LONG_STOP_GRACE_S = 20.0
+RECORDER_WAIT_S = 60.0  # for a recorder to announce itself before the NAOs' bodies start
 BRIDGE_LOCKSTEP_DEADLINE_MS = 2000.0
 PROGRESS_EVERY_S = 0.5
 # How often the loop wakes: to drain the channels, look at its children and write the
@@ -266,6 +267,7 @@ class Launcher:
         self.retired: list[Child] = []  # recorders that died and were replaced
         self._recorder_argv: list[str] = []
         self._agent_argv: dict[str, list[str]] = {}  # per agent-<robot>, to start it again
+        self._body_start: tuple[str, dict[str, Path], Path] | None = None  # the NAOs' bodies, until started
         self._agent_starts: dict[str, int] = {}  # per agent-<robot>, how often it was started again
         self.credentials: Credentials | None = None  # the secure star's, while the run goes on
 
@@ -322,7 +324,20 @@ class Launcher:
                      "--sensor-rate", repr(o.sensor_rate_hz), *body]
             self._agent_argv[f"agent-{robot.name}"] = self._cli(*agent)
             self.children[f"agent-{robot.name}"] = Child(f"agent-{robot.name}", self._cli(*agent), logs)
-        for robot in o.scenario.external_robots:
+        self._body_start = (endpoint, configs, logs)
+        if not o.record:
+            self._start_bodies()
+        self._write_pids()
+
+    def _start_bodies(self) -> None:
+        """The external robots' bodies. A NAO's body runs on its own cycle from the moment
+        it starts, world or not, so with a recording they start once the recorder is up
+        (`run`): the recording then misses none of their messages."""
+        if self._body_start is None:
+            return
+        endpoint, configs, logs = self._body_start
+        self._body_start = None
+        for robot in self.options.scenario.external_robots:
             self._start_body(robot, endpoint, configs, logs)
         self._write_pids()
 
@@ -350,6 +365,24 @@ class Launcher:
             self.children[f"pose-{robot}"] = Child(f"pose-{robot}", self._cli(*relay), logs)
         self.children[f"bridge-{robot}"] = Child(f"bridge-{robot}", self._cli(*bridge), logs)
         self.children[f"lola-sim-{robot}"] = Child(f"lola-sim-{robot}", self._cli(*sim), logs)
+
+    def _await_recorder(self, session: zenoh.Session) -> None:
+        """Until a recorder of the session announces itself (at most `RECORDER_WAIT_S`), when
+        there are bodies to start after it."""
+        if self._body_start is None or not self.options.record:
+            return
+        up = threading.Event()
+        watch = session.liveliness().declare_subscriber(  # noqa: F841 (held while waiting)
+            self.keys.tokens_of("recorder"), lambda sample: up.set(), history=True)
+        give_up = time.monotonic() + RECORDER_WAIT_S
+        while not up.wait(0.1) and not self.stop.is_set() and time.monotonic() < give_up:
+            if self._failed_child() is not None:
+                self.stop.set()  # the run's loop ends it, as for a failure it finds itself
+                return
+        if not up.is_set():
+            log.warning("launcher: no recorder announced itself within %.0f s; starting the NAOs' bodies anyway",
+                        RECORDER_WAIT_S)
+        watch.undeclare()
 
     def _start_recorder(self) -> None:
         """A recorder into the next file: session.rrd, then session.1.rrd, session.2.rrd, ..."""
@@ -442,13 +475,19 @@ class Launcher:
         if world is not None:
             codes["world"] = world.stop(grace=15.0)
         for name, child in self.children.items():
-            if name not in ("world", "router"):
+            if name not in ("world", "router", "recorder"):
                 # A body's bridge ramps the robot down on SIGTERM (about 2 s of LoLA cycles) and
-                # then closes its session, and the recorder writes the file's end: more grace
-                # than the others (a loaded machine took more than 5 s); lola-sim stops after
-                # the bridge. Agents leave by themselves once the world has gone: give them a moment.
-                grace = LONG_STOP_GRACE_S if name.startswith("bridge-") or name == "recorder" else STOP_GRACE_S
+                # then closes its session: more grace than the others (a loaded machine took
+                # more than 5 s); lola-sim stops after the bridge. Agents leave by themselves
+                # once the world has gone: give them a moment.
+                grace = LONG_STOP_GRACE_S if name.startswith("bridge-") else STOP_GRACE_S
                 codes[child.name] = child.stop(grace=grace, own_accord_s=2.0 if name.startswith("agent-") else 0.0)
+        # The recorder last but the router: a robot's bridge and its agent go on publishing
+        # after the world's end (the ramp down), and the recording keeps all of it. It
+        # writes the file's end on SIGTERM: as much grace as a bridge.
+        recorder = self.children.get("recorder")
+        if recorder is not None:
+            codes[recorder.name] = recorder.stop(grace=LONG_STOP_GRACE_S)
         router = self.children.get("router")
         if router is not None:
             codes["router"] = router.stop()
@@ -563,6 +602,8 @@ class Launcher:
                          (session.declare_subscriber(k.every(Kind.STATUS), channel(TELEMETRY_CAPACITY)), self.on_status)]
             held = [session.declare_subscriber(k.world_events(), lambda sample: self.on_event(*_sample(sample))),
                     session.liveliness().declare_token(k.liveliness("launcher", "launcher"))]  # noqa: F841 (held until close)
+            self._await_recorder(session)
+            self._start_bodies()
             world = self.children["world"]
             next_progress = 0.0
             while world.running() and not self.stop.is_set():
@@ -642,7 +683,8 @@ class Launcher:
                      **{child.name: child.pid for child in self.retired}},
             "launcher_wall_time_s": round(total_wall_s, 3),
             "bad_payloads": self.bad_payloads, "refused": dict(self.refused), "progress_messages": self.progress_received,
-            "recording": self.recording_counts(world, agents),
+            "recording": self.recording_counts(world, agents, {
+                f"bridge-{r}": self.children[f"bridge-{r}"].last_json() or {} for r in o.scenario.external_robots}),
             "external": self.external_summary(world),
         }
 
@@ -666,11 +708,13 @@ class Launcher:
             }
         return out
 
-    def recording_counts(self, world: dict[str, Any], agents: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
-        """Per key: what the world and the agents published, what the recorder wrote to the
-        file (logged, less what it refused: a recorder that fell behind and could not drain
-        counts the rest as unlogged). Lossless only when every one of them counted: a
-        process that died left no counts (``missing`` names it), and nothing is claimed."""
+    def recording_counts(self, world: dict[str, Any], agents: dict[str, dict[str, Any]],
+                         bridges: dict[str, dict[str, Any]] | None = None) -> dict[str, Any] | None:
+        """Per key: what the world, the agents and the NAO bridges (by process name) published,
+        what the recorder wrote to the file (logged, less what it refused: a recorder that
+        fell behind and could not drain counts the rest as unlogged). Lossless only when
+        every one of them counted: a process that died left no counts (``missing`` names
+        it), and nothing is claimed."""
         if not self.recordings:
             return None
         published: dict[str, int] = dict(world.get("published") or {})
@@ -679,6 +723,10 @@ class Launcher:
             published.update(agent.get("published") or {})
             if agent.get("published") is None:
                 missing.append(f"agent-{name}")
+        for name, bridge in (bridges or {}).items():
+            published.update(bridge.get("published") or {})
+            if bridge.get("published") is None:
+                missing.append(name)
         files = [str(path.relative_to(self.options.out)) for path in self.recordings]
         logged: dict[str, int] = {}
         refused: dict[str, int] = {}

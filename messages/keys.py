@@ -275,6 +275,12 @@ class Keys:
     def every_token(self) -> str:
         return f"{self.prefix}/{LIVELINESS_CHUNK}/*/*"
 
+    def tokens_of(self, participant: str) -> str:
+        """Every token of one kind of participant (every recorder of the session, say)."""
+        if participant not in PARTICIPANTS:
+            raise ValueError(f"bad participant {participant!r}: not one of {', '.join(PARTICIPANTS)}")
+        return f"{self.prefix}/{LIVELINESS_CHUNK}/{participant}/*"
+
     def parse(self, key: str) -> ParsedKey:
         """What a data key of this session carries; ValueError for any key outside the
         layout, so a recorder never files a stray sample under a wrong name."""

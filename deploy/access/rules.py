@@ -169,6 +169,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
         .add(Does.SUBSCRIBE, [k.world_progress(), k.world_events()])
         .add(Does.SUBSCRIBE, [k.status(r) for r in robots], [k.every(Kind.STATUS)])
         .add(Does.ANNOUNCE, [f"{token}/launcher/*"])
+        .add(Does.WATCH, [k.tokens_of("recorder")])  # a NAO's body starts once the recording has
         .done()))
     return tuple(subjects)
 

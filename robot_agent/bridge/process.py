@@ -151,12 +151,12 @@ class Bridge:
         # The sensors are what the agent waits for: sent at once, at the highest priority.
         # Dropped rather than waited for when the network backs up: the loop must keep
         # LoLA's cycle whatever the network does (the agent then answers late, and the
-        # safety layer holds the robot).
-        self._sensors = s.declare_publisher(k.sensors(robot), encoding=MSGPACK,
-                                            congestion_control=zenoh.CongestionControl.DROP,
+        # safety layer holds the robot). In lockstep (simulation only) nothing is dropped:
+        # the chain waits anyway, and its recording is whole.
+        congestion = zenoh.CongestionControl.BLOCK if self.options.lockstep else zenoh.CongestionControl.DROP
+        self._sensors = s.declare_publisher(k.sensors(robot), encoding=MSGPACK, congestion_control=congestion,
                                             priority=zenoh.Priority.REAL_TIME, express=True)
-        self._status = s.declare_publisher(k.body(robot), encoding=MSGPACK,
-                                           congestion_control=zenoh.CongestionControl.DROP)
+        self._status = s.declare_publisher(k.body(robot), encoding=MSGPACK, congestion_control=congestion)
         command_key = k.command(robot)
         self._commands = Inbox(s, command_key, command_key)
         self._declared.append(s.liveliness().declare_subscriber(

@@ -44,6 +44,14 @@ def check_session(out: Path, summary: dict, external: tuple[str, ...], ticks: in
         assert rows[f"/world/robots/{name}/plan/footsteps"] > 10 and rows[f"/world/robots/{name}/com"] > ticks // 2
         assert summary["recording"]["published"].get(keys.plan(name), 0) > 10 or name in external
     assert rows["/world/sight/red-blue"] > ticks // 10
+    # Every message of the bridges (their sensors from the first cycle, their ramp down after
+    # the end) and of the agents is in the file: the bodies start once the recorder is up,
+    # and the recorder stops after them.
+    recording = summary["recording"]
+    assert {keys.sensors(name) for name in external} <= set(recording["published"]), recording
+    short = {key: (n, recording["recorded"].get(key)) for key, n in recording["published"].items()
+             if recording["recorded"].get(key) != n}
+    assert recording["lossless"] and not recording["missing"], (short, recording["missing"])
     return rows
 
 
