@@ -23,6 +23,16 @@ def test_a_short_realtime_benchmark_runs_the_pair_and_the_four_walkers(tmp_path)
     assert set(late["robots"]) == {"red", "blue"} and set(result["four_lip"]["robots"]) == {"p0", "e1", "p2", "e3"}
     assert result["four_lip"]["actuation_delay"] == 0 and result["four_lip"]["fidelity"] == "lip"
     assert len(result["missed_share_ratio_late_over_prompt"]) == 1
+    mixed, external = result["naos_on_lola_sim"]
+    assert (mixed["scenario"], external["scenario"]) == ("mixed", "external")
+    for run, on_lola in ((mixed, {"red"}), (external, {"red", "blue"})):
+        assert run["end"] in ("duration", "fall") and run["failure"] is None, run
+        assert set(run["external"]) == on_lola and run["recording"]["verifies"] is True, run
+        for name, body in run["external"].items():
+            # lola-sim plays the robot at 12 ms whatever its agent does: it ran the whole run.
+            assert body["lola_cycles"] >= 0.9 * run["ticks"] * 0.01 / 0.012, (name, body)
+            assert 0 <= body["lola_missed"] <= body["lola_cycles"] and body["falls"] is not None, (name, body)
+        assert len(run["evading_since_s"]) == 1
 
 
 def test_only_the_record_benchmark_takes_a_viewer_and_the_others_say_so(capsys):
