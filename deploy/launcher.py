@@ -603,7 +603,8 @@ class Launcher:
             held = [session.declare_subscriber(k.world_events(), lambda sample: self.on_event(*_sample(sample))),
                     session.liveliness().declare_token(k.liveliness("launcher", "launcher"))]  # noqa: F841 (held until close)
             self._await_recorder(session)
-            self._start_bodies()
+            if not self.stop.is_set():  # a run stopped meanwhile starts no robot's body
+                self._start_bodies()
             world = self.children["world"]
             next_progress = 0.0
             while world.running() and not self.stop.is_set():
@@ -673,7 +674,7 @@ class Launcher:
         with self._lock:
             events = list(self.events)
         # An external robot's body may fall where the world does not see it (lost, or after the end).
-        falls = {r for r in o.scenario.external_robots if (self.children[f"lola-sim-{r}"].last_json() or {}).get("fell")}
+        falls = {r for r in o.scenario.external_robots if self._last_json(f"lola-sim-{r}").get("fell")}
         wall = (self.ended_at or time.monotonic()) - self.started_at if self.started_at is not None else None
         return {
             **episode_summary(o, o.topology, self.session_name, self.metrics, events, world, agents, wall,
@@ -684,7 +685,7 @@ class Launcher:
             "launcher_wall_time_s": round(total_wall_s, 3),
             "bad_payloads": self.bad_payloads, "refused": dict(self.refused), "progress_messages": self.progress_received,
             "recording": self.recording_counts(world, agents, {
-                f"bridge-{r}": self.children[f"bridge-{r}"].last_json() or {} for r in o.scenario.external_robots}),
+                f"bridge-{r}": self._last_json(f"bridge-{r}") for r in o.scenario.external_robots}),
             "external": self.external_summary(world),
         }
 
@@ -694,8 +695,7 @@ class Launcher:
         tracked = world.get("external") or {}
         out = {}
         for robot in self.options.scenario.external_robots:
-            sim = self.children[f"lola-sim-{robot}"].last_json() or {}
-            bridge = self.children[f"bridge-{robot}"].last_json() or {}
+            sim, bridge = self._last_json(f"lola-sim-{robot}"), self._last_json(f"bridge-{robot}")
             drift = None
             if self.options.pose_source == "odometry":
                 drift = odometry_drift(self.options.out / f"odometry-{robot}.npz", self.options.out / f"lola-{robot}.npz")
@@ -707,6 +707,12 @@ class Launcher:
                 "bridge": {key: bridge.get(key) for key in ("cycles", "states", "interventions", "error")},
             }
         return out
+
+    def _last_json(self, name: str) -> dict[str, Any]:
+        """A child's summary line ({} if it printed none, or was never started: a run stopped
+        before its NAOs' bodies were)."""
+        child = self.children.get(name)
+        return (child.last_json() or {}) if child is not None else {}
 
     def recording_counts(self, world: dict[str, Any], agents: dict[str, dict[str, Any]],
                          bridges: dict[str, dict[str, Any]] | None = None) -> dict[str, Any] | None:
