@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from messages.runtime import percentiles
+from messages.runtime import Samples, percentiles
 from messages.telemetry import Status
 from messages.world import WorldProgress
 from world_sim.track_log import TRACK_ARRAYS
@@ -42,6 +42,7 @@ CYCLE_MAX_RESIDUAL = 0.15
 CYCLE_MAX_RADIUS_M = 20.0
 CYCLE_MIN_SWEEP_RAD = math.pi / 2
 MAX_SAMPLES = 2_000_000
+STATUS_TIMINGS = 100_000  # per robot: 10,000 s of statuses at 10 Hz
 # The per-robot arrays of `tracks.npz` (written here, read by `deploy.report.run_data`):
 # name → columns per sample (None: one value), on the world states' clock and on the
 # statuses' clock.
@@ -61,8 +62,9 @@ class _Track:
 
 @dataclass
 class _StatusLog:
-    tick_ms: list[float] = field(default_factory=list)
-    mpc_ms: list[float] = field(default_factory=list)
+    # The newest statuses' timings, for the summary's percentiles (a ring: flat memory).
+    tick_ms: Samples = field(default_factory=lambda: Samples(STATUS_TIMINGS))
+    mpc_ms: Samples = field(default_factory=lambda: Samples(STATUS_TIMINGS))
     time: list[float] = field(default_factory=list)
     speed: list[float] = field(default_factory=list)
     turn_rate: list[float] = field(default_factory=list)
