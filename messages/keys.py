@@ -193,6 +193,12 @@ def check_name(what: str, name: object) -> str:
     return name  # type: ignore[return-value]
 
 
+def _participant(participant: str) -> str:
+    if participant not in PARTICIPANTS:
+        raise ValueError(f"bad participant {participant!r}: not one of {', '.join(PARTICIPANTS)}")
+    return participant
+
+
 @dataclasses.dataclass(frozen=True)
 class Keys:
     session: str
@@ -258,9 +264,7 @@ class Keys:
         return f"{self.prefix}/{kind}"
 
     def liveliness(self, participant: str, name: str) -> str:
-        if participant not in PARTICIPANTS:
-            raise ValueError(f"bad participant {participant!r}: not one of {', '.join(PARTICIPANTS)}")
-        return f"{self.prefix}/{LIVELINESS_CHUNK}/{participant}/{check_name('participant', name)}"
+        return f"{self.prefix}/{LIVELINESS_CHUNK}/{_participant(participant)}/{check_name('participant', name)}"
 
     def everything(self) -> str:
         """All data of this session: the recorder's subscription. Queries and liveliness
@@ -277,9 +281,7 @@ class Keys:
 
     def tokens_of(self, participant: str) -> str:
         """Every token of one kind of participant (every recorder of the session, say)."""
-        if participant not in PARTICIPANTS:
-            raise ValueError(f"bad participant {participant!r}: not one of {', '.join(PARTICIPANTS)}")
-        return f"{self.prefix}/{LIVELINESS_CHUNK}/{participant}/*"
+        return f"{self.prefix}/{LIVELINESS_CHUNK}/{_participant(participant)}/*"
 
     def parse(self, key: str) -> ParsedKey:
         """What a data key of this session carries; ValueError for any key outside the

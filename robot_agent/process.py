@@ -103,8 +103,8 @@ log = logging.getLogger("agent")
 READ_TIMEOUT_S = 0.2
 QUERY_GRACE_S = 0.1  # beyond the query timeout, for Zenoh to deliver its time-out reply
 REPLIES_HELD = 64  # per query
-# 10 Hz at the 100 Hz control rate: for plots and monitoring; the agent's summary has every
-# tick's timing, and every status costs each of its subscribers (recorder, launcher) a message.
+# 10 Hz at the 100 Hz control rate: for plots and monitoring; the agent's summary has the
+# ticks' timings, and every status costs each of its subscribers (recorder, launcher) a message.
 STATUS_EVERY = 10
 FLUSH_GRACE_S = 0.1
 TIMING_SAMPLES = 100_000  # the newest, per timing (a float64 ring: 0.8 MB from the start)

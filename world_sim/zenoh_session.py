@@ -26,7 +26,7 @@ log = logging.getLogger(__name__)
 MODES = ("client", "peer", "router")
 RETRY_INTERVAL_S = 0.2
 # Batches each priority's transmission queue holds, in every process, where the config file
-# does not say (Zenoh's default is 2, its maximum 16). A message sent with DROP congestion
+# does not say (Zenoh's default is 2). A message sent with DROP congestion
 # control (sensors and telemetry in real time) is dropped once its queue has been full for
 # a millisecond, and express messages take a batch each: with two, a reader whose link lags
 # a few milliseconds on a loaded machine (the recorder) lost some of every robot's sensors

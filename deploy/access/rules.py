@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Iterable
 
-from messages.keys import LIVELINESS_CHUNK, Keys, Kind
+from messages.keys import Keys, Kind
 
 
 class Does(StrEnum):
@@ -118,7 +118,6 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
         raise ValueError(f"not robots of the scenario: {', '.join(unknown)}")
     simulated = tuple(r for r in robots if r not in nao)
     k = keys
-    token = f"{k.prefix}/{LIVELINESS_CHUNK}"
     subjects = [Subject(
         "world",
         "simulates the bodies of " + (", ".join(simulated) or "no robot") + "; the sensing oracle; the episode",
@@ -130,7 +129,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
         .add(Does.ANSWER, [k.los_query(r) for r in robots], [k.every(Kind.LOS)])
         .add(Does.ANSWER, [k.obstacle_query(r) for r in robots], [k.every(Kind.OBSTACLE)])
         .add(Does.ANSWER, [k.episode()])
-        .add(Does.ANNOUNCE, [f"{token}/world/*"])
+        .add(Does.ANNOUNCE, [k.tokens_of("world")])
         .add(Does.WATCH, [k.every_token()])
         .done())]
     for r in robots:
@@ -141,7 +140,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
             .add(Does.SUBSCRIBE, [k.sensors(r)])
             .add(Does.ASK, [k.los_query(r), k.obstacle_query(r)])
             .add(Does.ANNOUNCE, [k.liveliness("agent", r)])
-            .add(Does.WATCH, [f"{token}/world/*"])
+            .add(Does.WATCH, [k.tokens_of("world")])
             .done()))
     for r in nao:
         subjects.append(Subject(
@@ -150,7 +149,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
             .add(Does.PUBLISH, [k.sensors(r), k.body(r)])
             .add(Does.SUBSCRIBE, [k.command(r)])
             .add(Does.ANNOUNCE, [k.liveliness("body", r)])
-            .add(Does.WATCH, [f"{token}/world/*", k.liveliness("agent", r)])
+            .add(Does.WATCH, [k.tokens_of("world"), k.liveliness("agent", r)])
             .done()))
         subjects.append(Subject(
             f"pose-{r}", f"{r}'s pose source (a tracker, or its odometry from its plan)",
@@ -160,7 +159,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
         _Grants(k)
         .add(Does.SUBSCRIBE, [k.everything()])
         .add(Does.ASK, [k.episode()])
-        .add(Does.ANNOUNCE, [f"{token}/recorder/*"])
+        .add(Does.ANNOUNCE, [k.tokens_of("recorder")])
         .add(Does.WATCH, [k.every_token()])
         .done()))
     subjects.append(Subject(
@@ -168,7 +167,7 @@ def session_subjects(keys: Keys, robots: Iterable[str], nao: Iterable[str] = ())
         _Grants(k)
         .add(Does.SUBSCRIBE, [k.world_progress(), k.world_events()])
         .add(Does.SUBSCRIBE, [k.status(r) for r in robots], [k.every(Kind.STATUS)])
-        .add(Does.ANNOUNCE, [f"{token}/launcher/*"])
+        .add(Does.ANNOUNCE, [k.tokens_of("launcher")])
         .add(Does.WATCH, [k.tokens_of("recorder")])  # a NAO's body starts once the recording has
         .done()))
     return tuple(subjects)
